@@ -1,0 +1,1 @@
+//! Circumcenter to triangle decoding.

@@ -1,0 +1,17 @@
+//! Mesh assembly: triangle soup with votes, manifold selection, hole filling, orientation,
+//! and mesh checks.
+
+/// A triangle mesh whose vertices are the input points, in input order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    pub vertices: Vec<[f64; 3]>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// One triangle predicted by one point's detector output.
+/// `tri[0]` is the predicting point; `confidence` is the cell's sigmoid probability.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    pub tri: [u32; 3],
+    pub confidence: f32,
+}

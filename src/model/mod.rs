@@ -1,0 +1,1 @@
+//! ONNX model import, typed weights, anchor grid.
