@@ -1,0 +1,144 @@
+//! The model metadata (`metadata_props["circmesh.config"]`), see docs/model-contract.md.
+
+use serde::{Deserialize, Serialize};
+
+/// Metadata key holding the JSON config.
+pub const CONFIG_KEY: &str = "circmesh.config";
+/// The only format version this importer understands.
+pub const FORMAT_VERSION: u32 = 1;
+/// The only architecture this importer implements.
+pub const ARCHITECTURE: &str = "circnet-star-v1";
+/// The cell ordering string of the contract.
+pub const CELL_ORDER: &str = "t = (i_rho * n_theta + i_theta) * n_phi + i_phi";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    pub format_version: u32,
+    pub architecture: String,
+    pub k: usize,
+    pub eta0: f64,
+    pub pe_levels: usize,
+    pub s: usize,
+    pub anchors: AnchorConfig,
+    pub widths: Widths,
+    pub threshold: f64,
+    pub decode: DecodeConfig,
+    /// Free-form training summary.
+    #[serde(default)]
+    pub training: serde_json::Value,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AnchorConfig {
+    pub n_rho: usize,
+    pub n_theta: usize,
+    pub n_phi: usize,
+    pub d_rho: f64,
+    pub d_theta: f64,
+    pub d_phi: f64,
+    pub cell_order: String,
+    pub offset_order: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Widths {
+    pub point: Vec<usize>,
+    pub star_beta: usize,
+    pub global: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecodeConfig {
+    pub fit_tol: f64,
+}
+
+impl ModelConfig {
+    /// Number of anchor cells `T`.
+    pub fn n_cells(&self) -> usize {
+        self.anchors.n_rho * self.anchors.n_theta * self.anchors.n_phi
+    }
+
+    /// Width `C` of the point features (last point MLP layer).
+    pub fn point_width(&self) -> usize {
+        self.widths.point.last().copied().unwrap_or(0)
+    }
+
+    /// Width of the star convolution output, `C * beta`.
+    pub fn star_width(&self) -> usize {
+        self.point_width() * self.widths.star_beta
+    }
+
+    /// Width `G` of the global features (last global MLP layer).
+    pub fn global_width(&self) -> usize {
+        self.widths.global.last().copied().unwrap_or(0)
+    }
+
+    /// Per-neighbour input width after positional encoding: `3 + 6 L`.
+    pub fn pe_width(&self) -> usize {
+        3 + 6 * self.pe_levels
+    }
+
+    /// Semantic checks beyond the JSON shape; the error is a short reason.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.format_version != FORMAT_VERSION {
+            return Err(format!(
+                "format_version {}, expected {FORMAT_VERSION}",
+                self.format_version
+            ));
+        }
+        if self.architecture != ARCHITECTURE {
+            return Err(format!(
+                "architecture {}, expected {ARCHITECTURE}",
+                self.architecture
+            ));
+        }
+        let a = &self.anchors;
+        if self.k < 2 {
+            return Err(format!("k = {} (need at least 2)", self.k));
+        }
+        if !(self.eta0.is_finite() && self.eta0 > 0.0) {
+            return Err(format!("eta0 = {} is not positive", self.eta0));
+        }
+        if self.pe_levels == 0 || self.pe_levels > 60 {
+            return Err(format!("pe_levels = {} out of range", self.pe_levels));
+        }
+        if self.s == 0 {
+            return Err("s = 0".into());
+        }
+        if a.n_rho == 0 || a.n_theta == 0 || a.n_phi == 0 {
+            return Err("empty anchor grid".into());
+        }
+        for (name, d) in [("d_rho", a.d_rho), ("d_theta", a.d_theta), ("d_phi", a.d_phi)] {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(format!("anchors.{name} = {d} is not positive"));
+            }
+        }
+        if a.cell_order != CELL_ORDER {
+            return Err(format!("anchors.cell_order \"{}\" unsupported", a.cell_order));
+        }
+        if a.offset_order != ["rho", "theta", "phi"] {
+            return Err(format!(
+                "anchors.offset_order {:?}, expected [rho, theta, phi]",
+                a.offset_order
+            ));
+        }
+        let w = &self.widths;
+        if w.point.len() != 3 || w.global.len() != 2 {
+            return Err(format!(
+                "widths: {} point and {} global layers, expected 3 and 2",
+                w.point.len(),
+                w.global.len()
+            ));
+        }
+        if w.point.iter().chain(&w.global).any(|&x| x == 0) || w.star_beta == 0 {
+            return Err("a layer width is 0".into());
+        }
+        if !(self.threshold > 0.0 && self.threshold < 1.0) {
+            return Err(format!("threshold = {} not in (0, 1)", self.threshold));
+        }
+        if !(self.decode.fit_tol.is_finite() && self.decode.fit_tol >= 0.0) {
+            return Err(format!("decode.fit_tol = {} invalid", self.decode.fit_tol));
+        }
+        Ok(())
+    }
+}
