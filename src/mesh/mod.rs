@@ -15,3 +15,19 @@ pub struct Candidate {
     pub tri: [u32; 3],
     pub confidence: f32,
 }
+
+pub mod assemble;
+pub mod checks;
+mod geom;
+pub mod holes;
+pub mod manifold;
+pub mod orient;
+pub mod soup;
+mod topo;
+
+pub use assemble::{assemble, AssembleOptions, AssembleStats, StageSeconds};
+pub use checks::{check_faces, check_mesh, MeshReport};
+pub use holes::{boundary_loops, fill_holes, HoleOptions, HoleStats};
+pub use manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
+pub use orient::{orient_faces, OrientStats};
+pub use soup::{SoupTriangle, TriangleSoup};

@@ -1,0 +1,161 @@
+//! Mesh checks: manifoldness, boundary, components, orientation consistency. O(F log F).
+
+use super::topo::{ekey, fans, UnionFind};
+use super::Mesh;
+use rayon::prelude::*;
+
+/// Topological summary of a triangle mesh.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct MeshReport {
+    pub vertices: usize,
+    pub faces: usize,
+    /// Faces with an out-of-range index or a repeated vertex (excluded from everything else).
+    pub degenerate_faces: usize,
+    /// Faces whose vertex set equals an earlier face's (counted once per extra copy).
+    pub duplicate_faces: usize,
+    /// Distinct undirected edges.
+    pub edges: usize,
+    /// Edges with exactly one face.
+    pub boundary_edges: usize,
+    /// Edges with more than two faces.
+    pub non_manifold_edges: usize,
+    /// Edges with two faces that traverse them in the same direction.
+    pub inconsistent_edges: usize,
+    /// Vertices whose faces form more than one edge-connected fan, or that lie on a
+    /// non-manifold edge.
+    pub non_manifold_vertices: usize,
+    /// Vertices referenced by no (valid) face.
+    pub unused_vertices: usize,
+    /// Connected components (faces connected through shared vertices).
+    pub components: usize,
+}
+
+impl MeshReport {
+    /// No non-manifold edge and no non-manifold vertex.
+    pub fn is_manifold(&self) -> bool {
+        self.non_manifold_edges == 0 && self.non_manifold_vertices == 0
+    }
+    /// Manifold without boundary.
+    pub fn is_closed(&self) -> bool {
+        self.is_manifold() && self.boundary_edges == 0
+    }
+    /// Every interior edge is used once in each direction.
+    pub fn is_consistently_oriented(&self) -> bool {
+        self.inconsistent_edges == 0
+    }
+}
+
+/// Checks a mesh.
+pub fn check_mesh(mesh: &Mesh) -> MeshReport {
+    check_faces(mesh.vertices.len(), &mesh.faces)
+}
+
+fn valid(t: &[u32; 3], nv: usize) -> bool {
+    t.iter().all(|&v| (v as usize) < nv) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2]
+}
+
+/// Checks faces over `n_vertices` vertices.
+pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
+    let nv = n_vertices;
+    let good: Vec<[u32; 3]> = faces.iter().copied().filter(|t| valid(t, nv)).collect();
+    let mut rep = MeshReport {
+        vertices: nv,
+        faces: faces.len(),
+        degenerate_faces: faces.len() - good.len(),
+        ..Default::default()
+    };
+    // duplicates
+    let mut keys: Vec<[u32; 3]> = good
+        .iter()
+        .map(|t| {
+            let mut k = *t;
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    keys.par_sort_unstable();
+    rep.duplicate_faces = keys.windows(2).filter(|w| w[0] == w[1]).count();
+    drop(keys);
+    // edges: (key, forward?)
+    let mut er: Vec<(u64, bool)> = good
+        .par_iter()
+        .flat_map_iter(|t| (0..3).map(move |i| (ekey(t[i], t[(i + 1) % 3]), t[i] < t[(i + 1) % 3])))
+        .collect();
+    er.par_sort_unstable();
+    let mut nm_edge_verts: Vec<u32> = Vec::new();
+    let mut i = 0;
+    while i < er.len() {
+        let mut j = i;
+        while j < er.len() && er[j].0 == er[i].0 {
+            j += 1;
+        }
+        rep.edges += 1;
+        match j - i {
+            1 => rep.boundary_edges += 1,
+            2 => {
+                if er[i].1 == er[i + 1].1 {
+                    rep.inconsistent_edges += 1;
+                }
+            }
+            _ => {
+                rep.non_manifold_edges += 1;
+                nm_edge_verts.push((er[i].0 >> 32) as u32);
+                nm_edge_verts.push(er[i].0 as u32);
+            }
+        }
+        i = j;
+    }
+    drop(er);
+    // vertex stars: (v, link edge)
+    let mut star: Vec<(u32, [u32; 2])> = good
+        .par_iter()
+        .flat_map_iter(|t| {
+            [
+                (t[0], [t[1], t[2]]),
+                (t[1], [t[2], t[0]]),
+                (t[2], [t[0], t[1]]),
+            ]
+        })
+        .collect();
+    star.par_sort_unstable_by_key(|s| s.0);
+    // split into per-vertex ranges
+    let mut ranges: Vec<(u32, usize, usize)> = Vec::new();
+    let mut i = 0;
+    while i < star.len() {
+        let mut j = i;
+        while j < star.len() && star[j].0 == star[i].0 {
+            j += 1;
+        }
+        ranges.push((star[i].0, i, j));
+        i = j;
+    }
+    rep.unused_vertices = nv - ranges.len();
+    let mut bad: Vec<u32> = ranges
+        .par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(link, comp, scratch), &(v, s, e)| {
+                link.clear();
+                link.extend(star[s..e].iter().map(|x| x.1));
+                let (nf, mult) = fans(link, comp, scratch);
+                (nf > 1 || mult > 2).then_some(v)
+            },
+        )
+        .flatten()
+        .collect();
+    bad.extend(nm_edge_verts);
+    bad.par_sort_unstable();
+    bad.dedup();
+    rep.non_manifold_vertices = bad.len();
+    // components
+    let mut uf = UnionFind::new(nv);
+    for t in &good {
+        uf.union(t[0], t[1]);
+        uf.union(t[1], t[2]);
+    }
+    let mut roots: Vec<u32> = ranges.iter().map(|r| uf.find(r.0)).collect();
+    roots.sort_unstable();
+    roots.dedup();
+    rep.components = roots.len();
+    rep
+}

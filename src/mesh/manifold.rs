@@ -1,0 +1,554 @@
+//! Greedy manifold selection of a triangle soup.
+//!
+//! 1. *Greedy pass* in priority order (votes desc, confidence desc, quality desc, key asc).
+//!    A triangle is accepted when each of its edges stays at <= 2 faces, it is not a fold
+//!    (opening angle at a shared edge below `min_dihedral_deg`) or a duplicate, and every
+//!    vertex link stays a disjoint union of paths (several open fans are tolerated here, so
+//!    growth from separate seeds is not blocked) or one single cycle (a closed fan, which then
+//!    accepts nothing more).
+//! 2. *Pinch repair*: a vertex left with several fans gets small triangles joining the end of
+//!    one fan to the end of another (the common case: one missing face between two fans).
+//! 3. *Resolution*: at each vertex still holding several fans, the faces of all but the
+//!    largest fan are removed, iterating over the vertices touched until none is left.
+//! 4. *Strict refill*: the triangles not in the mesh are offered again in priority order, now
+//!    accepted only when no vertex gets a second fan.
+//!
+//! The output has no edge with more than two faces and no vertex with more than one fan.
+//! Everything is O(F log F) with hash maps keyed by edges.
+
+use super::geom::{cos_limit_from_deg, fold_ok, triangle_quality, P3};
+use super::soup::TriangleSoup;
+use super::topo::{ekey, fans, fx_map_with_capacity, FxMap};
+use rayon::prelude::*;
+
+/// Options of [`select_manifold`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManifoldOptions {
+    /// Refuse a triangle whose opening angle with an accepted neighbour across a shared edge is
+    /// below this (degrees; 0 disables). Catches flaps folding back onto the surface.
+    pub min_dihedral_deg: f64,
+    /// Triangles with radius ratio (2r/R) below this are dropped; exactly degenerate triangles
+    /// (quality 0 or non-finite coordinates) are always dropped.
+    pub min_quality: f64,
+    /// Join the fans of a pinched vertex with small new triangles before resolution.
+    pub repair_pinches: bool,
+    /// Minimum radius ratio of a pinch-repair triangle.
+    pub pinch_min_quality: f64,
+    /// Offer the rejected triangles again after resolution (strict mode).
+    pub refill: bool,
+}
+
+impl Default for ManifoldOptions {
+    fn default() -> Self {
+        Self {
+            min_dihedral_deg: 20.0,
+            min_quality: 0.0,
+            repair_pinches: true,
+            pinch_min_quality: 0.3,
+            refill: true,
+        }
+    }
+}
+
+/// Counters of [`select_manifold`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ManifoldStats {
+    pub soup_triangles: usize,
+    /// Out-of-range indices, degenerate or below `min_quality`.
+    pub invalid: usize,
+    pub accepted_greedy: usize,
+    pub refused_edge: usize,
+    pub refused_vertex: usize,
+    pub refused_fold: usize,
+    pub pinch_faces: usize,
+    /// Faces removed to make every vertex a single fan.
+    pub removed_nonmanifold: usize,
+    pub refilled: usize,
+    pub faces: usize,
+}
+
+#[derive(Clone, Copy)]
+struct EdgeSlot {
+    n: u8,
+    f: [u32; 2],
+}
+
+#[derive(Default, Clone)]
+struct VState {
+    /// Open fans as (end, end) link vertices.
+    paths: Vec<[u32; 2]>,
+    closed: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Mode {
+    /// Several fans per vertex tolerated.
+    Lenient,
+    /// Never a second fan at a vertex.
+    Strict,
+    /// Rebuild from trusted faces: no fold test.
+    Force,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Refusal {
+    Edge,
+    Duplicate,
+    Fold,
+    Vertex,
+}
+
+#[derive(Clone, Copy)]
+enum Plan {
+    New(u32, u32),
+    Extend {
+        path: usize,
+        old: u32,
+        new: u32,
+    },
+    Merge {
+        pa: usize,
+        a: u32,
+        pb: usize,
+        b: u32,
+    },
+    Close,
+}
+
+#[inline]
+fn third(f: [u32; 3], x: u32, y: u32) -> u32 {
+    f[0] ^ f[1] ^ f[2] ^ x ^ y
+}
+
+struct Builder<'a> {
+    verts: &'a [P3],
+    faces: Vec<[u32; 3]>,
+    rank: Vec<u32>,
+    edges: FxMap<u64, EdgeSlot>,
+    vs: Vec<VState>,
+    cos_fold: Option<f64>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(verts: &'a [P3], cap: usize, cos_fold: Option<f64>) -> Self {
+        Self {
+            verts,
+            faces: Vec::with_capacity(cap),
+            rank: Vec::with_capacity(cap),
+            edges: fx_map_with_capacity(cap * 3 / 2 + 16),
+            vs: vec![VState::default(); verts.len()],
+            cos_fold,
+        }
+    }
+
+    fn find_path(&self, v: u32, x: u32) -> Option<usize> {
+        self.vs[v as usize]
+            .paths
+            .iter()
+            .position(|p| p[0] == x || p[1] == x)
+    }
+
+    fn plan(&self, v: u32, x: u32, y: u32, dx: u8, dy: u8, mode: Mode) -> Result<Plan, Refusal> {
+        let st = &self.vs[v as usize];
+        if st.closed {
+            return Err(Refusal::Vertex);
+        }
+        match (dx, dy) {
+            (0, 0) => {
+                if mode == Mode::Strict && !st.paths.is_empty() {
+                    Err(Refusal::Vertex)
+                } else {
+                    Ok(Plan::New(x, y))
+                }
+            }
+            (1, 0) => self
+                .find_path(v, x)
+                .map(|p| Plan::Extend {
+                    path: p,
+                    old: x,
+                    new: y,
+                })
+                .ok_or(Refusal::Vertex),
+            (0, 1) => self
+                .find_path(v, y)
+                .map(|p| Plan::Extend {
+                    path: p,
+                    old: y,
+                    new: x,
+                })
+                .ok_or(Refusal::Vertex),
+            _ => {
+                let pa = self.find_path(v, x).ok_or(Refusal::Vertex)?;
+                let pb = self.find_path(v, y).ok_or(Refusal::Vertex)?;
+                if pa == pb {
+                    if st.paths.len() == 1 {
+                        Ok(Plan::Close)
+                    } else {
+                        Err(Refusal::Vertex)
+                    }
+                } else {
+                    Ok(Plan::Merge { pa, a: x, pb, b: y })
+                }
+            }
+        }
+    }
+
+    fn apply(&mut self, v: u32, plan: Plan) {
+        let st = &mut self.vs[v as usize];
+        match plan {
+            Plan::New(x, y) => st.paths.push([x, y]),
+            Plan::Extend { path, old, new } => {
+                let p = &mut st.paths[path];
+                if p[0] == old {
+                    p[0] = new;
+                } else {
+                    p[1] = new;
+                }
+            }
+            Plan::Merge { pa, a, pb, b } => {
+                let qa = st.paths[pa];
+                let qb = st.paths[pb];
+                let oa = if qa[0] == a { qa[1] } else { qa[0] };
+                let ob = if qb[0] == b { qb[1] } else { qb[0] };
+                st.paths[pa] = [oa, ob];
+                st.paths.swap_remove(pb);
+            }
+            Plan::Close => {
+                st.paths.clear();
+                st.closed = true;
+            }
+        }
+    }
+
+    fn try_add(&mut self, tri: [u32; 3], rank: u32, mode: Mode) -> Result<(), Refusal> {
+        let [a, b, c] = tri;
+        let es = [(a, b, c), (b, c, a), (c, a, b)];
+        let mut cnt = [0u8; 3];
+        for (i, &(x, y, z)) in es.iter().enumerate() {
+            if let Some(s) = self.edges.get(&ekey(x, y)) {
+                if s.n >= 2 {
+                    return Err(Refusal::Edge);
+                }
+                if s.n == 1 {
+                    let w = third(self.faces[s.f[0] as usize], x, y);
+                    if w == z {
+                        return Err(Refusal::Duplicate);
+                    }
+                    if mode != Mode::Force {
+                        let p = self.verts;
+                        if !fold_ok(
+                            self.cos_fold,
+                            p[x as usize],
+                            p[y as usize],
+                            p[w as usize],
+                            p[z as usize],
+                        ) {
+                            return Err(Refusal::Fold);
+                        }
+                    }
+                }
+                cnt[i] = s.n;
+            }
+        }
+        // vertex a: link (b, c): deg(b)=cnt[ab], deg(c)=cnt[ca]
+        let pa = self.plan(a, b, c, cnt[0], cnt[2], mode)?;
+        let pb = self.plan(b, c, a, cnt[1], cnt[0], mode)?;
+        let pc = self.plan(c, a, b, cnt[2], cnt[1], mode)?;
+        self.apply(a, pa);
+        self.apply(b, pb);
+        self.apply(c, pc);
+        let fid = self.faces.len() as u32;
+        self.faces.push(tri);
+        self.rank.push(rank);
+        for &(x, y, _) in &es {
+            let s = self.edges.entry(ekey(x, y)).or_insert(EdgeSlot {
+                n: 0,
+                f: [u32::MAX; 2],
+            });
+            s.f[s.n as usize] = fid;
+            s.n += 1;
+        }
+        Ok(())
+    }
+
+    /// Joins the fans of pinched vertices with small triangles. Returns faces added.
+    fn repair_pinches(&mut self, min_q: f64) -> usize {
+        let mut work: Vec<u32> = (0..self.vs.len() as u32)
+            .rev()
+            .filter(|&v| self.vs[v as usize].paths.len() > 1)
+            .collect();
+        let budget = self.faces.len() + self.vs.len();
+        let mut added = 0usize;
+        let mut cands: Vec<(f64, [u32; 3])> = Vec::new();
+        while let Some(v) = work.pop() {
+            while self.vs[v as usize].paths.len() > 1 && added < budget {
+                cands.clear();
+                let paths = &self.vs[v as usize].paths;
+                for (i, pi) in paths.iter().enumerate() {
+                    for pj in paths.iter().skip(i + 1) {
+                        for &x in pi {
+                            for &y in pj {
+                                let q = triangle_quality(
+                                    self.verts[v as usize],
+                                    self.verts[x as usize],
+                                    self.verts[y as usize],
+                                );
+                                if q >= min_q {
+                                    cands.push((q, [v, x, y]));
+                                }
+                            }
+                        }
+                    }
+                }
+                cands.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
+                let mut ok = false;
+                for &(_, tri) in cands.iter() {
+                    if self.try_add(tri, u32::MAX, Mode::Lenient).is_ok() {
+                        ok = true;
+                        added += 1;
+                        for &w in &tri[1..] {
+                            if self.vs[w as usize].paths.len() > 1 {
+                                work.push(w);
+                            }
+                        }
+                        break;
+                    }
+                }
+                if !ok {
+                    break;
+                }
+            }
+        }
+        added
+    }
+}
+
+/// Removes faces (marking `alive[f] = false`) until no edge has more than two faces and every
+/// vertex's faces form a single edge-connected fan. At an edge with more than two faces the two
+/// best-ranked (lowest `rank`) faces stay; at a vertex with several fans the fan with the most
+/// faces stays (ties: best rank). Faces with out-of-range or repeated indices are removed.
+/// Returns the number of faces removed. O(F log F).
+pub fn enforce_manifold(
+    n_vertices: usize,
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+) -> usize {
+    let nf = faces.len().min(alive.len());
+    let rank_of = |f: usize| rank.get(f).copied().unwrap_or(u32::MAX);
+    let mut removed = 0usize;
+    for (f, t) in faces.iter().enumerate().take(nf) {
+        let bad = t.iter().any(|&v| v as usize >= n_vertices)
+            || t[0] == t[1]
+            || t[1] == t[2]
+            || t[0] == t[2];
+        if alive[f] && bad {
+            alive[f] = false;
+            removed += 1;
+        }
+    }
+    // edges with more than two faces
+    let mut er: Vec<(u64, u32, u32)> = Vec::with_capacity(nf * 3);
+    for (f, t) in faces.iter().enumerate().take(nf) {
+        if alive[f] {
+            for i in 0..3 {
+                er.push((ekey(t[i], t[(i + 1) % 3]), rank_of(f), f as u32));
+            }
+        }
+    }
+    er.par_sort_unstable();
+    let mut i = 0;
+    while i < er.len() {
+        let mut j = i;
+        while j < er.len() && er[j].0 == er[i].0 {
+            j += 1;
+        }
+        for r in &er[(i + 2).min(j)..j] {
+            if alive[r.2 as usize] {
+                alive[r.2 as usize] = false;
+                removed += 1;
+            }
+        }
+        i = j;
+    }
+    drop(er);
+    // vertex -> faces (CSR)
+    let mut start = vec![0u32; n_vertices + 1];
+    for (f, t) in faces.iter().enumerate().take(nf) {
+        if alive[f] {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+    }
+    for v in 0..n_vertices {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut inc = vec![0u32; start[n_vertices] as usize];
+    for (f, t) in faces.iter().enumerate().take(nf) {
+        if alive[f] {
+            for &v in t {
+                inc[fill[v as usize] as usize] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+    }
+    let mut queued = vec![true; n_vertices];
+    let mut work: Vec<u32> = (0..n_vertices as u32).rev().collect();
+    let mut link: Vec<[u32; 2]> = Vec::new();
+    let mut lf: Vec<u32> = Vec::new();
+    let mut comp = Vec::new();
+    let mut scratch = Vec::new();
+    let mut score: Vec<(usize, u32)> = Vec::new();
+    while let Some(v) = work.pop() {
+        queued[v as usize] = false;
+        link.clear();
+        lf.clear();
+        for &f in &inc[start[v as usize] as usize..start[v as usize + 1] as usize] {
+            if alive[f as usize] {
+                let t = faces[f as usize];
+                let (x, y) = if t[0] == v {
+                    (t[1], t[2])
+                } else if t[1] == v {
+                    (t[2], t[0])
+                } else {
+                    (t[0], t[1])
+                };
+                link.push([x, y]);
+                lf.push(f);
+            }
+        }
+        let (nfans, _) = fans(&link, &mut comp, &mut scratch);
+        if nfans <= 1 {
+            continue;
+        }
+        score.clear();
+        score.resize(nfans, (0, u32::MAX));
+        for (k, &c) in comp.iter().enumerate() {
+            let s = &mut score[c as usize];
+            s.0 += 1;
+            s.1 = s.1.min(rank_of(lf[k] as usize));
+        }
+        let mut best = 0usize;
+        for (c, s) in score.iter().enumerate() {
+            let b = score[best];
+            if s.0 > b.0 || (s.0 == b.0 && s.1 < b.1) {
+                best = c;
+            }
+        }
+        for (k, &c) in comp.iter().enumerate() {
+            if c as usize != best {
+                let f = lf[k] as usize;
+                alive[f] = false;
+                removed += 1;
+                for &w in &faces[f] {
+                    if w != v && !queued[w as usize] {
+                        queued[w as usize] = true;
+                        work.push(w);
+                    }
+                }
+            }
+        }
+    }
+    removed
+}
+
+/// Selects an edge- and vertex-manifold subset of the soup (plus a few pinch-repair triangles).
+/// Returns the faces (vertex order as in the soup key, i.e. unoriented) and counters.
+pub fn select_manifold(
+    vertices: &[[f64; 3]],
+    soup: &TriangleSoup,
+    opts: &ManifoldOptions,
+) -> (Vec<[u32; 3]>, ManifoldStats) {
+    let nv = vertices.len();
+    let tris = &soup.triangles;
+    let mut stats = ManifoldStats {
+        soup_triangles: tris.len(),
+        ..Default::default()
+    };
+    let min_q = if opts.min_quality.is_finite() {
+        opts.min_quality.max(0.0)
+    } else {
+        0.0
+    };
+    // quality (None = invalid)
+    let quality: Vec<f64> = tris
+        .par_iter()
+        .map(|t| {
+            if t.key.iter().any(|&v| v as usize >= nv) {
+                return -1.0;
+            }
+            let q = triangle_quality(
+                vertices[t.key[0] as usize],
+                vertices[t.key[1] as usize],
+                vertices[t.key[2] as usize],
+            );
+            if q > 0.0 && q >= min_q {
+                q
+            } else {
+                -1.0
+            }
+        })
+        .collect();
+    let mut order: Vec<u32> = (0..tris.len() as u32)
+        .filter(|&i| quality[i as usize] > 0.0)
+        .collect();
+    stats.invalid = tris.len() - order.len();
+    order.par_sort_unstable_by(|&i, &j| {
+        let (a, b) = (&tris[i as usize], &tris[j as usize]);
+        b.votes
+            .cmp(&a.votes)
+            .then(b.confidence.total_cmp(&a.confidence))
+            .then(quality[j as usize].total_cmp(&quality[i as usize]))
+            .then(a.key.cmp(&b.key))
+    });
+    let cos_fold = cos_limit_from_deg(opts.min_dihedral_deg);
+    let mut b = Builder::new(vertices, order.len().min(4 * nv + 16), cos_fold);
+    for (r, &i) in order.iter().enumerate() {
+        match b.try_add(tris[i as usize].key, r as u32, Mode::Lenient) {
+            Ok(()) => stats.accepted_greedy += 1,
+            Err(Refusal::Edge) | Err(Refusal::Duplicate) => stats.refused_edge += 1,
+            Err(Refusal::Fold) => stats.refused_fold += 1,
+            Err(Refusal::Vertex) => stats.refused_vertex += 1,
+        }
+    }
+    if opts.repair_pinches {
+        stats.pinch_faces = b.repair_pinches(opts.pinch_min_quality);
+    }
+    let pinched = b.vs.iter().any(|s| s.paths.len() > 1);
+    let mut faces = std::mem::take(&mut b.faces);
+    let mut rank = std::mem::take(&mut b.rank);
+    if pinched || opts.refill {
+        let mut alive = vec![true; faces.len()];
+        if pinched {
+            stats.removed_nonmanifold = enforce_manifold(nv, &faces, &rank, &mut alive);
+        }
+        // rebuild from the surviving faces
+        let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
+        let mut used = vec![false; order.len()];
+        for (f, t) in faces.iter().enumerate() {
+            if alive[f] && b2.try_add(*t, rank[f], Mode::Force).is_ok() {
+                if let Some(u) = used.get_mut(rank[f] as usize) {
+                    *u = true;
+                }
+            }
+        }
+        if opts.refill {
+            for (r, &i) in order.iter().enumerate() {
+                if !used[r]
+                    && b2
+                        .try_add(tris[i as usize].key, r as u32, Mode::Strict)
+                        .is_ok()
+                {
+                    stats.refilled += 1;
+                }
+            }
+        }
+        faces = b2.faces;
+        rank = b2.rank;
+    }
+    drop(rank);
+    stats.faces = faces.len();
+    (faces, stats)
+}
