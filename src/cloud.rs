@@ -1,7 +1,346 @@
-//! Point storage and validation (owned by the IO work).
+//! Point storage and validation (NaN/Inf, duplicates, degenerate clouds).
+//!
+//! Points are never removed: output vertex indices must equal input indices, so validation
+//! produces a `usable` mask of the points that take part in meshing instead.
+
+use crate::io::InputError;
+use std::collections::HashSet;
+
+/// K + 1 for the detector's K = 50 neighbours.
+pub const MIN_POINTS: usize = 51;
+
+/// Relative distance (to the largest bbox extent) under which points count as on a line/plane.
+/// Loose enough to catch lines stored in f32 (relative rounding ~6e-8).
+const FLAT_TOLERANCE: f64 = 1e-6;
 
 /// An input point cloud; coordinates are kept in f64 whatever the file precision.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PointCloud {
     pub points: Vec<[f64; 3]>,
+}
+
+/// Axis-aligned bounding box of finite points.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Bbox {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl Bbox {
+    /// Bounding box of the finite points, or `None` when there are none.
+    pub fn of<'a>(points: impl IntoIterator<Item = &'a [f64; 3]>) -> Option<Bbox> {
+        let mut bbox: Option<Bbox> = None;
+        for p in points
+            .into_iter()
+            .filter(|p| p.iter().all(|c| c.is_finite()))
+        {
+            let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
+            for k in 0..3 {
+                b.min[k] = b.min[k].min(p[k]);
+                b.max[k] = b.max[k].max(p[k]);
+            }
+        }
+        bbox
+    }
+
+    /// Centre, computed without overflow even for extents near f64::MAX.
+    pub fn centre(&self) -> [f64; 3] {
+        std::array::from_fn(|k| self.min[k] * 0.5 + self.max[k] * 0.5)
+    }
+
+    /// Extent per axis; infinite when the range overflows f64.
+    pub fn extent(&self) -> [f64; 3] {
+        std::array::from_fn(|k| self.max[k] - self.min[k])
+    }
+
+    pub fn max_extent(&self) -> f64 {
+        self.extent().into_iter().fold(0.0, f64::max)
+    }
+
+    /// Diagonal length, scaled so that 1e-200 or 1e200 extents do not under/overflow.
+    pub fn diagonal(&self) -> f64 {
+        let m = self.max_extent();
+        if m == 0.0 || !m.is_finite() {
+            return m;
+        }
+        let e = self.extent();
+        m * e.iter().map(|x| (x / m) * (x / m)).sum::<f64>().sqrt()
+    }
+}
+
+/// A similarity frame: `local = (world - centre) / scale`. Meshing and metrics work in such
+/// frames so that 1e30 and 1e-30 coordinate scales behave like unit-sized clouds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    pub centre: [f64; 3],
+    pub scale: f64,
+}
+
+impl Frame {
+    /// Frame centred on the bbox with `scale` = its largest extent (1 if the box is a point).
+    pub fn of_bbox(bbox: &Bbox) -> Frame {
+        let s = bbox.max_extent();
+        Frame {
+            centre: bbox.centre(),
+            scale: if s > 0.0 && s.is_finite() { s } else { 1.0 },
+        }
+    }
+
+    pub fn to_local(&self, p: &[f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|k| (p[k] - self.centre[k]) / self.scale)
+    }
+
+    pub fn to_world(&self, p: &[f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|k| p[k] * self.scale + self.centre[k])
+    }
+}
+
+/// Options for [`PointCloud::validate`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ValidateOptions {
+    /// Mark NaN/Inf points unusable instead of failing.
+    pub drop_invalid: bool,
+    /// Fewest distinct usable points accepted (K + 1).
+    pub min_points: usize,
+}
+
+impl Default for ValidateOptions {
+    fn default() -> Self {
+        ValidateOptions {
+            drop_invalid: false,
+            min_points: MIN_POINTS,
+        }
+    }
+}
+
+/// Counts that do not depend on options; computed once and shared by `validate` and `info`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CloudStats {
+    /// Finite and the first occurrence of its coordinates.
+    pub usable: Vec<bool>,
+    pub usable_count: usize,
+    pub non_finite: usize,
+    pub first_non_finite: Option<usize>,
+    /// Finite points equal to an earlier point.
+    pub duplicates: usize,
+    /// Bounding box of the finite points.
+    pub bbox: Option<Bbox>,
+}
+
+/// Outcome of a successful validation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidationReport {
+    /// Points that take part in meshing; all points are still written out.
+    pub usable: Vec<bool>,
+    pub usable_count: usize,
+    /// NaN/Inf points (marked unusable; only possible with `drop_invalid`).
+    pub non_finite: usize,
+    /// Exact duplicates of an earlier point (marked unusable).
+    pub duplicates: usize,
+    pub bbox: Bbox,
+    /// Normalised local frame for the usable points.
+    pub frame: Frame,
+    /// All usable points lie in one plane (allowed; reported for information).
+    pub coplanar: bool,
+}
+
+/// Bit pattern key for exact-duplicate detection; -0.0 and 0.0 are the same point.
+fn key(p: &[f64; 3]) -> [u64; 3] {
+    p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() })
+}
+
+impl PointCloud {
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Bounding box of the finite points.
+    pub fn bbox(&self) -> Option<Bbox> {
+        Bbox::of(&self.points)
+    }
+
+    /// NaN/Inf and duplicate counts, and the mask of finite first occurrences.
+    pub fn stats(&self) -> CloudStats {
+        let mut seen = HashSet::with_capacity(self.points.len());
+        let mut stats = CloudStats {
+            usable: Vec::with_capacity(self.points.len()),
+            usable_count: 0,
+            non_finite: 0,
+            first_non_finite: None,
+            duplicates: 0,
+            bbox: self.bbox(),
+        };
+        for (i, p) in self.points.iter().enumerate() {
+            let ok = if !p.iter().all(|c| c.is_finite()) {
+                stats.non_finite += 1;
+                stats.first_non_finite.get_or_insert(i);
+                false
+            } else if !seen.insert(key(p)) {
+                stats.duplicates += 1;
+                false
+            } else {
+                true
+            };
+            stats.usable.push(ok);
+            stats.usable_count += ok as usize;
+        }
+        stats
+    }
+
+    /// Checks the cloud can be meshed and returns the mask of usable points.
+    pub fn validate(&self, opts: &ValidateOptions) -> Result<ValidationReport, InputError> {
+        let stats = self.stats();
+        if let (false, Some(first)) = (opts.drop_invalid, stats.first_non_finite) {
+            return Err(InputError::NonFinite {
+                count: stats.non_finite,
+                first,
+            });
+        }
+        let finite = self.points.len() - stats.non_finite;
+        if stats.usable_count == 1 && finite > 1 {
+            return Err(InputError::AllIdentical { count: finite });
+        }
+        if stats.usable_count < opts.min_points.max(1) {
+            return Err(InputError::TooFewPoints {
+                needed: opts.min_points,
+                got: stats.usable_count,
+            });
+        }
+        // usable_count >= 1 implies a finite point, hence a bbox.
+        let Some(bbox) = stats.bbox else {
+            return Err(InputError::TooFewPoints {
+                needed: opts.min_points,
+                got: 0,
+            });
+        };
+        let extent = bbox.max_extent();
+        if !extent.is_finite() {
+            return Err(InputError::ScaleOverflow { extent });
+        }
+        let frame = Frame::of_bbox(&bbox);
+        let usable_points = || {
+            self.points
+                .iter()
+                .zip(&stats.usable)
+                .filter(|(_, &u)| u)
+                .map(|(p, _)| frame.to_local(p))
+        };
+        let flatness = flatness(usable_points);
+        if flatness.collinear {
+            return Err(InputError::Collinear {
+                count: stats.usable_count,
+            });
+        }
+        Ok(ValidationReport {
+            usable: stats.usable,
+            usable_count: stats.usable_count,
+            non_finite: stats.non_finite,
+            duplicates: stats.duplicates,
+            bbox,
+            frame,
+            coplanar: flatness.coplanar,
+        })
+    }
+}
+
+struct Flatness {
+    collinear: bool,
+    coplanar: bool,
+}
+
+fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn norm(a: &[f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Line and plane tests on points in a unit-sized local frame, in a few linear passes:
+/// a = any point, b = farthest from a, c = farthest from line ab, then distances to plane abc.
+fn flatness<I: Iterator<Item = [f64; 3]>>(points: impl Fn() -> I) -> Flatness {
+    let flat = Flatness {
+        collinear: true,
+        coplanar: true,
+    };
+    let Some(a) = points().next() else {
+        return flat;
+    };
+    let farthest = |f: &dyn Fn(&[f64; 3]) -> f64| {
+        points()
+            .map(|p| (f(&p), p))
+            .fold((0.0, a), |best, x| if x.0 > best.0 { x } else { best })
+    };
+    let (dab, b) = farthest(&|p| norm(&sub(p, &a)));
+    if dab == 0.0 {
+        return flat;
+    }
+    let ab = sub(&b, &a);
+    let (dline, c) = farthest(&|p| norm(&cross(&sub(p, &a), &ab)) / dab);
+    if dline <= FLAT_TOLERANCE {
+        return flat;
+    }
+    let n = cross(&ab, &sub(&c, &a));
+    let nn = norm(&n);
+    let (dplane, _) = farthest(&|p| dot(&sub(p, &a), &n).abs() / nn);
+    Flatness {
+        collinear: false,
+        coplanar: dplane <= FLAT_TOLERANCE,
+    }
+}
+
+/// Mean distance from each usable point to its nearest other usable point (world units), or
+/// `None` with fewer than two usable points. Computed in the normalised frame for robustness.
+pub fn mean_spacing(points: &[[f64; 3]], usable: &[bool]) -> Option<f64> {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    use rayon::prelude::*;
+    let bbox = Bbox::of(
+        points
+            .iter()
+            .zip(usable)
+            .filter(|(_, &u)| u)
+            .map(|(p, _)| p),
+    )?;
+    if !bbox.max_extent().is_finite() {
+        return None;
+    }
+    let frame = Frame::of_bbox(&bbox);
+    let local: Vec<[f64; 3]> = points
+        .iter()
+        .zip(usable)
+        .filter(|(_, &u)| u)
+        .map(|(p, _)| frame.to_local(p))
+        .collect();
+    if local.len() < 2 {
+        return None;
+    }
+    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&local).ok()?;
+    let two = std::num::NonZeroUsize::new(2)?;
+    let sum: f64 = local
+        .par_iter()
+        .map(|p| {
+            let nn = tree
+                .query(p)
+                .nearest_n::<SquaredEuclidean<f64>>(two)
+                .execute();
+            nn.iter().map(|r| r.distance).fold(0.0, f64::max).sqrt()
+        })
+        .sum();
+    Some(sum / local.len() as f64 * frame.scale)
 }

@@ -1,0 +1,112 @@
+//! Error types for reading inputs and writing outputs. Each `Display` is the single line the CLI
+//! prints, so messages name the file and say what is wrong in plain words.
+
+use std::path::{Path, PathBuf};
+
+/// Anything that makes an input unusable: unreadable or malformed files, and clouds that cannot
+/// be meshed (see [`crate::cloud::PointCloud::validate`]).
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    /// The operating system refused to open or read the file.
+    #[error("cannot read {}: {err}", path.display())]
+    Io { path: PathBuf, err: std::io::Error },
+    /// The file was read but its contents are not a valid input.
+    #[error("{}: {error}", path.display())]
+    Format { path: PathBuf, error: FormatError },
+    /// Some points have NaN or infinite coordinates and dropping them was not requested.
+    #[error("{count} point(s) have NaN or infinite coordinates (first at index {first})")]
+    NonFinite { count: usize, first: usize },
+    /// After removing invalid points and duplicates, too few points remain.
+    #[error("needs at least K+1 = {needed} distinct points, got {got}")]
+    TooFewPoints { needed: usize, got: usize },
+    /// Every usable point has the same coordinates.
+    #[error("all {count} points are identical")]
+    AllIdentical { count: usize },
+    /// The usable points lie on one line, so no surface passes through them.
+    #[error("all {count} points are collinear; a surface needs points spanning a plane")]
+    Collinear { count: usize },
+    /// The coordinate range does not fit in f64 arithmetic (extents overflow to infinity).
+    #[error("coordinate range overflows f64 (extent {extent:e}); rescale the input")]
+    ScaleOverflow { extent: f64 },
+}
+
+/// What is wrong inside a file whose bytes could be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FormatError {
+    #[error("file is empty")]
+    Empty,
+    #[error("unsupported input format '{0}' (expected .ply, .xyz, .off or .obj)")]
+    UnknownExtension(String),
+    #[error("not a PLY file (it does not start with 'ply')")]
+    NotPly,
+    #[error("not an OFF file (it does not start with an OFF header)")]
+    NotOff,
+    #[error("PLY header is not terminated by 'end_header' (header-only or corrupt file)")]
+    UnterminatedHeader,
+    #[error("bad PLY header at line {line}: {msg}")]
+    BadHeader { line: usize, msg: String },
+    #[error("no '{0}' element")]
+    MissingElement(&'static str),
+    #[error("'{element}' element lacks property '{property}'")]
+    MissingProperty {
+        element: &'static str,
+        property: &'static str,
+    },
+    #[error("data ends after {got} of {expected} {what} (truncated file)")]
+    Truncated {
+        what: String,
+        got: u64,
+        expected: u64,
+    },
+    #[error("bad value at {location}: {msg}")]
+    BadValue { location: String, msg: String },
+    #[error("triangle {triangle} refers to vertex {index}, but there are {vertices} vertices")]
+    BadIndex {
+        triangle: u64,
+        index: i64,
+        vertices: usize,
+    },
+    #[error("contains bytes that are not UTF-8 text")]
+    NotText,
+    #[error("binary OFF files are not supported")]
+    BinaryOff,
+    #[error("contains no points")]
+    NoPoints,
+    #[error("{0} files hold no faces")]
+    NoFaceSupport(&'static str),
+}
+
+impl FormatError {
+    pub(crate) fn at(self, path: &Path) -> InputError {
+        InputError::Format {
+            path: path.to_path_buf(),
+            error: self,
+        }
+    }
+
+    pub(crate) fn bad_value(location: impl Into<String>, msg: impl Into<String>) -> Self {
+        FormatError::BadValue {
+            location: location.into(),
+            msg: msg.into(),
+        }
+    }
+}
+
+/// Failure to write an output mesh. Nothing is left at the destination when this is returned.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("output directory {} does not exist", dir.display())]
+    MissingDir { dir: PathBuf },
+    #[error("output path {} is a directory", path.display())]
+    IsDirectory { path: PathBuf },
+    #[error("cannot write to {}: {err}", path.display())]
+    Io { path: PathBuf, err: std::io::Error },
+    #[error("face {face} refers to vertex {index}, but the mesh has {vertices} vertices")]
+    BadIndex {
+        face: usize,
+        index: u32,
+        vertices: usize,
+    },
+    #[error("mesh too large for PLY int indices ({vertices} vertices, {faces} faces)")]
+    TooLarge { vertices: usize, faces: usize },
+}

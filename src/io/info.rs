@@ -1,0 +1,85 @@
+//! `circmesh info`: a short summary of an input file.
+
+use super::{read_input, InputError, InputFormat};
+use crate::cloud::{mean_spacing, Bbox, PointCloud, ValidateOptions};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// What `circmesh info` prints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileInfo {
+    pub path: PathBuf,
+    pub format: InputFormat,
+    pub points: usize,
+    /// Triangles after fan triangulation; `None` for formats or files without faces.
+    pub faces: Option<usize>,
+    /// Bounding box of the finite points.
+    pub bbox: Option<Bbox>,
+    pub non_finite: usize,
+    pub duplicates: usize,
+    /// Mean distance to the nearest distinct point.
+    pub mean_spacing: Option<f64>,
+    /// Why the cloud could not be meshed with default options, if it could not.
+    pub problem: Option<String>,
+}
+
+/// Reads `path` and summarises it. Fails only when the file itself cannot be read.
+pub fn info(path: &Path) -> Result<FileInfo, InputError> {
+    let data = read_input(path, true)?;
+    let cloud = PointCloud {
+        points: data.points,
+    };
+    let stats = cloud.stats();
+    let problem = cloud
+        .validate(&ValidateOptions::default())
+        .err()
+        .map(|e| e.to_string());
+    Ok(FileInfo {
+        path: path.to_path_buf(),
+        format: data.format,
+        points: cloud.len(),
+        faces: data.faces.map(|f| f.len()).filter(|&n| n > 0),
+        bbox: stats.bbox,
+        non_finite: stats.non_finite,
+        duplicates: stats.duplicates,
+        mean_spacing: mean_spacing(&cloud.points, &stats.usable),
+        problem,
+    })
+}
+
+fn fmt_point(p: &[f64; 3]) -> String {
+    format!("[{:.6e}, {:.6e}, {:.6e}]", p[0], p[1], p[2])
+}
+
+impl fmt::Display for FileInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "file:        {}", self.path.display())?;
+        writeln!(f, "format:      {}", self.format)?;
+        writeln!(
+            f,
+            "points:      {} ({} NaN/Inf, {} exact duplicates)",
+            self.points, self.non_finite, self.duplicates
+        )?;
+        if let Some(n) = self.faces {
+            writeln!(f, "faces:       {n} triangles")?;
+        }
+        match &self.bbox {
+            Some(b) => writeln!(
+                f,
+                "bbox:        {} .. {} (diagonal {:.6e})",
+                fmt_point(&b.min),
+                fmt_point(&b.max),
+                b.diagonal()
+            )?,
+            None => writeln!(f, "bbox:        none (no finite points)")?,
+        }
+        match self.mean_spacing {
+            Some(s) => writeln!(f, "NN spacing:  {s:.6e} (mean distance to nearest point)")?,
+            None => writeln!(f, "NN spacing:  n/a")?,
+        }
+        match &self.problem {
+            None => write!(f, "meshable:    yes"),
+            Some(p) => write!(f, "meshable:    no: {p}"),
+        }
+    }
+}

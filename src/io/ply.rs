@@ -1,0 +1,360 @@
+//! PLY body reading: vertices (x/y/z of any numeric type, other properties skipped) and faces
+//! (`vertex_indices` / `vertex_index` lists, fan-triangulated), ASCII or binary.
+
+use super::error::FormatError;
+use super::ply_header::{parse_header, Element, Encoding, Header, PropKind, Scalar};
+use super::tokens::Tokens;
+use super::{fan_triangulate, Fail};
+use std::io::{BufRead, Read};
+
+/// Records decoded per read in the binary fast path.
+const CHUNK_RECORDS: usize = 8192;
+/// Upper bound on capacity reserved from header counts, which untrusted files can inflate.
+const MAX_RESERVE: u64 = 1 << 20;
+
+/// Everything read from a PLY file.
+pub struct PlyData {
+    pub encoding: Encoding,
+    pub points: Vec<[f64; 3]>,
+    /// `None` when faces were not requested or the file has no face element.
+    pub faces: Option<Vec<[u32; 3]>>,
+}
+
+pub fn read_ply<R: BufRead>(mut r: R, want_faces: bool) -> Result<PlyData, Fail> {
+    let header = parse_header(&mut r)?;
+    let (vertex_idx, _) = header
+        .element("vertex")
+        .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
+    let face_idx = header
+        .element("face")
+        .map(|(i, _)| i)
+        .filter(|_| want_faces);
+    let last = face_idx.map_or(vertex_idx, |f| f.max(vertex_idx));
+    let mut body = Body::new(r, &header);
+    let mut points = Vec::new();
+    let mut faces = None;
+    // Face indices are checked once the vertex count is known, which may be after the faces.
+    let mut raw_faces: Vec<[u32; 3]> = Vec::new();
+    for (i, element) in header.elements.iter().enumerate().take(last + 1) {
+        if i == vertex_idx {
+            points = body.read_vertices(element)?;
+        } else if Some(i) == face_idx {
+            raw_faces = body.read_faces(element)?;
+            faces = Some(Vec::new());
+        } else {
+            body.skip_element(element)?;
+        }
+    }
+    if faces.is_some() {
+        let n = points.len();
+        for (f, tri) in raw_faces.iter().enumerate() {
+            if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
+                return Err(Fail::Format(FormatError::BadIndex {
+                    triangle: f as u64,
+                    index: v as i64,
+                    vertices: n,
+                }));
+            }
+        }
+        faces = Some(raw_faces);
+    }
+    Ok(PlyData {
+        encoding: header.encoding,
+        points,
+        faces,
+    })
+}
+
+enum Body<R> {
+    Ascii(Tokens<R>),
+    Binary { r: R, big_endian: bool },
+}
+
+fn truncated(element: &Element, got: u64) -> Fail {
+    Fail::Format(FormatError::Truncated {
+        what: plural(&element.name),
+        got,
+        expected: element.count,
+    })
+}
+
+fn plural(name: &str) -> String {
+    match name {
+        "vertex" => "vertices".to_string(),
+        other => format!("'{other}' records"),
+    }
+}
+
+/// Reads until `buf` is full or the input ends; returns the bytes read.
+fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match r.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(filled)
+}
+
+/// Which vertex coordinate (0..3) each property feeds, if any.
+fn coord_slots(element: &Element) -> Result<Vec<Option<usize>>, Fail> {
+    let mut slots = vec![None; element.props.len()];
+    for (axis, name) in ["x", "y", "z"].into_iter().enumerate() {
+        let i = element
+            .find(name)
+            .ok_or(Fail::Format(FormatError::MissingProperty {
+                element: "vertex",
+                property: name,
+            }))?;
+        if !matches!(element.props[i].kind, PropKind::Scalar(_)) {
+            return Err(Fail::Format(FormatError::bad_value(
+                "PLY header",
+                format!("vertex property '{name}' is a list"),
+            )));
+        }
+        slots[i] = Some(axis);
+    }
+    Ok(slots)
+}
+
+/// A list length must be a small non-negative integer.
+fn list_len(v: f64, location: impl FnOnce() -> String) -> Result<u64, Fail> {
+    if v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64 {
+        Ok(v as u64)
+    } else {
+        Err(Fail::Format(FormatError::bad_value(
+            location(),
+            format!("bad list length {v}"),
+        )))
+    }
+}
+
+impl<R: BufRead> Body<R> {
+    fn new(r: R, header: &Header) -> Self {
+        match header.encoding {
+            // Line numbers in ASCII errors are counted from the start of the body.
+            Encoding::Ascii => Body::Ascii(Tokens::new(r, 1)),
+            Encoding::BinaryLittleEndian => Body::Binary {
+                r,
+                big_endian: false,
+            },
+            Encoding::BinaryBigEndian => Body::Binary {
+                r,
+                big_endian: true,
+            },
+        }
+    }
+
+    fn location(&self, element: &Element, record: u64) -> String {
+        match self {
+            Body::Ascii(t) => format!("body line {} ({} {record})", t.line_no(), element.name),
+            Body::Binary { .. } => format!("{} {record}", element.name),
+        }
+    }
+
+    /// One scalar value, or `None` at end of input.
+    fn scalar(&mut self, ty: Scalar) -> Result<Option<f64>, Fail> {
+        match self {
+            Body::Ascii(t) => {
+                let Some(tok) = t.next_token()? else {
+                    return Ok(None);
+                };
+                match tok.parse::<f64>() {
+                    Ok(v) if !ty.is_integer() || v.fract() == 0.0 => Ok(Some(v)),
+                    _ => {
+                        let shown: String = tok.chars().take(32).collect();
+                        Err(Fail::Format(FormatError::bad_value(
+                            format!("body line {}", t.line_no()),
+                            format!("'{shown}' is not a valid {ty:?} value"),
+                        )))
+                    }
+                }
+            }
+            Body::Binary { r, big_endian } => {
+                let mut b = [0u8; 8];
+                let n = ty.size();
+                if read_full(r, &mut b[..n])? < n {
+                    return Ok(None);
+                }
+                Ok(Some(ty.decode(&b[..n], *big_endian)))
+            }
+        }
+    }
+
+    /// Skips `n` values of type `ty`; returns false at end of input.
+    fn skip_values(&mut self, ty: Scalar, n: u64) -> Result<bool, Fail> {
+        match self {
+            Body::Ascii(_) => {
+                for _ in 0..n {
+                    if self.scalar(ty)?.is_none() {
+                        return Ok(false);
+                    }
+                }
+                Ok(true)
+            }
+            Body::Binary { r, .. } => {
+                let bytes = n.saturating_mul(ty.size() as u64);
+                Ok(std::io::copy(&mut r.take(bytes), &mut std::io::sink())? == bytes)
+            }
+        }
+    }
+
+    /// Reads one record generically, handing scalars and lists to `sink`; false at end of input.
+    fn record(
+        &mut self,
+        element: &Element,
+        index: u64,
+        mut sink: impl FnMut(usize, f64),
+        mut list_sink: impl FnMut(usize) -> bool,
+        list_items: &mut Vec<f64>,
+    ) -> Result<bool, Fail> {
+        for (p, prop) in element.props.iter().enumerate() {
+            match prop.kind {
+                PropKind::Scalar(ty) => match self.scalar(ty)? {
+                    Some(v) => sink(p, v),
+                    None => return Ok(false),
+                },
+                PropKind::List { count, item } => {
+                    let Some(len) = self.scalar(count)? else {
+                        return Ok(false);
+                    };
+                    let len = list_len(len, || self.location(element, index))?;
+                    if list_sink(p) {
+                        list_items.clear();
+                        for _ in 0..len {
+                            match self.scalar(item)? {
+                                Some(v) => list_items.push(v),
+                                None => return Ok(false),
+                            }
+                        }
+                    } else if !self.skip_values(item, len)? {
+                        return Ok(false);
+                    }
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    fn read_vertices(&mut self, element: &Element) -> Result<Vec<[f64; 3]>, Fail> {
+        let slots = coord_slots(element)?;
+        let mut points = Vec::with_capacity(element.count.min(MAX_RESERVE) as usize);
+        if let (Body::Binary { r, big_endian }, Some(size)) = (&mut *self, element.fixed_size()) {
+            read_fixed_vertices(r, *big_endian, element, size, &mut points)?;
+            return Ok(points);
+        }
+        let mut scratch = Vec::new();
+        for i in 0..element.count {
+            let mut p = [0.0; 3];
+            let complete = self.record(
+                element,
+                i,
+                |prop, v| {
+                    if let Some(axis) = slots[prop] {
+                        p[axis] = v;
+                    }
+                },
+                |_| false,
+                &mut scratch,
+            )?;
+            if !complete {
+                return Err(truncated(element, i));
+            }
+            points.push(p);
+        }
+        Ok(points)
+    }
+
+    fn read_faces(&mut self, element: &Element) -> Result<Vec<[u32; 3]>, Fail> {
+        let target = element
+            .find("vertex_indices")
+            .or_else(|| element.find("vertex_index"))
+            .filter(|&i| matches!(element.props[i].kind, PropKind::List { .. }))
+            .ok_or(Fail::Format(FormatError::MissingProperty {
+                element: "face",
+                property: "vertex_indices",
+            }))?;
+        let mut faces = Vec::with_capacity(element.count.min(MAX_RESERVE) as usize);
+        let mut items = Vec::new();
+        let mut polygon = Vec::new();
+        for i in 0..element.count {
+            if !self.record(element, i, |_, _| {}, |p| p == target, &mut items)? {
+                return Err(truncated(element, i));
+            }
+            polygon.clear();
+            for &v in &items {
+                if !(0.0..=u32::MAX as f64).contains(&v) {
+                    return Err(Fail::Format(FormatError::bad_value(
+                        self.location(element, i),
+                        format!("bad vertex index {v}"),
+                    )));
+                }
+                polygon.push(v as u32);
+            }
+            fan_triangulate(&polygon, &mut faces);
+        }
+        Ok(faces)
+    }
+
+    fn skip_element(&mut self, element: &Element) -> Result<(), Fail> {
+        if let (Body::Binary { r, .. }, Some(size)) = (&mut *self, element.fixed_size()) {
+            let bytes = element.count.saturating_mul(size as u64);
+            let copied = std::io::copy(&mut r.take(bytes), &mut std::io::sink())?;
+            if copied < bytes {
+                return Err(truncated(element, copied / size.max(1) as u64));
+            }
+            return Ok(());
+        }
+        let mut scratch = Vec::new();
+        for i in 0..element.count {
+            if !self.record(element, i, |_, _| {}, |_| false, &mut scratch)? {
+                return Err(truncated(element, i));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Binary fast path: all-scalar vertex records decoded a chunk at a time.
+fn read_fixed_vertices<R: Read>(
+    r: &mut R,
+    big_endian: bool,
+    element: &Element,
+    size: usize,
+    points: &mut Vec<[f64; 3]>,
+) -> Result<(), Fail> {
+    let mut fields = [(0usize, Scalar::F32); 3];
+    let mut offset = 0;
+    for prop in &element.props {
+        if let PropKind::Scalar(ty) = prop.kind {
+            if let Some(axis) = ["x", "y", "z"].iter().position(|n| *n == prop.name) {
+                fields[axis] = (offset, ty);
+            }
+            offset += ty.size();
+        }
+    }
+    if size == 0 {
+        return Err(Fail::Format(FormatError::bad_value(
+            "PLY header",
+            "empty vertex record",
+        )));
+    }
+    let mut buf = vec![0u8; size * CHUNK_RECORDS];
+    let mut done = 0u64;
+    while done < element.count {
+        let records = (element.count - done).min(CHUNK_RECORDS as u64) as usize;
+        let want = records * size;
+        let got = read_full(r, &mut buf[..want])?;
+        for rec in buf[..got - got % size].chunks_exact(size) {
+            points.push(fields.map(|(off, ty)| ty.decode(&rec[off..off + ty.size()], big_endian)));
+        }
+        done += (got / size) as u64;
+        if got < want {
+            return Err(truncated(element, done));
+        }
+    }
+    Ok(())
+}
