@@ -12,3 +12,45 @@ pub mod knn;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod pipeline;
+pub mod progress;
+pub mod shipped;
+
+pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
+
+/// A few lines describing a model file (`circmesh info model.onnx`).
+pub fn model_summary(model: &model::Model) -> String {
+    let c = &model.config;
+    let w = &model.weights;
+    let params: usize = w
+        .point
+        .iter()
+        .chain(&w.global)
+        .chain([&w.star, &w.logit, &w.offset])
+        .map(|d| d.w.len() + d.b.len())
+        .sum();
+    format!(
+        "circmesh model: architecture {} (format {}), opset {}\n\
+         K = {}, eta0 = {}, positional levels L = {}, S = {} centres per cell\n\
+         anchor cells: {} (rho {} x theta {} x phi {})\n\
+         widths: point {:?}, star beta {}, global {:?}; {} parameters\n\
+         default threshold {}, decode fit tolerance {}",
+        c.architecture,
+        c.format_version,
+        model.opset,
+        c.k,
+        c.eta0,
+        c.pe_levels,
+        c.s,
+        c.n_cells(),
+        c.anchors.n_rho,
+        c.anchors.n_theta,
+        c.anchors.n_phi,
+        c.widths.point,
+        c.widths.star_beta,
+        c.widths.global,
+        params,
+        c.threshold,
+        c.decode.fit_tol
+    )
+}

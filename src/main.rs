@@ -1,1 +1,126 @@
-fn main() {}
+//! circmesh command-line front end: parses arguments, calls the library, prints one clear line
+//! on failure (exit 1; usage errors exit 2 through clap).
+
+mod cli;
+
+use circmesh::detect::{CpuDetector, Detector};
+use circmesh::model::Model;
+use circmesh::progress::{Progress, Verbosity};
+use circmesh::{io, mesh_cloud, MeshOptions};
+use clap::Parser;
+use cli::{BackendArg, Cli, Command, EvalArgs, InfoArgs, MeshArgs};
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Mesh(args) => run_mesh(args),
+        Command::Eval(args) => run_eval(args),
+        Command::Info(args) => run_info(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("circmesh: error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+type CmdResult = Result<(), Box<dyn std::error::Error>>;
+
+fn load_model(path: Option<&Path>) -> Result<Model, circmesh::model::ModelError> {
+    match path {
+        Some(p) => Model::load(p),
+        None => circmesh::shipped::shipped_model(),
+    }
+}
+
+fn make_detector(backend: BackendArg, model: Model) -> Result<Box<dyn Detector>, String> {
+    match backend {
+        // Without the wgpu backend in this build, `auto` is the CPU backend.
+        BackendArg::Auto | BackendArg::Cpu => Ok(Box::new(CpuDetector::new(model))),
+        BackendArg::Gpu => Err(
+            "--backend gpu: this build of circmesh has no GPU backend yet; use --backend cpu"
+                .to_string(),
+        ),
+    }
+}
+
+fn run_mesh(args: MeshArgs) -> CmdResult {
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build_global()
+            .map_err(|e| format!("--threads {n}: {e}"))?;
+    }
+    let verbosity = if args.quiet {
+        Verbosity::Quiet
+    } else if args.verbose {
+        Verbosity::Verbose
+    } else {
+        Verbosity::Normal
+    };
+    let progress = Progress::new(verbosity);
+    if let Some(t) = args.threshold {
+        if !(t > 0.0 && t < 1.0) {
+            return Err(format!("--threshold {t}: must be in (0, 1)").into());
+        }
+    }
+    let start = Instant::now();
+    let model = load_model(args.model.as_deref())?;
+    let detector = make_detector(args.backend, model)?;
+    // Fail on an unwritable destination before the (long) meshing, not after it.
+    circmesh::check_output_path(&args.output)?;
+    let cloud = io::read_points(&args.input)?;
+    let read_s = start.elapsed().as_secs_f64();
+    let mut opts = MeshOptions {
+        threshold: args.threshold,
+        drop_invalid: args.drop_invalid,
+        ..MeshOptions::default()
+    };
+    opts.assemble.max_hole = args.max_hole;
+    let (mesh, mut summary) = mesh_cloud(&cloud, detector.as_ref(), &opts, &progress)?;
+    let t = Instant::now();
+    io::write_mesh(&args.output, &mesh)?;
+    summary.times.add("write", t.elapsed().as_secs_f64());
+    summary.times.add("read", read_s);
+    if verbosity != Verbosity::Quiet {
+        eprintln!("circmesh: {summary}");
+    }
+    Ok(())
+}
+
+fn run_eval(args: EvalArgs) -> CmdResult {
+    let mesh = io::read_mesh(&args.mesh)?;
+    let reference = match &args.reference {
+        Some(r) => Some(io::read_mesh(r)?),
+        None => None,
+    };
+    if reference.is_some() {
+        return Err("eval --reference: surface metrics are not built yet".into());
+    }
+    let report = circmesh::mesh::check_mesh(&mesh);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&format!("{report:?}"))?);
+    } else {
+        println!("{report:?} (samples {})", args.samples);
+    }
+    Ok(())
+}
+
+fn run_info(args: InfoArgs) -> CmdResult {
+    let is_onnx = args
+        .file
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("onnx"));
+    if is_onnx {
+        let model = Model::load(&args.file)?;
+        println!("{}", circmesh::model_summary(&model));
+    } else {
+        println!("{}", io::info(&args.file)?);
+    }
+    Ok(())
+}

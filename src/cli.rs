@@ -1,0 +1,89 @@
+//! Command-line surface (clap). Converts arguments into the library's options; no logic here.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "circmesh",
+    version,
+    about = "Mesh point clouds by circumcenter detection (CircNet); output vertices are the input points"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Triangulate a point cloud (PLY, XYZ, OFF, OBJ) into an edge-manifold mesh.
+    Mesh(MeshArgs),
+    /// Compare a mesh against a reference mesh (CD1, CD2, F1, NC, NR, ECD1, EF1, mesh checks).
+    Eval(EvalArgs),
+    /// Describe a point cloud, mesh or model file.
+    Info(InfoArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    /// A real GPU when one is present, otherwise the CPU backend.
+    Auto,
+    /// The rayon CPU backend.
+    Cpu,
+    /// The wgpu backend (any Vulkan/Metal/DX12 adapter, software ones included).
+    Gpu,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MeshArgs {
+    /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
+    pub input: PathBuf,
+    /// Output mesh: binary PLY, or OBJ when the name ends in .obj.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Detector model (ONNX exported by training/); defaults to the shipped model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Detector backend.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
+    /// Cell confidence threshold in (0, 1); defaults to the model's.
+    #[arg(long)]
+    pub threshold: Option<f32>,
+    /// Fill boundary loops of at most this many edges.
+    #[arg(long, default_value_t = circmesh::MeshOptions::DEFAULT_MAX_HOLE)]
+    pub max_hole: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Ignore points with NaN/Inf coordinates instead of refusing the file.
+    #[arg(long)]
+    pub drop_invalid: bool,
+    /// No progress bars and no summary line.
+    #[arg(short, long, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// Per-stage details.
+    #[arg(short, long)]
+    pub verbose: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// The mesh to evaluate.
+    pub mesh: PathBuf,
+    /// Ground-truth mesh; without it only the mesh checks are reported.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// Surface samples per mesh.
+    #[arg(long, default_value_t = 100_000)]
+    pub samples: usize,
+    /// Machine-readable output.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct InfoArgs {
+    /// A point cloud, mesh, or .onnx model file.
+    pub file: PathBuf,
+}

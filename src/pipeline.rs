@@ -1,0 +1,188 @@
+//! The meshing pipeline for a cloud held in memory: validation → KNN patches → detect →
+//! decode → mesh assembly. Patches are built and detected in batches so that memory for the
+//! network's activations stays bounded whatever the cloud size.
+
+use crate::cloud::{PointCloud, ValidateOptions};
+use crate::detect::{candidates, DetectError, Detector};
+use crate::io::InputError;
+use crate::knn::{KnnError, KnnIndex, PatchParams};
+use crate::mesh::{assemble, AssembleOptions, Candidate, Mesh, MeshReport};
+use crate::progress::{Progress, StageTimes};
+use std::fmt;
+use std::time::Instant;
+
+/// Options of one meshing run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshOptions {
+    /// Cell confidence threshold; `None` uses the model's default.
+    pub threshold: Option<f32>,
+    /// Points whose patches are detected together (bounds activation memory).
+    pub batch_points: usize,
+    /// Mark NaN/Inf points unusable instead of refusing the cloud.
+    pub drop_invalid: bool,
+    /// Mesh assembly (manifold selection, hole filling, orientation).
+    pub assemble: AssembleOptions,
+}
+
+impl MeshOptions {
+    /// Longest boundary loop closed by default (see bench/ for the measurement).
+    pub const DEFAULT_MAX_HOLE: usize = 20;
+    /// Default detection batch: ~8k patches keep the CPU backend's buffers near 100 MB.
+    pub const DEFAULT_BATCH_POINTS: usize = 8192;
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        MeshOptions {
+            threshold: None,
+            batch_points: Self::DEFAULT_BATCH_POINTS,
+            drop_invalid: false,
+            assemble: AssembleOptions {
+                max_hole: Self::DEFAULT_MAX_HOLE,
+                ..AssembleOptions::default()
+            },
+        }
+    }
+}
+
+/// Why a run failed; each variant prints as one line.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    #[error("{0}")]
+    Input(#[from] InputError),
+    #[error("{0}")]
+    Knn(#[from] KnnError),
+    #[error("{0}")]
+    Detect(#[from] DetectError),
+}
+
+/// What a run produced, for the end-of-run summary line.
+#[derive(Debug, Clone)]
+pub struct MeshSummary {
+    pub points: usize,
+    pub usable_points: usize,
+    pub candidates: usize,
+    pub report: MeshReport,
+    pub filled_holes: usize,
+    pub backend: String,
+    pub times: StageTimes,
+}
+
+impl fmt::Display for MeshSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let r = &self.report;
+        write!(
+            f,
+            "{} points ({} used), {} triangles, {} non-manifold edges, {} boundary edges, \
+             {} holes filled, backend {}; {} (total {:.2}s)",
+            self.points,
+            self.points - r.unused_vertices,
+            r.faces,
+            r.non_manifold_edges,
+            r.boundary_edges,
+            self.filled_holes,
+            self.backend,
+            self.times,
+            self.times.total()
+        )
+    }
+}
+
+/// Detects the candidate triangles of every usable point of `points`.
+pub fn detect_candidates(
+    points: &[[f64; 3]],
+    usable: &[bool],
+    detector: &dyn Detector,
+    threshold: f32,
+    batch_points: usize,
+    progress: &Progress,
+    times: &mut StageTimes,
+) -> Result<Vec<Candidate>, MeshError> {
+    let params = PatchParams::from_config(&detector.model().config);
+    let index = times.time("index", || KnnIndex::new(points, Some(usable), params))?;
+    let centres: Vec<u32> = (0..points.len() as u32)
+        .filter(|&i| usable[i as usize])
+        .collect();
+    let bar = progress.bar("detect", centres.len() as u64, "points");
+    let mut all = Vec::new();
+    for batch in centres.chunks(batch_points.max(1)) {
+        let t = Instant::now();
+        let patches = index.patches(batch)?;
+        times.add("knn", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let mut found = candidates(detector, &patches, threshold)?;
+        times.add("detect", t.elapsed().as_secs_f64());
+        all.append(&mut found);
+        bar.inc(batch.len() as u64);
+    }
+    bar.finish_and_clear();
+    Ok(all)
+}
+
+/// Meshes a cloud held in memory. The output's vertices are the input points, in input order.
+pub fn mesh_cloud(
+    cloud: &PointCloud,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
+    progress: &Progress,
+) -> Result<(Mesh, MeshSummary), MeshError> {
+    let mut times = StageTimes::default();
+    let k = detector.model().config.k;
+    let validated = times.time("validate", || {
+        cloud.validate(&ValidateOptions {
+            drop_invalid: opts.drop_invalid,
+            min_points: k + 1,
+        })
+    })?;
+    let threshold = opts.threshold.unwrap_or(detector.model().threshold());
+    let found = detect_candidates(
+        &cloud.points,
+        &validated.usable,
+        detector,
+        threshold,
+        opts.batch_points,
+        progress,
+        &mut times,
+    )?;
+    let (mesh, stats) = times.time("assemble", || {
+        assemble(&cloud.points, &found, &opts.assemble)
+    });
+    progress.detail(&format!(
+        "assembly: {} candidates, {} soup triangles, {:?}",
+        stats.candidates, stats.soup_triangles, stats.seconds
+    ));
+    let summary = MeshSummary {
+        points: cloud.points.len(),
+        usable_points: validated.usable_count,
+        candidates: found.len(),
+        report: stats.report.clone(),
+        filled_holes: stats.holes.filled,
+        backend: detector.name().to_string(),
+        times,
+    };
+    Ok((mesh, summary))
+}
+
+/// Fails early, with one line, when `output` cannot be created: its directory is missing or
+/// not writable. Probes with a temporary file that is removed at once.
+pub fn check_output_path(output: &std::path::Path) -> Result<(), crate::io::OutputError> {
+    use crate::io::OutputError;
+    if output.is_dir() {
+        return Err(OutputError::IsDirectory {
+            path: output.to_path_buf(),
+        });
+    }
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Err(OutputError::MissingDir { dir });
+    }
+    tempfile::NamedTempFile::new_in(&dir)
+        .map(drop)
+        .map_err(|err| OutputError::Io {
+            path: output.to_path_buf(),
+            err,
+        })
+}

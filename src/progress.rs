@@ -1,0 +1,108 @@
+//! Progress bars on stderr (only when it is a terminal and not quiet) and stage timing for the
+//! end-of-run summary line.
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::time::Instant;
+
+/// How a run reports its progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verbosity {
+    Quiet,
+    Normal,
+    Verbose,
+}
+
+/// Creates progress bars for long stages; hidden when stderr is not a terminal or when quiet.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    verbosity: Verbosity,
+    terminal: bool,
+}
+
+impl Progress {
+    pub fn new(verbosity: Verbosity) -> Self {
+        Progress {
+            verbosity,
+            terminal: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// A progress reporter that never draws (library use, tests).
+    pub fn hidden() -> Self {
+        Progress {
+            verbosity: Verbosity::Quiet,
+            terminal: false,
+        }
+    }
+
+    pub fn verbosity(&self) -> Verbosity {
+        self.verbosity
+    }
+
+    /// A bar over `total` items of `unit` (e.g. "points"), with rate and ETA.
+    pub fn bar(&self, stage: &str, total: u64, unit: &str) -> ProgressBar {
+        if self.verbosity == Verbosity::Quiet || !self.terminal {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        let template = format!(
+            "{{prefix:>9}} [{{bar:32}}] {{human_pos}}/{{human_len}} {unit} {{per_sec}} eta {{eta}}"
+        );
+        if let Ok(style) = ProgressStyle::with_template(&template) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(stage.to_string());
+        bar
+    }
+
+    /// Prints a verbose detail line to stderr.
+    pub fn detail(&self, line: &str) {
+        if self.verbosity == Verbosity::Verbose {
+            eprintln!("{line}");
+        }
+    }
+}
+
+/// Wall time of each named stage, in the order they ran.
+#[derive(Debug, Clone, Default)]
+pub struct StageTimes {
+    stages: Vec<(&'static str, f64)>,
+}
+
+impl StageTimes {
+    /// Runs `f` as stage `name`, recording its wall time.
+    pub fn time<T>(&mut self, name: &'static str, f: impl FnOnce() -> T) -> T {
+        let start = Instant::now();
+        let out = f();
+        self.add(name, start.elapsed().as_secs_f64());
+        out
+    }
+
+    /// Adds `seconds` to stage `name` (stages that run in several pieces accumulate).
+    pub fn add(&mut self, name: &'static str, seconds: f64) {
+        match self.stages.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, s)) => *s += seconds,
+            None => self.stages.push((name, seconds)),
+        }
+    }
+
+    pub fn total(&self) -> f64 {
+        self.stages.iter().map(|(_, s)| s).sum()
+    }
+
+    pub fn stages(&self) -> &[(&'static str, f64)] {
+        &self.stages
+    }
+}
+
+impl std::fmt::Display for StageTimes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parts: Vec<String> = self
+            .stages
+            .iter()
+            .map(|(n, s)| format!("{n} {s:.2}s"))
+            .collect();
+        write!(f, "{}", parts.join(", "))
+    }
+}

@@ -1,0 +1,15 @@
+//! The default model shipped with circmesh, embedded in the binary so meshing works out of the
+//! box: `models/circmesh-v1.onnx`, trained by `training/` (see training/REPORT.md).
+
+use crate::model::{Model, ModelError};
+
+/// Bytes of the shipped ONNX model.
+pub const SHIPPED_MODEL: &[u8] = include_bytes!("../models/circmesh-v1.onnx");
+
+/// Name used for the shipped model in messages.
+pub const SHIPPED_MODEL_NAME: &str = "circmesh-v1 (shipped)";
+
+/// Loads and checks the shipped model.
+pub fn shipped_model() -> Result<Model, ModelError> {
+    Model::from_bytes(SHIPPED_MODEL, SHIPPED_MODEL_NAME)
+}
