@@ -69,7 +69,7 @@ class CircNet(nn.Module):
             h = torch.relu(lin(h))
         ch = self.cfg.point[-1]
         g = torch.relu(self.star(h)).view(b, k, ch, self.cfg.star_beta)
-        s = (g * h.unsqueeze(-1)).sum(dim=1).reshape(b, -1)
+        s = torch.einsum("bkcj,bkc->bcj", g, h).reshape(b, -1)  # = sum_k g * h[..., None]
         z = s
         for lin in self.glob:
             z = torch.relu(lin(z))
@@ -80,6 +80,19 @@ class CircNet(nn.Module):
         logits = self.head_logit(z)
         offsets = self.head_offset(z).view(patch.shape[0], self.cfg.n_cells, self.cfg.s, 3)
         return logits, offsets
+
+    def forward_train(self, patch: torch.Tensor, pos_row: torch.Tensor, pos_cell: torch.Tensor):
+        """Logits [B, T] and the offsets of the given (row, cell) pairs only [P, S, 3].
+
+        Same maths as forward(); skips the offset head for the cells without a target.
+        """
+        z = self.features(patch)
+        logits = self.head_logit(z)
+        n = self.cfg.s * 3
+        w = self.head_offset.weight.view(self.cfg.n_cells, n, -1)[pos_cell]  # [P, S*3, G]
+        b = self.head_offset.bias.view(self.cfg.n_cells, n)[pos_cell]
+        off = torch.einsum("pg,pkg->pk", z[pos_row], w) + b
+        return logits, off.view(-1, self.cfg.s, 3)
 
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,79 @@
+"""On-the-fly batches: augment a mesh's vertex cloud, build contract patches, compute the truth."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from .anchors import DEFAULT_GRID, AnchorGrid
+from .geometry import vertex_face_csr
+from .gt import adjacent_pairs, cell_targets
+from .patches import build_patches
+
+
+class MeshItem:
+    def __init__(self, verts: np.ndarray, faces: np.ndarray, meta: dict | None = None):
+        self.verts = np.asarray(verts, np.float64)
+        self.faces = np.asarray(faces, np.int64)
+        self.meta = meta or {}
+        self.csr = vertex_face_csr(self.faces, self.verts.shape[0])
+        # vertices with at least one adjacent face (isolated vertices have no truth)
+        self.has_faces = np.flatnonzero(np.diff(self.csr[0]) > 0)
+
+
+def augment(verts: np.ndarray, rng: np.random.Generator, acfg: dict) -> np.ndarray:
+    v = np.asarray(verts, np.float64)
+    v = v - v.mean(0)
+    if acfg.get("rotate", True):
+        v = v @ Rotation.random(random_state=rng).as_matrix().T
+    if rng.random() < float(acfg.get("scale_prob", 0.0)):
+        v = v * rng.uniform(float(acfg.get("scale_min", 0.8)), float(acfg.get("scale_max", 1.2)), 3)
+    if rng.random() < float(acfg.get("jitter_prob", 0.0)):
+        d, _ = cKDTree(v).query(v, k=2)
+        sigma = rng.uniform(0.0, float(acfg.get("jitter_max", 0.0))) * float(d[:, 1].mean())
+        if sigma > 0:
+            v = v + np.clip(rng.normal(size=v.shape) * sigma, -3 * sigma, 3 * sigma)
+    return v
+
+
+def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict | None,
+                     per_mesh: int, k: int = 50, eta0: float = 0.01, grid: AnchorGrid = DEFAULT_GRID,
+                     min_angle: float = 15.0, max_angle: float = 150.0, query=None) -> dict:
+    """Patches + truth from each item (augmented when acfg is given). Returns numpy arrays."""
+    xs, occs, igns, prs, pcs, pgs, pns = [], [], [], [], [], [], []
+    pairs_all = []
+    base = 0
+    for j, it in enumerate(items):
+        v = augment(it.verts, rng, acfg) if acfg is not None else it.verts
+        if query is not None:
+            q = np.asarray(query[j], np.int64)
+        else:
+            q = rng.choice(it.has_faces, size=min(per_mesh, it.has_faces.shape[0]), replace=False)
+        x, idx, scale, q = build_patches(v, q, k, eta0, tree=cKDTree(v))
+        pairs = adjacent_pairs(v, it.faces, it.csr, q, idx, scale, grid, min_angle, max_angle)
+        occ, ign, pr, pc, pg, pn = cell_targets(pairs, q.shape[0], grid.n_cells)
+        xs.append(x)
+        occs.append(occ)
+        igns.append(ign)
+        prs.append(pr + base)
+        pcs.append(pc)
+        pgs.append(pg)
+        pns.append(pn)
+        pairs_all.append({"query": q, "idx": idx, "pairs": pairs, "x": x})
+        base += q.shape[0]
+    return {"x": np.concatenate(xs), "occ": np.concatenate(occs), "ignore": np.concatenate(igns),
+            "pos_row": np.concatenate(prs), "pos_cell": np.concatenate(pcs),
+            "pos_g": np.concatenate(pgs), "pos_n": np.concatenate(pns), "detail": pairs_all}
+
+
+def to_torch(batch: dict) -> dict:
+    return {
+        "patch": torch.from_numpy(batch["x"].astype(np.float32)),
+        "occ": torch.from_numpy(batch["occ"]),
+        "ignore": torch.from_numpy(batch["ignore"]),
+        "pos_row": torch.from_numpy(batch["pos_row"].astype(np.int64)),
+        "pos_cell": torch.from_numpy(batch["pos_cell"].astype(np.int64)),
+        "pos_g": torch.from_numpy(batch["pos_g"]),
+        "pos_n": torch.from_numpy(batch["pos_n"].astype(np.int64)),
+    }
