@@ -35,10 +35,8 @@ impl Bbox {
             .filter(|p| p.iter().all(|c| c.is_finite()))
         {
             let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
-            for k in 0..3 {
-                b.min[k] = b.min[k].min(p[k]);
-                b.max[k] = b.max[k].max(p[k]);
-            }
+            b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
+            b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
         }
         bbox
     }

@@ -31,7 +31,12 @@ pub enum MetricsError {
     #[error("reference mesh's bounding box has diagonal {diagonal}; cannot normalise")]
     DegenerateReference { diagonal: f64 },
     #[error("{which} mesh: face {face} refers to vertex {index}, but there are {vertices}")]
-    BadIndex { which: &'static str, face: usize, index: u32, vertices: usize },
+    BadIndex {
+        which: &'static str,
+        face: usize,
+        index: u32,
+        vertices: usize,
+    },
     #[error("the number of samples must be at least 1")]
     NoSamples,
 }
@@ -45,7 +50,10 @@ pub struct EvalOptions {
 
 impl Default for EvalOptions {
     fn default() -> Self {
-        EvalOptions { samples: DEFAULT_SAMPLES, seed: DEFAULT_SEED }
+        EvalOptions {
+            samples: DEFAULT_SAMPLES,
+            seed: DEFAULT_SEED,
+        }
     }
 }
 
@@ -86,16 +94,31 @@ pub fn report_from_samples(
 ) -> EvalReport {
     let surface = compare_samples(pred_samples, ref_samples);
     let mut notes = Vec::new();
-    for (count, which) in [(surface.edge_samples_pred, "evaluated"), (surface.edge_samples_ref, "reference")] {
+    for (count, which) in [
+        (surface.edge_samples_pred, "evaluated"),
+        (surface.edge_samples_ref, "reference"),
+    ] {
         if count == 0 {
-            notes.push(format!("ECD1/EF1 undefined: the {which} mesh has no edge samples (no sharp features)"));
+            notes.push(format!(
+                "ECD1/EF1 undefined: the {which} mesh has no edge samples (no sharp features)"
+            ));
         }
     }
-    EvalReport { samples: opts.samples, seed: opts.seed, surface, mesh: mesh_checks(pred), notes }
+    EvalReport {
+        samples: opts.samples,
+        seed: opts.seed,
+        surface,
+        mesh: mesh_checks(pred),
+        notes,
+    }
 }
 
 /// Compares the evaluated mesh `pred` with `reference`.
-pub fn evaluate(pred: &Mesh, reference: &Mesh, opts: &EvalOptions) -> Result<EvalReport, MetricsError> {
+pub fn evaluate(
+    pred: &Mesh,
+    reference: &Mesh,
+    opts: &EvalOptions,
+) -> Result<EvalReport, MetricsError> {
     let (pred_samples, ref_samples) = sample_pair(pred, reference, opts)?;
     Ok(report_from_samples(pred, &pred_samples, &ref_samples, opts))
 }
@@ -131,10 +154,26 @@ impl fmt::Display for EvalReport {
             "{:<24}{} evaluated, {} reference",
             "edge samples", s.edge_samples_pred, s.edge_samples_ref
         )?;
-        writeln!(f, "{:<24}{:.3} % ({} of {})", "non-manifold edges", m.non_manifold_edges_pct, m.non_manifold_edges, m.edges)?;
-        writeln!(f, "{:<24}{:.3} % ({} of {})", "boundary edges", m.boundary_edges_pct, m.boundary_edges, m.edges)?;
-        writeln!(f, "{:<24}{}", "non-manifold vertices", m.non_manifold_vertices)?;
-        write!(f, "{:<24}{:.2} % ({} of {})", "input points used", m.vertices_used_pct, m.vertices_used, m.vertices)?;
+        writeln!(
+            f,
+            "{:<24}{:.3} % ({} of {})",
+            "non-manifold edges", m.non_manifold_edges_pct, m.non_manifold_edges, m.edges
+        )?;
+        writeln!(
+            f,
+            "{:<24}{:.3} % ({} of {})",
+            "boundary edges", m.boundary_edges_pct, m.boundary_edges, m.edges
+        )?;
+        writeln!(
+            f,
+            "{:<24}{}",
+            "non-manifold vertices", m.non_manifold_vertices
+        )?;
+        write!(
+            f,
+            "{:<24}{:.2} % ({} of {})",
+            "input points used", m.vertices_used_pct, m.vertices_used, m.vertices
+        )?;
         if m.invalid_faces > 0 {
             write!(f, "\n{:<24}{}", "invalid faces", m.invalid_faces)?;
         }

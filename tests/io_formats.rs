@@ -7,7 +7,12 @@ use circmesh::io::{
 use circmesh::mesh::Mesh;
 use std::path::{Path, PathBuf};
 
-const PTS: [[f64; 3]; 4] = [[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [0.0, 2.25, 0.0], [0.0, 0.0, -3.125]];
+const PTS: [[f64; 3]; 4] = [
+    [0.0, 0.0, 0.0],
+    [1.5, 0.0, 0.0],
+    [0.0, 2.25, 0.0],
+    [0.0, 0.0, -3.125],
+];
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     let p = dir.join(name);
@@ -67,7 +72,9 @@ fn ply_file(enc: Enc, coord: &str) -> Vec<u8> {
         out.extend_from_slice(b"1.5 2 7 8\n-2 1 3\n");
         for (i, p) in PTS.iter().enumerate() {
             let tags = if i % 2 == 0 { "2 5 6" } else { "0" };
-            out.extend_from_slice(format!("0.5 {} 255 {} {tags} {}\n", p[0], p[1], p[2]).as_bytes());
+            out.extend_from_slice(
+                format!("0.5 {} 255 {} {tags} {}\n", p[0], p[1], p[2]).as_bytes(),
+            );
         }
         out.extend_from_slice(b"9 3 0 1 2\n1 4 0 1 2 3\n0 1\n");
         return out;
@@ -118,7 +125,11 @@ fn ply_every_encoding_and_precision() {
             assert_eq!(cloud.points, PTS, "{} {coord}", encoding.name());
             let mesh = read_mesh(&path).unwrap();
             assert_eq!(mesh.vertices, PTS);
-            assert_eq!(mesh.faces, vec![[0, 1, 2], [0, 1, 2], [0, 2, 3]], "quad fan-triangulated");
+            assert_eq!(
+                mesh.faces,
+                vec![[0, 1, 2], [0, 1, 2], [0, 2, 3]],
+                "quad fan-triangulated"
+            );
             let i = info(&path).unwrap();
             assert_eq!(i.format, InputFormat::Ply(encoding));
             assert_eq!((i.points, i.faces), (4, Some(3)));
@@ -130,10 +141,11 @@ fn ply_every_encoding_and_precision() {
 fn ply_fast_path_integer_coords_and_vertex_index_name() {
     // All-scalar records take the chunked binary path; integer coordinates are accepted.
     let dir = tempfile::tempdir().unwrap();
-    let mut bytes = b"ply\r\nformat binary_big_endian 1.0\r\nelement vertex 3\r\nproperty short x\r\n\
+    let mut bytes =
+        b"ply\r\nformat binary_big_endian 1.0\r\nelement vertex 3\r\nproperty short x\r\n\
 property short y\r\nproperty short z\r\nproperty double quality\r\nelement face 1\r\n\
 property list uchar uint vertex_index\r\nend_header\r\n"
-        .to_vec();
+            .to_vec();
     for p in [[1.0, -2.0, 3.0], [4.0, 5.0, -6.0], [7.0, 8.0, 9.0]] {
         for c in p {
             put(&mut bytes, "short", c, Enc::Be);
@@ -146,7 +158,10 @@ property list uchar uint vertex_index\r\nend_header\r\n"
     }
     let path = write(dir.path(), "b.ply", &bytes);
     let mesh = read_mesh(&path).unwrap();
-    assert_eq!(mesh.vertices, vec![[1.0, -2.0, 3.0], [4.0, 5.0, -6.0], [7.0, 8.0, 9.0]]);
+    assert_eq!(
+        mesh.vertices,
+        vec![[1.0, -2.0, 3.0], [4.0, 5.0, -6.0], [7.0, 8.0, 9.0]]
+    );
     assert_eq!(mesh.faces, vec![[2, 1, 0]]);
 }
 
@@ -190,7 +205,11 @@ fn ply_error_cases() {
     let p = write(dir.path(), "h.ply", header.as_bytes());
     assert_eq!(
         format_error(read_points(&p)),
-        FormatError::Truncated { what: "vertices".into(), got: 0, expected: 100 }
+        FormatError::Truncated {
+            what: "vertices".into(),
+            got: 0,
+            expected: 100
+        }
     );
     // Truncated inside the 11th record.
     let mut bytes = header.as_bytes().to_vec();
@@ -199,46 +218,86 @@ fn ply_error_cases() {
     let err = read_points(&p).unwrap_err();
     assert_eq!(
         err.to_string(),
-        format!("{}: data ends after 10 of 100 vertices (truncated file)", p.display())
+        format!(
+            "{}: data ends after 10 of 100 vertices (truncated file)",
+            p.display()
+        )
     );
     // Truncated ASCII, and one with a list property (slow path).
     let p = write(dir.path(), "ta.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n");
     assert_eq!(
         format_error(read_points(&p)),
-        FormatError::Truncated { what: "vertices".into(), got: 1, expected: 3 }
+        FormatError::Truncated {
+            what: "vertices".into(),
+            got: 1,
+            expected: 3
+        }
     );
     let p = write(dir.path(), "tl.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty list uchar int l\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0\x05\0\0\0\0");
-    assert!(matches!(format_error(read_points(&p)), FormatError::Truncated { got: 0, .. }));
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::Truncated { got: 0, .. }
+    ));
     // No end_header, not PLY, empty, garbage in ASCII body, missing z, no vertex element.
-    let p = write(dir.path(), "u.ply", b"ply\nformat ascii 1.0\nelement vertex 1\n");
-    assert_eq!(format_error(read_points(&p)), FormatError::UnterminatedHeader);
+    let p = write(
+        dir.path(),
+        "u.ply",
+        b"ply\nformat ascii 1.0\nelement vertex 1\n",
+    );
+    assert_eq!(
+        format_error(read_points(&p)),
+        FormatError::UnterminatedHeader
+    );
     let p = write(dir.path(), "n.ply", b"solid cube\nfacet normal 0 0 1\n");
     assert_eq!(format_error(read_points(&p)), FormatError::NotPly);
     let p = write(dir.path(), "e.ply", b"");
     assert_eq!(format_error(read_points(&p)), FormatError::Empty);
     let p = write(dir.path(), "g.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 zwei 3\n");
-    assert!(matches!(format_error(read_points(&p)), FormatError::BadValue { .. }));
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::BadValue { .. }
+    ));
     let p = write(dir.path(), "z.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n1 2\n");
     assert_eq!(
         format_error(read_points(&p)),
-        FormatError::MissingProperty { element: "vertex", property: "z" }
+        FormatError::MissingProperty {
+            element: "vertex",
+            property: "z"
+        }
     );
     let p = write(dir.path(), "f.ply", b"ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n");
-    assert_eq!(format_error(read_points(&p)), FormatError::MissingElement("vertex"));
+    assert_eq!(
+        format_error(read_points(&p)),
+        FormatError::MissingElement("vertex")
+    );
     let p = write(dir.path(), "v0.ply", b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n");
     assert_eq!(format_error(read_points(&p)), FormatError::NoPoints);
-    let p = write(dir.path(), "bt.ply", b"ply\nformat binary_middle_endian 1.0\nend_header\n");
-    assert!(matches!(format_error(read_points(&p)), FormatError::BadHeader { line: 2, .. }));
+    let p = write(
+        dir.path(),
+        "bt.ply",
+        b"ply\nformat binary_middle_endian 1.0\nend_header\n",
+    );
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::BadHeader { line: 2, .. }
+    ));
     // Face index past the vertices.
     let p = write(dir.path(), "fi.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0 7\n");
     assert!(read_points(&p).is_ok(), "points never read faces");
     assert_eq!(
         format_error(read_mesh(&p)),
-        FormatError::BadIndex { triangle: 0, index: 7, vertices: 1 }
+        FormatError::BadIndex {
+            triangle: 0,
+            index: 7,
+            vertices: 1
+        }
     );
     // A header claiming a huge count must not allocate it up front.
     let p = write(dir.path(), "huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0");
-    assert!(matches!(format_error(read_points(&p)), FormatError::Truncated { got: 0, .. }));
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::Truncated { got: 0, .. }
+    ));
     // Every error is one line.
     let e = read_points(Path::new("/nonexistent/x.ply")).unwrap_err();
     assert!(matches!(e, InputError::Io { .. }));
@@ -266,26 +325,49 @@ fn fuzz_like_inputs_never_panic() {
 #[test]
 fn xyz_off_obj() {
     let dir = tempfile::tempdir().unwrap();
-    let p = write(dir.path(), "a.xyz", b"# x y z nx ny nz\n0 0 0 0 0 1\n1.5,0,0\n\n0 2.25 0 1 2 3 4   # trailing\n  0 0 -3.125\n");
+    let p = write(
+        dir.path(),
+        "a.xyz",
+        b"# x y z nx ny nz\n0 0 0 0 0 1\n1.5,0,0\n\n0 2.25 0 1 2 3 4   # trailing\n  0 0 -3.125\n",
+    );
     let c = read_points(&p).unwrap();
     assert_eq!(c.points, PTS);
-    assert!(matches!(read_mesh(&p), Err(InputError::Format { error: FormatError::NoFaceSupport("XYZ"), .. })));
+    assert!(matches!(
+        read_mesh(&p),
+        Err(InputError::Format {
+            error: FormatError::NoFaceSupport("XYZ"),
+            ..
+        })
+    ));
     let p = write(dir.path(), "b.xyz", b"0 0 0\n1 2\n");
     let e = read_points(&p).unwrap_err().to_string();
-    assert!(e.contains("line 2") && e.contains("expected 3 coordinates"), "{e}");
+    assert!(
+        e.contains("line 2") && e.contains("expected 3 coordinates"),
+        "{e}"
+    );
 
     let off = b"OFF\n# comment\n4 2 0\n0 0 0\n1.5 0 0\n0 2.25 0 \n0 0 -3.125\n3 0 1 2 255 0 0\n4 0 1 2 3\n";
     let p = write(dir.path(), "a.off", off);
     assert_eq!(read_points(&p).unwrap().points, PTS);
-    assert_eq!(read_mesh(&p).unwrap().faces, vec![[0, 1, 2], [0, 1, 2], [0, 2, 3]]);
+    assert_eq!(
+        read_mesh(&p).unwrap().faces,
+        vec![[0, 1, 2], [0, 1, 2], [0, 2, 3]]
+    );
     // OFF detected by content with an odd extension, counts on the keyword line, colours.
     let p = write(dir.path(), "a.mesh", b"COFF 4 1 0\n0 0 0 1 1 1 1\n1.5 0 0 1 1 1 1\n0 2.25 0 1 1 1 1\n0 0 -3.125 1 1 1 1\n3 3 2 1\n");
     let m = read_mesh(&p).unwrap();
-    assert_eq!((m.vertices.as_slice(), m.faces.as_slice()), (&PTS[..], &[[3, 2, 1]][..]));
+    assert_eq!(
+        (m.vertices.as_slice(), m.faces.as_slice()),
+        (&PTS[..], &[[3, 2, 1]][..])
+    );
     let p = write(dir.path(), "t.off", b"OFF\n4 2 0\n0 0 0\n1 0 0\n");
     assert_eq!(
         format_error(read_points(&p)),
-        FormatError::Truncated { what: "vertices".into(), got: 2, expected: 4 }
+        FormatError::Truncated {
+            what: "vertices".into(),
+            got: 2,
+            expected: 4
+        }
     );
     let p = write(dir.path(), "n.off", b"PLY?\n");
     assert_eq!(format_error(read_points(&p)), FormatError::NotOff);
@@ -295,11 +377,17 @@ fn xyz_off_obj() {
     assert_eq!(read_points(&p).unwrap().points, PTS);
     assert_eq!(read_mesh(&p).unwrap().faces, vec![[0, 1, 2], [0, 2, 3]]);
     let p = write(dir.path(), "b.obj", b"v 0 0 0\nf 1 2 3\n");
-    assert!(matches!(format_error(read_mesh(&p)), FormatError::BadIndex { index: 2, .. }));
+    assert!(matches!(
+        format_error(read_mesh(&p)),
+        FormatError::BadIndex { index: 2, .. }
+    ));
 
     let p = write(dir.path(), "a.stl", b"solid x\n");
     let e = read_points(&p).unwrap_err();
-    assert_eq!(format_error(Err::<(), _>(e)), FormatError::UnknownExtension(".stl".into()));
+    assert_eq!(
+        format_error(Err::<(), _>(e)),
+        FormatError::UnknownExtension(".stl".into())
+    );
     let p = write(dir.path(), "empty.xyz", b"");
     assert_eq!(format_error(read_points(&p)), FormatError::Empty);
     let p = write(dir.path(), "comments.xyz", b"# nothing\n\n");
@@ -310,14 +398,23 @@ fn xyz_off_obj() {
 
 fn sample_mesh() -> Mesh {
     Mesh {
-        vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [f64::NAN, 0.0, 0.0]],
+        vertices: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [f64::NAN, 0.0, 0.0],
+        ],
         faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
     }
 }
 
 fn same_vertices(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
     a.len() == b.len()
-        && a.iter().flatten().zip(b.iter().flatten()).all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
+        && a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
 }
 
 #[test]
@@ -333,16 +430,26 @@ fn writer_round_trip() {
     }
     // Overwriting works and the temporary file is gone.
     write_mesh(&dir.path().join("out.ply"), &mesh).unwrap();
-    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 3, "{names:?}");
     // Precision: f64 vertices survive OBJ exactly; PLY float rounds to f32; huge values use double.
-    let precise = Mesh { vertices: vec![[0.1, 1e-30, 1e30], [1e300, 2.0, 3.0], [0.0, 1.0, 2.0]], faces: vec![[0, 1, 2]] };
+    let precise = Mesh {
+        vertices: vec![[0.1, 1e-30, 1e30], [1e300, 2.0, 3.0], [0.0, 1.0, 2.0]],
+        faces: vec![[0, 1, 2]],
+    };
     let obj = dir.path().join("p.obj");
     write_mesh(&obj, &precise).unwrap();
     assert_eq!(read_mesh(&obj).unwrap(), precise);
     let ply = dir.path().join("p.ply");
     write_mesh(&ply, &precise).unwrap();
-    assert_eq!(read_mesh(&ply).unwrap(), precise, "double chosen when f32 would overflow");
+    assert_eq!(
+        read_mesh(&ply).unwrap(),
+        precise,
+        "double chosen when f32 would overflow"
+    );
 }
 
 #[test]
@@ -354,9 +461,15 @@ fn writer_errors_leave_nothing() {
     assert!(e.to_string().contains("does not exist"));
     let e = write_mesh(dir.path(), &sample_mesh()).unwrap_err();
     assert!(matches!(e, OutputError::IsDirectory { .. }), "{e}");
-    let bad = Mesh { vertices: vec![[0.0; 3]; 2], faces: vec![[0, 1, 2]] };
+    let bad = Mesh {
+        vertices: vec![[0.0; 3]; 2],
+        faces: vec![[0, 1, 2]],
+    };
     let target = dir.path().join("bad.ply");
-    assert!(matches!(write_mesh(&target, &bad), Err(OutputError::BadIndex { index: 2, .. })));
+    assert!(matches!(
+        write_mesh(&target, &bad),
+        Err(OutputError::BadIndex { index: 2, .. })
+    ));
     assert!(!target.exists());
     // A read-only directory (skipped when running as root, which ignores permissions).
     #[cfg(unix)]
@@ -371,5 +484,9 @@ fn writer_errors_leave_nothing() {
         }
         std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
     }
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "only ro/ remains");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "only ro/ remains"
+    );
 }

@@ -12,22 +12,47 @@ use std::path::{Path, PathBuf};
 
 fn cube(s: f64) -> Mesh {
     let vertices = (0..8)
-        .map(|i| [(i & 1) as f64 * s, ((i >> 1) & 1) as f64 * s, ((i >> 2) & 1) as f64 * s])
+        .map(|i| {
+            [
+                (i & 1) as f64 * s,
+                ((i >> 1) & 1) as f64 * s,
+                ((i >> 2) & 1) as f64 * s,
+            ]
+        })
         .collect();
-    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-    let faces = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let faces = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
     Mesh { vertices, faces }
 }
 
 fn plate(s: f64, dz: f64) -> Mesh {
     Mesh {
-        vertices: vec![[0.0, 0.0, dz], [s, 0.0, dz], [s, s, dz], [0.0, s, dz], [9.0 * s, 9.0 * s, 9.0 * s]],
+        vertices: vec![
+            [0.0, 0.0, dz],
+            [s, 0.0, dz],
+            [s, s, dz],
+            [0.0, s, dz],
+            [9.0 * s, 9.0 * s, 9.0 * s],
+        ],
         faces: vec![[0, 1, 2], [0, 2, 3]],
     }
 }
 
 fn small() -> EvalOptions {
-    EvalOptions { samples: 20_000, ..Default::default() }
+    EvalOptions {
+        samples: 20_000,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -56,7 +81,11 @@ fn translated_plate_gives_the_offset() {
         // The reference diagonal is √2·s (the unused far vertex does not count).
         let d = 0.05 / 2f64.sqrt();
         let m = &r.surface;
-        assert!((m.cd1 - 2.0 * d * 100.0).abs() < 1e-9, "scale {s}: cd1 {}", m.cd1);
+        assert!(
+            (m.cd1 - 2.0 * d * 100.0).abs() < 1e-9,
+            "scale {s}: cd1 {}",
+            m.cd1
+        );
         assert!((m.cd2 - 2.0 * d * d * 1e5).abs() < 1e-6, "cd2 {}", m.cd2);
         assert_eq!((m.f1, m.nc), (0.0, 1.0));
         assert_eq!((m.ecd1, m.ef1, m.edge_samples_pred), (None, None, 0));
@@ -73,7 +102,15 @@ fn translated_plate_gives_the_offset() {
 #[test]
 fn topology_checks() {
     let c = mesh_checks(&cube(1.0));
-    assert_eq!((c.edges, c.boundary_edges, c.non_manifold_edges, c.non_manifold_vertices), (18, 0, 0, 0));
+    assert_eq!(
+        (
+            c.edges,
+            c.boundary_edges,
+            c.non_manifold_edges,
+            c.non_manifold_vertices
+        ),
+        (18, 0, 0, 0)
+    );
     assert_eq!(c.vertices_used_pct, 100.0);
     let p = mesh_checks(&plate(1.0, 0.0));
     assert_eq!((p.edges, p.boundary_edges, p.vertices_used), (5, 4, 4));
@@ -81,23 +118,64 @@ fn topology_checks() {
     // Three faces on one edge; two fans touching at vertex 0; junk faces are set aside.
     let m = Mesh {
         vertices: vec![[0.0; 3]; 7],
-        faces: vec![[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 5, 6], [1, 1, 2], [0, 1, 99]],
+        faces: vec![
+            [0, 1, 2],
+            [0, 1, 3],
+            [0, 1, 4],
+            [0, 5, 6],
+            [1, 1, 2],
+            [0, 1, 99],
+        ],
     };
     let c = mesh_checks(&m);
-    assert_eq!((c.non_manifold_edges, c.non_manifold_vertices, c.invalid_faces), (1, 1, 2));
+    assert_eq!(
+        (
+            c.non_manifold_edges,
+            c.non_manifold_vertices,
+            c.invalid_faces
+        ),
+        (1, 1, 2)
+    );
 }
 
 #[test]
 fn errors() {
-    let empty = Mesh { vertices: vec![[0.0; 3]; 3], faces: vec![] };
-    assert_eq!(evaluate(&cube(1.0), &empty, &small()), Err(MetricsError::NoArea { which: "reference" }));
-    assert_eq!(evaluate(&empty, &cube(1.0), &small()), Err(MetricsError::NoArea { which: "evaluated" }));
-    let flat = Mesh { vertices: vec![[1.0; 3]; 3], faces: vec![[0, 1, 2]] };
-    assert!(matches!(evaluate(&cube(1.0), &flat, &small()), Err(MetricsError::DegenerateReference { .. })));
-    let bad = Mesh { vertices: vec![[0.0; 3]; 3], faces: vec![[0, 1, 5]] };
-    assert!(matches!(evaluate(&bad, &cube(1.0), &small()), Err(MetricsError::BadIndex { .. })));
-    let zero = EvalOptions { samples: 0, ..Default::default() };
-    assert_eq!(evaluate(&cube(1.0), &cube(1.0), &zero), Err(MetricsError::NoSamples));
+    let empty = Mesh {
+        vertices: vec![[0.0; 3]; 3],
+        faces: vec![],
+    };
+    assert_eq!(
+        evaluate(&cube(1.0), &empty, &small()),
+        Err(MetricsError::NoArea { which: "reference" })
+    );
+    assert_eq!(
+        evaluate(&empty, &cube(1.0), &small()),
+        Err(MetricsError::NoArea { which: "evaluated" })
+    );
+    let flat = Mesh {
+        vertices: vec![[1.0; 3]; 3],
+        faces: vec![[0, 1, 2]],
+    };
+    assert!(matches!(
+        evaluate(&cube(1.0), &flat, &small()),
+        Err(MetricsError::DegenerateReference { .. })
+    ));
+    let bad = Mesh {
+        vertices: vec![[0.0; 3]; 3],
+        faces: vec![[0, 1, 5]],
+    };
+    assert!(matches!(
+        evaluate(&bad, &cube(1.0), &small()),
+        Err(MetricsError::BadIndex { .. })
+    ));
+    let zero = EvalOptions {
+        samples: 0,
+        ..Default::default()
+    };
+    assert_eq!(
+        evaluate(&cube(1.0), &cube(1.0), &zero),
+        Err(MetricsError::NoSamples)
+    );
 }
 
 /// fandisk from the CGAL data set, extracted into a temporary directory when not at /tmp/cgal.
@@ -119,9 +197,22 @@ fn fandisk(tmp: &Path) -> Option<PathBuf> {
 /// Noisy vertices (±0.3 % of the bbox diagonal) and every 25th face removed.
 fn perturbed(mesh: &Mesh) -> Mesh {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
-    let amp = 0.003 * circmesh::cloud::Bbox::of(&mesh.vertices).unwrap().diagonal();
-    let vertices = mesh.vertices.iter().map(|p| p.map(|c| c + amp * (rng.random::<f64>() * 2.0 - 1.0))).collect();
-    let faces = mesh.faces.iter().enumerate().filter(|(i, _)| i % 25 != 7).map(|(_, f)| *f).collect();
+    let amp = 0.003
+        * circmesh::cloud::Bbox::of(&mesh.vertices)
+            .unwrap()
+            .diagonal();
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| p.map(|c| c + amp * (rng.random::<f64>() * 2.0 - 1.0)))
+        .collect();
+    let faces = mesh
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % 25 != 7)
+        .map(|(_, f)| *f)
+        .collect();
     Mesh { vertices, faces }
 }
 
@@ -138,7 +229,10 @@ fn fandisk_matches_independent_scipy_computation() {
         return;
     };
     let reference = read_mesh(&path).unwrap();
-    assert_eq!((reference.vertices.len(), reference.faces.len()), (6475, 12946));
+    assert_eq!(
+        (reference.vertices.len(), reference.faces.len()),
+        (6475, 12946)
+    );
     let pred = perturbed(&reference);
     let opts = EvalOptions::default();
     let (ps, rs) = sample_pair(&pred, &reference, &opts).unwrap();
@@ -146,7 +240,10 @@ fn fandisk_matches_independent_scipy_computation() {
     let report = circmesh::metrics::report_from_samples(&pred, &ps, &rs, &opts);
     println!("{report}\n(metrics in {:.2} s)", t.elapsed().as_secs_f64());
     let m = &report.surface;
-    assert!(m.cd1 > 0.05 && m.f1 < 0.999 && m.nc < 0.999, "a non-trivial comparison: {m:?}");
+    assert!(
+        m.cd1 > 0.05 && m.f1 < 0.999 && m.nc < 0.999,
+        "a non-trivial comparison: {m:?}"
+    );
     assert!(m.edge_samples_pred > 1000 && m.edge_samples_ref > 1000);
     assert!(report.mesh.boundary_edges > 0 && report.mesh.non_manifold_edges == 0);
 
@@ -158,11 +255,32 @@ fn fandisk_matches_independent_scipy_computation() {
     write_samples_npy(&pf, &ps).unwrap();
     write_samples_npy(&rf, &rs).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/metrics_crosscheck.py");
-    let out = std::process::Command::new(py).arg(script).arg(&pf).arg(&rf).output().unwrap();
-    assert!(out.status.success(), "python failed: {}", String::from_utf8_lossy(&out.stderr));
+    let out = std::process::Command::new(py)
+        .arg(script)
+        .arg(&pf)
+        .arg(&rf)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "python failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let rust = serde_json::to_value(m).unwrap();
-    for key in ["cd1", "cd2", "f1", "precision", "recall", "nc", "nr", "ecd1", "ef1", "edge_samples_pred", "edge_samples_ref"] {
+    for key in [
+        "cd1",
+        "cd2",
+        "f1",
+        "precision",
+        "recall",
+        "nc",
+        "nr",
+        "ecd1",
+        "ef1",
+        "edge_samples_pred",
+        "edge_samples_ref",
+    ] {
         let (a, b) = (rust[key].as_f64().unwrap(), py[key].as_f64().unwrap());
         let rel = (a - b).abs() / b.abs().max(1e-12);
         println!("{key:<18} rust {a:<14.6} python {b:<14.6} rel {rel:.2e}");
@@ -172,7 +290,10 @@ fn fandisk_matches_independent_scipy_computation() {
 
 #[test]
 fn npy_dump_is_well_formed() {
-    let s = Samples { points: vec![[1.0, 2.0, 3.0]; 5], normals: vec![[0.0, 0.0, 1.0]; 5] };
+    let s = Samples {
+        points: vec![[1.0, 2.0, 3.0]; 5],
+        normals: vec![[0.0, 0.0, 1.0]; 5],
+    };
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("s.npy");
     write_samples_npy(&p, &s).unwrap();
@@ -180,5 +301,7 @@ fn npy_dump_is_well_formed() {
     let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     assert_eq!((10 + header_len) % 64, 0);
     assert_eq!(bytes.len(), 10 + header_len + 5 * 6 * 8);
-    assert!(std::str::from_utf8(&bytes[10..10 + header_len]).unwrap().contains("(5, 6)"));
+    assert!(std::str::from_utf8(&bytes[10..10 + header_len])
+        .unwrap()
+        .contains("(5, 6)"));
 }

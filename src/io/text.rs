@@ -4,6 +4,9 @@ use super::error::FormatError;
 use super::{fan_triangulate, Fail};
 use std::io::BufRead;
 
+/// Vertices and triangles of a mesh file.
+type PointsFaces = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+
 /// Calls `f(line_no, content)` for each line with `#` comments stripped and blank lines skipped.
 fn for_each_line<R: BufRead>(
     mut r: R,
@@ -93,10 +96,7 @@ fn parse_counts<'a>(
 }
 
 /// OFF: header keyword, counts, vertex lines, then face lines `n i1 .. in [colour]`.
-pub fn read_off<R: BufRead>(
-    r: R,
-    want_faces: bool,
-) -> Result<(Vec<[f64; 3]>, Vec<[u32; 3]>), Fail> {
+pub fn read_off<R: BufRead>(r: R, want_faces: bool) -> Result<PointsFaces, Fail> {
     #[derive(PartialEq)]
     enum Stage {
         Keyword,
@@ -212,10 +212,7 @@ pub fn read_off<R: BufRead>(
 
 /// OBJ: `v x y z` lines give vertices; `f a/b/c ...` lines give faces (1-based, negative =
 /// relative to the vertices so far). Everything else is ignored.
-pub fn read_obj<R: BufRead>(
-    r: R,
-    want_faces: bool,
-) -> Result<(Vec<[f64; 3]>, Vec<[u32; 3]>), Fail> {
+pub fn read_obj<R: BufRead>(r: R, want_faces: bool) -> Result<PointsFaces, Fail> {
     let mut points: Vec<[f64; 3]> = Vec::new();
     let mut faces = Vec::new();
     let mut polygon = Vec::new();

@@ -34,7 +34,10 @@ fn pct(part: usize, whole: usize) -> f64 {
 }
 
 fn valid(tri: &[u32; 3], n: usize) -> bool {
-    tri.iter().all(|&v| (v as usize) < n) && tri[0] != tri[1] && tri[1] != tri[2] && tri[0] != tri[2]
+    tri.iter().all(|&v| (v as usize) < n)
+        && tri[0] != tri[1]
+        && tri[1] != tri[2]
+        && tri[0] != tri[2]
 }
 
 pub fn mesh_checks(mesh: &Mesh) -> MeshChecks {
@@ -116,7 +119,9 @@ fn non_manifold_vertices(faces: &[[u32; 3]], n: usize) -> usize {
                 union(&mut parent, pair[0].1, pair[1].1);
             }
         }
-        let roots = (0..around.len()).filter(|&i| find(&mut parent, i) == i).count();
+        let roots = (0..around.len())
+            .filter(|&i| find(&mut parent, i) == i)
+            .count();
         count += (roots > 1) as usize;
     }
     count

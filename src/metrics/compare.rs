@@ -50,7 +50,9 @@ impl Tree {
         if points.is_empty() {
             return None;
         }
-        ImmutableKdTree::new_from_slice(points).ok().map(|tree| Tree { tree })
+        ImmutableKdTree::new_from_slice(points)
+            .ok()
+            .map(|tree| Tree { tree })
     }
 
     /// (distance, index) of the nearest tree point for each query.
@@ -58,7 +60,11 @@ impl Tree {
         queries
             .par_iter()
             .map(|q| {
-                let r = self.tree.query(q).nearest_one::<SquaredEuclidean<f64>>().execute();
+                let r = self
+                    .tree
+                    .query(q)
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
                 (r.distance.sqrt(), r.item as usize)
             })
             .collect()
@@ -99,7 +105,10 @@ fn one_way(from: &Samples, to: &Samples, to_tree: &Tree) -> OneWay {
         .zip(&from.normals)
         .map(|(&(_, j), n)| dot(n, &to.normals[j]).abs().min(1.0))
         .collect();
-    OneWay { dist: nn.into_iter().map(|(d, _)| d).collect(), abs_dot }
+    OneWay {
+        dist: nn.into_iter().map(|(d, _)| d).collect(),
+        abs_dot,
+    }
 }
 
 fn share_within(dist: &[f64], threshold: f64) -> f64 {
@@ -124,7 +133,10 @@ pub fn edge_mask(samples: &Samples) -> Vec<bool> {
                 .unsorted()
                 .execute()
                 .iter()
-                .any(|r| r.item as usize != i && dot(n, &samples.normals[r.item as usize]).abs() < EDGE_MAX_DOT)
+                .any(|r| {
+                    r.item as usize != i
+                        && dot(n, &samples.normals[r.item as usize]).abs() < EDGE_MAX_DOT
+                })
         })
         .collect()
 }
@@ -166,7 +178,10 @@ fn edge_metrics(pred: &Samples, reference: &Samples) -> (Option<f64>, Option<f64
     let pr = one_way(pred, reference, &ref_tree);
     let rp = one_way(reference, pred, &pred_tree);
     let ecd1 = (mean(pr.dist.iter().copied()) + mean(rp.dist.iter().copied())) * 100.0;
-    let ef1 = f_score(share_within(&pr.dist, EF_THRESHOLD), share_within(&rp.dist, EF_THRESHOLD));
+    let ef1 = f_score(
+        share_within(&pr.dist, EF_THRESHOLD),
+        share_within(&rp.dist, EF_THRESHOLD),
+    );
     (Some(ecd1), Some(ef1))
 }
 

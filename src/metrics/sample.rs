@@ -26,8 +26,17 @@ impl Samples {
 
     /// The samples whose `mask` entry is true.
     pub fn subset(&self, mask: &[bool]) -> Samples {
-        let pick = |v: &[[f64; 3]]| v.iter().zip(mask).filter(|(_, &m)| m).map(|(p, _)| *p).collect();
-        Samples { points: pick(&self.points), normals: pick(&self.normals) }
+        let pick = |v: &[[f64; 3]]| {
+            v.iter()
+                .zip(mask)
+                .filter(|(_, &m)| m)
+                .map(|(p, _)| *p)
+                .collect()
+        };
+        Samples {
+            points: pick(&self.points),
+            normals: pick(&self.normals),
+        }
     }
 }
 
@@ -46,7 +55,10 @@ pub fn reference_frame(reference: &Mesh) -> Result<Frame, MetricsError> {
     if !(diagonal > 0.0 && diagonal.is_finite()) {
         return Err(MetricsError::DegenerateReference { diagonal });
     }
-    Ok(Frame { centre: bbox.centre(), scale: diagonal })
+    Ok(Frame {
+        centre: bbox.centre(),
+        scale: diagonal,
+    })
 }
 
 fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
@@ -54,7 +66,11 @@ fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
 }
 
 fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// Draws `n` area-uniform samples of `mesh` in `frame`, deterministically from `seed`.
@@ -73,22 +89,38 @@ pub fn sample_surface(
     let mut total = 0.0f64;
     for (face, tri) in mesh.faces.iter().enumerate() {
         if let Some(&index) = tri.iter().find(|&&v| v as usize >= nv) {
-            return Err(MetricsError::BadIndex { which, face, index, vertices: nv });
+            return Err(MetricsError::BadIndex {
+                which,
+                face,
+                index,
+                vertices: nv,
+            });
         }
         let [a, b, c] = tri.map(|v| local[v as usize]);
         let nrm = cross(&sub(&b, &a), &sub(&c, &a));
         let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
-        let area = if len.is_finite() && len > 0.0 { 0.5 * len } else { 0.0 };
+        let area = if len.is_finite() && len > 0.0 {
+            0.5 * len
+        } else {
+            0.0
+        };
         total += area;
         cumulative.push(total);
-        normals.push(if area > 0.0 { nrm.map(|x| x / len) } else { [0.0; 3] });
+        normals.push(if area > 0.0 {
+            nrm.map(|x| x / len)
+        } else {
+            [0.0; 3]
+        });
     }
     if !(total > 0.0 && total.is_finite()) {
         return Err(MetricsError::NoArea { which });
     }
     let last_positive = normals.iter().rposition(|n| *n != [0.0; 3]).unwrap_or(0);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let mut out = Samples { points: Vec::with_capacity(n), normals: Vec::with_capacity(n) };
+    let mut out = Samples {
+        points: Vec::with_capacity(n),
+        normals: Vec::with_capacity(n),
+    };
     for _ in 0..n {
         let u = rng.random::<f64>() * total;
         // First face whose cumulative area exceeds u: zero-area faces are skipped this way.
@@ -97,7 +129,8 @@ pub fn sample_surface(
         let s = rng.random::<f64>().sqrt();
         let r = rng.random::<f64>();
         let (wa, wb, wc) = (1.0 - s, s * (1.0 - r), s * r);
-        out.points.push(std::array::from_fn(|k| wa * a[k] + wb * b[k] + wc * c[k]));
+        out.points
+            .push(std::array::from_fn(|k| wa * a[k] + wb * b[k] + wc * c[k]));
         out.normals.push(normals[face]);
     }
     Ok(out)
@@ -105,8 +138,10 @@ pub fn sample_surface(
 
 /// Writes samples as a NumPy `.npy` array of shape (N, 6): x y z nx ny nz, little-endian f64.
 pub fn write_samples_npy(path: &Path, samples: &Samples) -> std::io::Result<()> {
-    let mut header =
-        format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 6), }}", samples.len());
+    let mut header = format!(
+        "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 6), }}",
+        samples.len()
+    );
     // Magic (6) + version (2) + length (2) + header must be a multiple of 64, ending in '\n'.
     let unpadded = 10 + header.len() + 1;
     header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
