@@ -37,7 +37,7 @@ class AnchorGrid:
         }
 
     @classmethod
-    def from_metadata(cls, meta: dict) -> "AnchorGrid":
+    def from_metadata(cls, meta: dict) -> AnchorGrid:
         return cls(int(meta["n_rho"]), int(meta["n_theta"]), int(meta["n_phi"]),
                    float(meta["d_rho"]), float(meta["d_theta"]), float(meta["d_phi"]))
 

@@ -15,6 +15,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import queue
 import sys
 import time
 import warnings
@@ -183,7 +184,7 @@ def _child(task, out_dir, dcfg, q):
     try:
         n = run_task(task, out_dir, dcfg)
         q.put((task["id"], n, None))
-    except Exception as e:  # reported to the parent, which skips the shape
+    except Exception as e:  # noqa: BLE001 - any failure is reported to the parent, which skips the shape
         q.put((task["id"], 0, f"{type(e).__name__}: {e}"))
 
 
@@ -232,7 +233,7 @@ def generate(cfg: dict, workers: int = 2, timeout: float = 60.0, quiet: bool = F
         try:
             tid, n, err = q.get(timeout=0.2)
             results[tid] = (n, err)
-        except Exception:
+        except queue.Empty:
             pass
         for tid, (p, ts) in list(running.items()):
             if tid in results:

@@ -12,10 +12,44 @@ from .gt import adjacent_pairs, cell_targets
 from .patches import build_patches
 
 
+def weld_close(verts: np.ndarray, faces: np.ndarray, rel: float = 0.25):
+    """Merge vertices closer than rel x the median nearest-neighbour distance (remeshing at sharp
+    features leaves near-coincident vertices, whose patches would explode under eta0 / d0).
+    Faces that collapse are dropped, as are duplicate faces and unreferenced vertices."""
+    v = np.asarray(verts, np.float64)
+    f = np.asarray(faces, np.int64)
+    tree = cKDTree(v)
+    d, _ = tree.query(v, k=2)
+    pairs = tree.query_pairs(rel * float(np.median(d[:, 1])), output_type="ndarray")
+    if pairs.shape[0]:
+        parent = np.arange(v.shape[0])
+
+        def find(a):
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+        for a, b in pairs.tolist():
+            ra, rb = find(a), find(b)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+        root = np.array([find(a) for a in range(v.shape[0])])
+        f = root[f]
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+        _, keep = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+        f = f[np.sort(keep)]
+    used = np.unique(f)
+    remap = -np.ones(v.shape[0], np.int64)
+    remap[used] = np.arange(used.shape[0])
+    return v[used], remap[f]
+
+
 class MeshItem:
-    def __init__(self, verts: np.ndarray, faces: np.ndarray, meta: dict | None = None):
+    def __init__(self, verts: np.ndarray, faces: np.ndarray, meta: dict | None = None, weld: bool = True):
         self.verts = np.asarray(verts, np.float64)
         self.faces = np.asarray(faces, np.int64)
+        if weld:
+            self.verts, self.faces = weld_close(self.verts, self.faces)
         self.meta = meta or {}
         self.csr = vertex_face_csr(self.faces, self.verts.shape[0])
         # vertices with at least one adjacent face (isolated vertices have no truth)
@@ -39,7 +73,8 @@ def augment(verts: np.ndarray, rng: np.random.Generator, acfg: dict) -> np.ndarr
 
 def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict | None,
                      per_mesh: int, k: int = 50, eta0: float = 0.01, grid: AnchorGrid = DEFAULT_GRID,
-                     min_angle: float = 15.0, max_angle: float = 150.0, query=None) -> dict:
+                     min_angle: float = 15.0, max_angle: float = 150.0, query=None,
+                     max_extent: float = 1.0) -> dict:
     """Patches + truth from each item (augmented when acfg is given). Returns numpy arrays."""
     xs, occs, igns, prs, pcs, pgs, pns = [], [], [], [], [], [], []
     pairs_all = []
@@ -51,6 +86,9 @@ def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict
         else:
             q = rng.choice(it.has_faces, size=min(per_mesh, it.has_faces.shape[0]), replace=False)
         x, idx, scale, q = build_patches(v, q, k, eta0, tree=cKDTree(v))
+        if query is None:  # training: drop the rare exploded patches (d0 far below the spacing)
+            ok = np.abs(x).max(axis=(1, 2)) < max_extent
+            x, idx, scale, q = x[ok], idx[ok], scale[ok], q[ok]
         pairs = adjacent_pairs(v, it.faces, it.csr, q, idx, scale, grid, min_angle, max_angle)
         occ, ign, pr, pc, pg, pn = cell_targets(pairs, q.shape[0], grid.n_cells)
         xs.append(x)

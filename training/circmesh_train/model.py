@@ -1,6 +1,7 @@
 """CircNet star-conv detector (architecture id circnet-star-v1, docs/model-contract.md)."""
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass, field
 
 import torch
@@ -23,7 +24,7 @@ class ModelConfig:
         return {"point": list(self.point), "star_beta": int(self.star_beta), "global": list(self.global_)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         d = dict(d)
         if "global" in d:
             d["global_"] = d.pop("global")
@@ -53,11 +54,11 @@ class CircNet(nn.Module):
             raise ValueError("point and global widths must be non-empty")
         self.register_buffer("freq", pe_matrix(c.pe_levels))
         dims = [3 + 6 * c.pe_levels] + list(c.point)
-        self.point = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
+        self.point = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(dims))
         ch = c.point[-1]
         self.star = nn.Linear(ch, ch * c.star_beta)
         gdims = [ch * c.star_beta] + list(c.global_)
-        self.glob = nn.ModuleList(nn.Linear(a, b) for a, b in zip(gdims[:-1], gdims[1:]))
+        self.glob = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(gdims))
         self.head_logit = nn.Linear(gdims[-1], c.n_cells)
         self.head_offset = nn.Linear(gdims[-1], c.n_cells * c.s * 3)
 

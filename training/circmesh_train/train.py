@@ -139,6 +139,7 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         loss, parts = circnet_loss(logits, offsets, b, neg_ratio, offsets_are_positive=True)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), float(tcfg.get("clip_grad", 5.0)))
         opt.step()
         sched.step()
         step += 1

@@ -1,0 +1,64 @@
+"""Plot loss and validation curves of a run.
+
+python -m circmesh_train.report --run training/runs/v1 --out training/report/curves.png
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path) as fh:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def plot(run: Path, out: Path):
+    tr, va = _read(run / "train.csv"), _read(run / "val.csv")
+    if not tr:
+        raise FileNotFoundError(f"{run / 'train.csv'} is missing or empty")
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6), dpi=90)
+    s = [r["step"] for r in tr]
+    ax[0].plot(s, [r["loss_ema"] for r in tr], label="total (EMA)")
+    ax[0].plot(s, [r["bce_pos"] for r in tr], alpha=0.4, lw=0.7, label="BCE positives")
+    ax[0].plot(s, [r["bce_neg"] for r in tr], alpha=0.4, lw=0.7, label="BCE hard negatives")
+    ax[0].plot(s, [r["offset"] for r in tr], alpha=0.4, lw=0.7, label="offset smooth-L1")
+    ax[0].set_yscale("log")
+    ax[0].set_xlabel("step")
+    ax[0].set_title("training loss")
+    ax[0].legend(fontsize=7)
+    if va:
+        vs = [r["step"] for r in va]
+        for key, lab in (("tri_recall", "triangle recall"), ("tri_precision", "triangle precision"),
+                         ("cell_recall", "cell recall"), ("cell_precision", "cell precision"),
+                         ("upper_bound", "upper bound")):
+            ax[1].plot(vs, [r[key] for r in va], marker="o", ms=3, label=lab,
+                       ls="--" if key == "upper_bound" else "-")
+        ax[1].set_ylim(0, 1.01)
+        ax[1].set_xlabel("step")
+        ax[1].set_title("validation (evaluation meshes, threshold 0.8)")
+        ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", required=True)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args(argv)
+    plot(Path(a.run), Path(a.out))
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()

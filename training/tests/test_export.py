@@ -1,0 +1,84 @@
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+
+from circmesh_train.anchors import DEFAULT_GRID, AnchorGrid
+from circmesh_train.export import build_onnx, model_metadata
+from circmesh_train.geometry import normalise_shape
+from circmesh_train.meshio import load_cgal_mesh
+from circmesh_train.model import CircNet, ModelConfig
+from circmesh_train.patches import build_patches
+
+EXPECTED_OPS = (["MatMul", "Sin", "Cos", "Concat"] + ["MatMul", "Add", "Relu"] * 3
+                + ["MatMul", "Add", "Relu", "Reshape", "Unsqueeze", "Mul", "ReduceSum", "Reshape"]
+                + ["MatMul", "Add", "Relu"] * 2 + ["MatMul", "Add", "MatMul", "Add", "Reshape"])
+
+
+@pytest.fixture(scope="module")
+def real_patches():
+    v, _ = load_cgal_mesh("fandisk")
+    v = normalise_shape(v)
+    q = np.random.default_rng(0).choice(v.shape[0], 64, replace=False)
+    x, _idx, _scale, q = build_patches(v, q)
+    return x.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    m = CircNet(ModelConfig(point=[16, 16, 16], star_beta=8, global_=[64, 64])).eval()
+    with torch.no_grad():  # non-trivial biases so every term matters
+        for p in m.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return m
+
+
+def test_onnx_matches_torch(model, real_patches):
+    meta = model_metadata(model.cfg)
+    m = build_onnx(model, meta)
+    sess = ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"])
+    lo, of = sess.run(["logits", "offsets"], {"patch": real_patches})
+    with torch.no_grad():
+        tl, to = model(torch.from_numpy(real_patches))
+    assert lo.shape == (64, 720) and of.shape == (64, 720, 2, 3)
+    assert np.abs(lo - tl.numpy()).max() <= 1e-5
+    assert np.abs(of - to.numpy()).max() <= 1e-5
+
+
+def test_onnx_structure_and_metadata(model):
+    meta = model_metadata(model.cfg, DEFAULT_GRID, 0.8)
+    m = build_onnx(model, meta)
+    assert [n.op_type for n in m.graph.node] == EXPECTED_OPS
+    assert m.opset_import[0].version == 17
+    inits = {i.name: onnx.numpy_helper.to_array(i) for i in m.graph.initializer}
+    for name in ["pe.freq", "point.0.w", "point.0.b", "point.1.w", "point.1.b", "point.2.w", "point.2.b",
+                 "star.w", "star.b", "global.0.w", "global.0.b", "global.1.w", "global.1.b",
+                 "head.logit.w", "head.logit.b", "head.offset.w", "head.offset.b"]:
+        assert name in inits, name
+    assert inits["point.0.w"].shape == (99, 16)  # [in, out]
+    assert np.array_equal(inits["point.0.w"], model.point[0].weight.detach().numpy().T)
+    assert inits["pe.freq"][2, 2 * 16 + 15] == 2.0 ** 15 and inits["pe.freq"][0, 16] == 0
+    assert list(inits["shape.star"]) == [0, 0, 16, 8] and list(inits["shape.offsets"]) == [0, 720, 2, 3]
+    mm_inputs = [n.input[1] for n in m.graph.node if n.op_type in ("MatMul", "Add")]
+    assert mm_inputs[0] == "pe.freq" and mm_inputs[-1] == "head.offset.b"
+    got = json.loads({p.key: p.value for p in m.metadata_props}["circmesh.config"])
+    assert AnchorGrid.from_metadata(got["anchors"]) == DEFAULT_GRID
+    assert got["anchors"]["d_theta"] == DEFAULT_GRID.d_theta
+    assert got["widths"] == {"point": [16, 16, 16], "star_beta": 8, "global": [64, 64]}
+    assert got["k"] == 50 and got["eta0"] == 0.01 and got["pe_levels"] == 16 and got["s"] == 2
+    assert got["threshold"] == 0.8 and got["decode"]["fit_tol"] == 0.2
+
+
+def test_forward_train_matches_forward(model, real_patches):
+    x = torch.from_numpy(real_patches[:8])
+    rows = torch.tensor([0, 3, 7, 7])
+    cells = torch.tensor([5, 700, 0, 719])
+    with torch.no_grad():
+        l1, o1 = model(x)
+        l2, o2 = model.forward_train(x, rows, cells)
+    assert torch.allclose(l1, l2)
+    assert torch.allclose(o1[rows, cells], o2, atol=1e-6)
