@@ -17,6 +17,7 @@
 //! Everything is O(F log F) with hash maps keyed by edges.
 
 use super::geom::{cos_limit_from_deg, fold_ok, triangle_quality, P3};
+use super::orient::orient_faces;
 use super::soup::TriangleSoup;
 use super::topo::{ekey, fans, fx_map_with_capacity, FxMap};
 use rayon::prelude::*;
@@ -113,6 +114,11 @@ enum Plan {
         b: u32,
     },
     Close,
+}
+
+#[inline]
+fn has_directed(t: [u32; 3], x: u32, y: u32) -> bool {
+    (t[0] == x && t[1] == y) || (t[1] == x && t[2] == y) || (t[2] == x && t[0] == y)
 }
 
 #[inline]
@@ -271,12 +277,46 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
+    /// The winding of `tri` that agrees with every neighbour (in `oriented`) across its edges,
+    /// or None when the neighbours disagree.
+    fn consistent_winding(&self, oriented: &[[u32; 3]], tri: [u32; 3]) -> Option<[u32; 3]> {
+        let mut want: Option<[u32; 3]> = None;
+        for i in 0..3 {
+            let (x, y) = (tri[i], tri[(i + 1) % 3]);
+            let Some(s) = self.edges.get(&ekey(x, y)) else {
+                continue;
+            };
+            for &f in &s.f[..s.n as usize] {
+                let g = *oriented.get(f as usize)?;
+                // the new face must traverse the shared edge opposite to g
+                let w = if has_directed(g, x, y) {
+                    [tri[0], tri[2], tri[1]]
+                } else {
+                    tri
+                };
+                match want {
+                    None => want = Some(w),
+                    Some(p) if p != w => return None,
+                    _ => {}
+                }
+            }
+        }
+        Some(want.unwrap_or(tri))
+    }
+
     /// Joins the fans of pinched vertices with small triangles. Returns faces added.
     fn repair_pinches(&mut self, min_q: f64) -> usize {
         let mut work: Vec<u32> = (0..self.vs.len() as u32)
             .rev()
             .filter(|&v| self.vs[v as usize].paths.len() > 1)
             .collect();
+        if work.is_empty() {
+            return 0;
+        }
+        // A consistent orientation of the current faces: a repair triangle must agree with its
+        // neighbours, otherwise joining two fans could twist the surface (non-orientable).
+        let mut oriented = self.faces.clone();
+        orient_faces(self.verts, &mut oriented, false);
         let budget = self.faces.len() + self.vs.len();
         let mut added = 0usize;
         let mut cands: Vec<(f64, [u32; 3])> = Vec::new();
@@ -303,7 +343,11 @@ impl<'a> Builder<'a> {
                 cands.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
                 let mut ok = false;
                 for &(_, tri) in cands.iter() {
+                    let Some(o) = self.consistent_winding(&oriented, tri) else {
+                        continue;
+                    };
                     if self.try_add(tri, u32::MAX, Mode::Lenient).is_ok() {
+                        oriented.push(o);
                         ok = true;
                         added += 1;
                         for &w in &tri[1..] {

@@ -88,8 +88,14 @@ pub fn orient_faces(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], outward: bool
                     closed = false;
                     continue;
                 }
-                let (x, y) = (t[s], t[(s + 1) % 3]);
                 let g = g as usize;
+                // the shared edge, in f's current winding (slots refer to the input winding)
+                let Some((x, y)) = (0..3)
+                    .map(|i| (t[i], t[(i + 1) % 3]))
+                    .find(|&(x, y)| faces[g].contains(&x) && faces[g].contains(&y))
+                else {
+                    continue;
+                };
                 let same = has_directed(faces[g], x, y);
                 if !seen[g] {
                     seen[g] = true;
