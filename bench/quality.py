@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CIRCMESH = ROOT / "target" / "release" / "circmesh"
 AFSR = ROOT / "bench" / "peers" / "build" / "afsr"
 METRICS = ["cd1", "cd2", "f1", "nc", "nr", "ecd1", "ef1"]
-CHECKS = ["non_manifold_edges_pct", "boundary_edges_pct", "non_manifold_vertices", "points_used_pct"]
+CHECKS = ["non_manifold_edges_pct", "boundary_edges_pct", "non_manifold_vertices", "vertices_used_pct"]
 
 
 def build_tools() -> None:
@@ -50,7 +50,10 @@ def evaluate(mesh: Path, reference: Path | None) -> dict:
     out = subprocess.run(cmd, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(out.stderr)
-    return json.loads(out.stdout)
+    ev = json.loads(out.stdout)
+    if "mesh" in ev:  # with a reference: surface metrics plus nested mesh checks
+        ev.update(ev.pop("mesh"))
+    return ev
 
 
 def main() -> None:

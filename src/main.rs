@@ -99,14 +99,27 @@ fn run_eval(args: EvalArgs) -> CmdResult {
         Some(r) => Some(io::read_mesh(r)?),
         None => None,
     };
-    if reference.is_some() {
-        return Err("eval --reference: surface metrics are not built yet".into());
-    }
-    let report = circmesh::mesh::check_mesh(&mesh);
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&format!("{report:?}"))?);
-    } else {
-        println!("{report:?} (samples {})", args.samples);
+    match reference {
+        Some(reference) => {
+            let opts = circmesh::metrics::EvalOptions {
+                samples: args.samples,
+                ..Default::default()
+            };
+            let report = circmesh::metrics::evaluate(&mesh, &reference, &opts)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{report}");
+            }
+        }
+        None => {
+            let checks = circmesh::metrics::mesh_checks(&mesh);
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&checks)?);
+            } else {
+                println!("{checks:#?}");
+            }
+        }
     }
     Ok(())
 }
