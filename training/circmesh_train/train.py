@@ -150,7 +150,7 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         if len(first_losses) < 20:
             first_losses.append(parts["loss"])
         bar.update(1)
-        if step % 10 == 0:
+        if step % int(tcfg.get("log_every_steps", 10)) == 0:
             bar.set_postfix(loss=f"{ema:.4f}", lr=f"{sched.get_last_lr()[0]:.1e}")
             _append_csv(run_dir / "train.csv", {"step": step, "minutes": round(elapsed / 60, 3),
                                                 "lr": sched.get_last_lr()[0], "loss_ema": round(ema, 5),
@@ -180,6 +180,7 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         torch.save({"model": model.state_dict(), "model_config": mcfg.to_dict(), "metadata": meta},
                    run_dir / "final.pt")
         print(f"exported {out}", file=sys.stderr)
+    summary["model"] = model  # not serialised; for callers and tests
     return summary
 
 
