@@ -5,6 +5,7 @@
 
 use crate::io::InputError;
 use std::collections::HashSet;
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// K + 1 for the detector's K = 50 neighbours.
 pub const MIN_POINTS: usize = 51;
@@ -143,8 +144,37 @@ pub struct ValidationReport {
 }
 
 /// Bit pattern key for exact-duplicate detection; -0.0 and 0.0 are the same point.
-fn key(p: &[f64; 3]) -> [u64; 3] {
-    p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() })
+fn key(p: &[f64; 3]) -> (u64, u64, u64) {
+    let b = p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() });
+    (b[0], b[1], b[2])
+}
+
+/// Multiply-rotate hasher for duplicate keys: SipHash's flooding resistance is not needed to
+/// find equal points, and this keeps a million-point check a few times faster.
+#[derive(Default, Clone, Copy)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        // Murmur3 finaliser: the table indexes by low bits, which the multiply leaves weak
+        // (integer coordinates have all-zero low mantissa bits).
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
 }
 
 impl PointCloud {
@@ -163,7 +193,10 @@ impl PointCloud {
 
     /// NaN/Inf and duplicate counts, and the mask of finite first occurrences.
     pub fn stats(&self) -> CloudStats {
-        let mut seen = HashSet::with_capacity(self.points.len());
+        let mut seen = HashSet::with_capacity_and_hasher(
+            self.points.len(),
+            BuildHasherDefault::<KeyHasher>::default(),
+        );
         let mut stats = CloudStats {
             usable: Vec::with_capacity(self.points.len()),
             usable_count: 0,
@@ -303,8 +336,12 @@ fn flatness<I: Iterator<Item = [f64; 3]>>(points: impl Fn() -> I) -> Flatness {
     }
 }
 
-/// Mean distance from each usable point to its nearest other usable point (world units), or
-/// `None` with fewer than two usable points. Computed in the normalised frame for robustness.
+/// Nearest-neighbour queries used to estimate the mean spacing; more adds little precision.
+const SPACING_QUERIES: usize = 50_000;
+
+/// Mean distance from a usable point to its nearest other usable point (world units), or
+/// `None` with fewer than two usable points. Computed in the normalised frame for robustness;
+/// large clouds are estimated from an evenly strided subset of query points.
 pub fn mean_spacing(points: &[[f64; 3]], usable: &[bool]) -> Option<f64> {
     use kiddo::{ImmutableKdTree, SquaredEuclidean};
     use rayon::prelude::*;
@@ -330,7 +367,9 @@ pub fn mean_spacing(points: &[[f64; 3]], usable: &[bool]) -> Option<f64> {
     }
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&local).ok()?;
     let two = std::num::NonZeroUsize::new(2)?;
-    let sum: f64 = local
+    let stride = local.len().div_ceil(SPACING_QUERIES);
+    let queries: Vec<&[f64; 3]> = local.iter().step_by(stride).collect();
+    let sum: f64 = queries
         .par_iter()
         .map(|p| {
             let nn = tree
@@ -340,5 +379,5 @@ pub fn mean_spacing(points: &[[f64; 3]], usable: &[bool]) -> Option<f64> {
             nn.iter().map(|r| r.distance).fold(0.0, f64::max).sqrt()
         })
         .sum();
-    Some(sum / local.len() as f64 * frame.scale)
+    Some(sum / queries.len() as f64 * frame.scale)
 }

@@ -133,7 +133,6 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 impl fmt::Display for EvalReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let s = &self.surface;
-        let m = &self.mesh;
         writeln!(f, "{:<24}{}", "samples per mesh", self.samples)?;
         writeln!(f, "{:<24}{}", "CD1 (x100)", opt(Some(s.cd1), 4))?;
         writeln!(f, "{:<24}{}", "CD2 (x1e5)", opt(Some(s.cd2), 4))?;
@@ -154,29 +153,7 @@ impl fmt::Display for EvalReport {
             "{:<24}{} evaluated, {} reference",
             "edge samples", s.edge_samples_pred, s.edge_samples_ref
         )?;
-        writeln!(
-            f,
-            "{:<24}{:.3} % ({} of {})",
-            "non-manifold edges", m.non_manifold_edges_pct, m.non_manifold_edges, m.edges
-        )?;
-        writeln!(
-            f,
-            "{:<24}{:.3} % ({} of {})",
-            "boundary edges", m.boundary_edges_pct, m.boundary_edges, m.edges
-        )?;
-        writeln!(
-            f,
-            "{:<24}{}",
-            "non-manifold vertices", m.non_manifold_vertices
-        )?;
-        write!(
-            f,
-            "{:<24}{:.2} % ({} of {})",
-            "input points used", m.vertices_used_pct, m.vertices_used, m.vertices
-        )?;
-        if m.invalid_faces > 0 {
-            write!(f, "\n{:<24}{}", "invalid faces", m.invalid_faces)?;
-        }
+        write!(f, "{}", self.mesh)?;
         for note in &self.notes {
             write!(f, "\nnote: {note}")?;
         }

@@ -490,3 +490,30 @@ fn writer_errors_leave_nothing() {
         "only ro/ remains"
     );
 }
+
+#[test]
+fn info_summarises_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut text = String::from("# a patch with one NaN and one duplicate\n");
+    for i in 0..100 {
+        text.push_str(&format!("{} {} {}\n", i % 10, i / 10, (i % 3) as f64 * 0.1));
+    }
+    text.push_str("nan 0 0\n0 0 0\n");
+    let p = write(dir.path(), "cloud.xyz", text.as_bytes());
+    let i = info(&p).unwrap();
+    assert_eq!(
+        (i.points, i.non_finite, i.duplicates, i.faces),
+        (102, 1, 1, None)
+    );
+    assert!((i.mean_spacing.unwrap() - 1.0).abs() < 0.05);
+    let shown = i.to_string();
+    assert!(
+        shown.contains("points:      102 (1 NaN/Inf, 1 exact duplicates)"),
+        "{shown}"
+    );
+    assert!(
+        shown.contains("meshable:    no: 1 point(s) have NaN"),
+        "{shown}"
+    );
+    assert!(shown.lines().count() <= 8, "{shown}");
+}

@@ -25,6 +25,47 @@ pub struct MeshChecks {
     pub vertices_used_pct: f64,
 }
 
+impl std::fmt::Display for MeshChecks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let row = |f: &mut std::fmt::Formatter<'_>, name: &str, pct: f64, n: usize, of: usize| {
+            writeln!(f, "{name:<24}{pct:.3} % ({n} of {of})")
+        };
+        writeln!(
+            f,
+            "{:<24}{} vertices, {} faces",
+            "mesh", self.vertices, self.faces
+        )?;
+        row(
+            f,
+            "non-manifold edges",
+            self.non_manifold_edges_pct,
+            self.non_manifold_edges,
+            self.edges,
+        )?;
+        row(
+            f,
+            "boundary edges",
+            self.boundary_edges_pct,
+            self.boundary_edges,
+            self.edges,
+        )?;
+        writeln!(
+            f,
+            "{:<24}{}",
+            "non-manifold vertices", self.non_manifold_vertices
+        )?;
+        write!(
+            f,
+            "{:<24}{:.2} % ({} of {})",
+            "input points used", self.vertices_used_pct, self.vertices_used, self.vertices
+        )?;
+        if self.invalid_faces > 0 {
+            write!(f, "\n{:<24}{}", "invalid faces", self.invalid_faces)?;
+        }
+        Ok(())
+    }
+}
+
 fn pct(part: usize, whole: usize) -> f64 {
     if whole == 0 {
         0.0
