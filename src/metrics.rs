@@ -23,6 +23,8 @@ use std::fmt;
 
 pub const DEFAULT_SAMPLES: usize = 100_000;
 pub const DEFAULT_SEED: u64 = 2024;
+/// Beyond this, memory (48 bytes a sample, twice) rather than precision becomes the issue.
+pub const MAX_SAMPLES: usize = 10_000_000;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MetricsError {
@@ -37,8 +39,8 @@ pub enum MetricsError {
         index: u32,
         vertices: usize,
     },
-    #[error("the number of samples must be at least 1")]
-    NoSamples,
+    #[error("the number of samples must be between 1 and {MAX_SAMPLES}")]
+    SampleCount,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,8 +78,8 @@ pub fn sample_pair(
     reference: &Mesh,
     opts: &EvalOptions,
 ) -> Result<(Samples, Samples), MetricsError> {
-    if opts.samples == 0 {
-        return Err(MetricsError::NoSamples);
+    if opts.samples == 0 || opts.samples > MAX_SAMPLES {
+        return Err(MetricsError::SampleCount);
     }
     let frame = reference_frame(reference)?;
     let ref_samples = sample_surface(reference, "reference", &frame, opts.samples, opts.seed)?;

@@ -298,6 +298,14 @@ fn ply_error_cases() {
         format_error(read_points(&p)),
         FormatError::Truncated { got: 0, .. }
     ));
+    // Binary junk after the magic is not read into memory as one giant header line.
+    let mut junk = b"ply\n".to_vec();
+    junk.extend(std::iter::repeat_n(b'a', 3 << 20));
+    let p = write(dir.path(), "junk.ply", &junk);
+    assert_eq!(
+        format_error(read_points(&p)),
+        FormatError::UnterminatedHeader
+    );
     // Every error is one line.
     let e = read_points(Path::new("/nonexistent/x.ply")).unwrap_err();
     assert!(matches!(e, InputError::Io { .. }));
@@ -392,6 +400,8 @@ fn xyz_off_obj() {
     assert_eq!(format_error(read_points(&p)), FormatError::Empty);
     let p = write(dir.path(), "comments.xyz", b"# nothing\n\n");
     assert_eq!(format_error(read_points(&p)), FormatError::NoPoints);
+    let p = write(dir.path(), "long.xyz", &vec![b'1'; 3 << 20]);
+    assert_eq!(format_error(read_points(&p)), FormatError::LineTooLong);
     let p = write(dir.path(), "bin.xyz", &[0xff, 0xfe, 0x00, 0x41, 0x0a]);
     assert_eq!(format_error(read_points(&p)), FormatError::NotText);
 }

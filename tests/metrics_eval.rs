@@ -174,7 +174,7 @@ fn errors() {
     };
     assert_eq!(
         evaluate(&cube(1.0), &cube(1.0), &zero),
-        Err(MetricsError::NoSamples)
+        Err(MetricsError::SampleCount)
     );
 }
 

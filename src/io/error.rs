@@ -68,6 +68,8 @@ pub enum FormatError {
     },
     #[error("contains bytes that are not UTF-8 text")]
     NotText,
+    #[error("has a line longer than 1 MiB (binary or corrupt file?)")]
+    LineTooLong,
     #[error("binary OFF files are not supported")]
     BinaryOff,
     #[error("contains no points")]

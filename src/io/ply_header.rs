@@ -3,7 +3,7 @@
 
 use super::error::FormatError;
 use super::Fail;
-use std::io::BufRead;
+use std::io::{BufRead, Read};
 
 /// Headers larger than this are treated as corrupt rather than read into memory forever.
 const MAX_HEADER_BYTES: usize = 1 << 20;
@@ -159,7 +159,8 @@ pub fn parse_header<R: BufRead>(r: &mut R) -> Result<Header, Fail> {
     let mut line_no = 0usize;
     loop {
         buf.clear();
-        let n = r.read_until(b'\n', &mut buf)?;
+        let room = (MAX_HEADER_BYTES - total) as u64 + 1;
+        let n = r.by_ref().take(room).read_until(b'\n', &mut buf)?;
         if n == 0 {
             return Err(if line_no == 0 {
                 Fail::Format(FormatError::Empty)

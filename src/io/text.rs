@@ -1,6 +1,7 @@
 //! Line-based text formats: XYZ (first three columns), OFF and OBJ (vertices, optional faces).
 
 use super::error::FormatError;
+use super::tokens::read_line_capped;
 use super::{fan_triangulate, Fail};
 use std::io::BufRead;
 
@@ -15,8 +16,7 @@ fn for_each_line<R: BufRead>(
     let mut line = String::new();
     let mut line_no = 0;
     loop {
-        line.clear();
-        if r.read_line(&mut line)? == 0 {
+        if read_line_capped(&mut r, &mut line)? == 0 {
             return Ok(());
         }
         line_no += 1;

@@ -1,7 +1,25 @@
 //! Whitespace token stream over a `BufRead`, tracking line numbers for error messages.
 //! Used for ASCII PLY bodies, where a record may (rarely) span several lines.
 
-use std::io::BufRead;
+use super::error::FormatError;
+use super::Fail;
+use std::io::{BufRead, Read};
+
+/// Longest accepted text line; longer ones mean a binary or corrupt file, and capping them
+/// keeps such a file from being read into memory as one line.
+pub const MAX_LINE: u64 = 1 << 20;
+
+/// Reads one line (with its `\n`) into `buf`, as text; returns 0 at end of input.
+pub fn read_line_capped<R: BufRead>(r: &mut R, buf: &mut String) -> Result<usize, Fail> {
+    let mut bytes = std::mem::take(buf).into_bytes();
+    bytes.clear();
+    let n = r.by_ref().take(MAX_LINE).read_until(b'\n', &mut bytes)?;
+    if n as u64 == MAX_LINE && bytes.last() != Some(&b'\n') {
+        return Err(Fail::Format(FormatError::LineTooLong));
+    }
+    *buf = String::from_utf8(bytes).map_err(|_| Fail::Format(FormatError::NotText))?;
+    Ok(n)
+}
 
 pub struct Tokens<R> {
     reader: R,
@@ -26,7 +44,7 @@ impl<R: BufRead> Tokens<R> {
     }
 
     /// The next token, or `None` at end of input.
-    pub fn next_token(&mut self) -> std::io::Result<Option<&str>> {
+    pub fn next_token(&mut self) -> Result<Option<&str>, Fail> {
         loop {
             let rest = &self.line[self.pos..];
             let trimmed = rest.trim_start();
@@ -38,7 +56,7 @@ impl<R: BufRead> Tokens<R> {
             }
             self.line.clear();
             self.pos = 0;
-            if self.reader.read_line(&mut self.line)? == 0 {
+            if read_line_capped(&mut self.reader, &mut self.line)? == 0 {
                 return Ok(None);
             }
             self.line_no += 1;
