@@ -1,7 +1,7 @@
 //! Readers and writers on real files: every PLY encoding, XYZ, OFF, OBJ, and the error cases.
 
 use circmesh::io::{
-    info, read_mesh, read_points, read_points_from_bytes, write_mesh, FormatError, InputError,
+    info, read_input_from_bytes, read_mesh, read_points, write_mesh, FormatError, InputError,
     InputFormat, OutputError, PlyEncoding,
 };
 use circmesh::mesh::Mesh;
@@ -312,23 +312,51 @@ fn ply_error_cases() {
     assert!(!e.to_string().contains('\n'));
 }
 
+fn fuzz_one(bytes: &[u8], name: &str) {
+    for faces in [false, true] {
+        if let Err(e) = read_input_from_bytes(bytes, Path::new(name), faces) {
+            assert!(!e.to_string().contains('\n'), "{e}");
+        }
+    }
+}
+
 #[test]
 fn fuzz_like_inputs_never_panic() {
-    // Every prefix of a valid file, and byte flips, must give Ok or a one-line error.
-    for enc in [Enc::Ascii, Enc::Le, Enc::Be] {
-        let good = ply_file(enc, "double");
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    let mut corpus: Vec<(Vec<u8>, &str)> = [Enc::Ascii, Enc::Le, Enc::Be]
+        .into_iter()
+        .map(|e| (ply_file(e, "double"), "x.ply"))
+        .collect();
+    corpus.push((OFF.to_vec(), "x.off"));
+    corpus.push((OBJ.to_vec(), "x.obj"));
+    corpus.push((b"0 0 0 1\n1,2,3\n# c\n4 5 6\n".to_vec(), "x.xyz"));
+    for (good, name) in &corpus {
+        // Every prefix, every single-byte flip, and random multi-byte damage.
         for cut in 0..good.len() {
-            if let Err(e) = read_points_from_bytes(&good[..cut], Path::new("x.ply")) {
-                assert!(!e.to_string().contains('\n'));
-            }
+            fuzz_one(&good[..cut], name);
         }
         for i in 0..good.len() {
             let mut bad = good.clone();
             bad[i] ^= 0x5a;
-            let _ = read_points_from_bytes(&bad, Path::new("x.ply"));
+            fuzz_one(&bad, name);
+        }
+        for _ in 0..500 {
+            let mut bad = good.clone();
+            for _ in 0..rng.random_range(1..8) {
+                let i = rng.random_range(0..bad.len());
+                bad[i] = *b"0 9-\n.e#/,f3\xff\x00"
+                    .get(rng.random_range(0..15))
+                    .unwrap_or(&0);
+            }
+            fuzz_one(&bad, name);
         }
     }
 }
+
+const OFF: &[u8] =
+    b"OFF\n# comment\n4 2 0\n0 0 0\n1.5 0 0\n0 2.25 0 \n0 0 -3.125\n3 0 1 2 255 0 0\n4 0 1 2 3\n";
+const OBJ: &[u8] = b"# obj\nmtllib x.mtl\nv 0 0 0\nv 1.5 0 0 1.0\nvn 0 0 1\nv 0 2.25 0 0.1 0.2 0.3\nv 0 0 -3.125\nf 1/1/1 2//1 3\nf -4 -2 -1\ng x\n";
 
 #[test]
 fn xyz_off_obj() {
@@ -354,7 +382,7 @@ fn xyz_off_obj() {
         "{e}"
     );
 
-    let off = b"OFF\n# comment\n4 2 0\n0 0 0\n1.5 0 0\n0 2.25 0 \n0 0 -3.125\n3 0 1 2 255 0 0\n4 0 1 2 3\n";
+    let off = OFF;
     let p = write(dir.path(), "a.off", off);
     assert_eq!(read_points(&p).unwrap().points, PTS);
     assert_eq!(
@@ -380,7 +408,7 @@ fn xyz_off_obj() {
     let p = write(dir.path(), "n.off", b"PLY?\n");
     assert_eq!(format_error(read_points(&p)), FormatError::NotOff);
 
-    let obj = b"# obj\nmtllib x.mtl\nv 0 0 0\nv 1.5 0 0 1.0\nvn 0 0 1\nv 0 2.25 0 0.1 0.2 0.3\nv 0 0 -3.125\nf 1/1/1 2//1 3\nf -4 -2 -1\ng x\n";
+    let obj = OBJ;
     let p = write(dir.path(), "a.obj", obj);
     assert_eq!(read_points(&p).unwrap().points, PTS);
     assert_eq!(read_mesh(&p).unwrap().faces, vec![[0, 1, 2], [0, 2, 3]]);

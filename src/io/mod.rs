@@ -184,15 +184,17 @@ pub(crate) fn fan_triangulate(polygon: &[u32], out: &mut Vec<[u32; 3]>) {
     }
 }
 
-/// Reads points from bytes held in memory; `name` picks the format by extension and appears in
+/// Reads from bytes held in memory; `name` picks the format by extension and appears in
 /// errors (an entry point for fuzzing).
-pub fn read_points_from_bytes(bytes: &[u8], name: &Path) -> Result<PointCloud, InputError> {
+pub fn read_input_from_bytes(
+    bytes: &[u8],
+    name: &Path,
+    want_faces: bool,
+) -> Result<InputData, InputError> {
     let mut r = bytes;
-    let data = read_from(&mut r, name, false).map_err(|f| f.at(name))?;
+    let data = read_from(&mut r, name, want_faces).map_err(|f| f.at(name))?;
     if data.points.is_empty() {
         return Err(FormatError::NoPoints.at(name));
     }
-    Ok(PointCloud {
-        points: data.points,
-    })
+    Ok(data)
 }
