@@ -166,6 +166,19 @@ property list uchar uint vertex_index\r\nend_header\r\n"
 }
 
 #[test]
+fn ply_faces_before_vertices() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = b"ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\n\
+element vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n\
+3 0 2 1\n0 0 0\n1 0 0\n0 1 0\n";
+    let path = write(dir.path(), "fv.ply", text);
+    let mesh = read_mesh(&path).unwrap();
+    assert_eq!(mesh.faces, vec![[0, 2, 1]]);
+    assert_eq!(mesh.vertices.len(), 3);
+    assert_eq!(read_points(&path).unwrap().points.len(), 3);
+}
+
+#[test]
 fn large_binary_ply_reads_fast() {
     let n = 1_000_000;
     let mut bytes = format!(

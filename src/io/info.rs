@@ -47,8 +47,17 @@ pub fn info(path: &Path) -> Result<FileInfo, InputError> {
     })
 }
 
+/// Plain decimals for everyday magnitudes, scientific notation for tiny or huge ones.
+fn num(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e7).contains(&x.abs()) {
+        format!("{x:.6}")
+    } else {
+        format!("{x:.6e}")
+    }
+}
+
 fn fmt_point(p: &[f64; 3]) -> String {
-    format!("[{:.6e}, {:.6e}, {:.6e}]", p[0], p[1], p[2])
+    format!("[{}, {}, {}]", num(p[0]), num(p[1]), num(p[2]))
 }
 
 impl fmt::Display for FileInfo {
@@ -66,15 +75,19 @@ impl fmt::Display for FileInfo {
         match &self.bbox {
             Some(b) => writeln!(
                 f,
-                "bbox:        {} .. {} (diagonal {:.6e})",
+                "bbox:        {} .. {} (diagonal {})",
                 fmt_point(&b.min),
                 fmt_point(&b.max),
-                b.diagonal()
+                num(b.diagonal())
             )?,
             None => writeln!(f, "bbox:        none (no finite points)")?,
         }
         match self.mean_spacing {
-            Some(s) => writeln!(f, "NN spacing:  {s:.6e} (mean distance to nearest point)")?,
+            Some(s) => writeln!(
+                f,
+                "NN spacing:  {} (mean distance to nearest point)",
+                num(s)
+            )?,
             None => writeln!(f, "NN spacing:  n/a")?,
         }
         match &self.problem {
