@@ -14,7 +14,10 @@ pub enum InputError {
     #[error("{}: {error}", path.display())]
     Format { path: PathBuf, error: FormatError },
     /// Some points have NaN or infinite coordinates and dropping them was not requested.
-    #[error("{count} point(s) have NaN or infinite coordinates (first at index {first})")]
+    #[error(
+        "{count} point(s) have NaN or infinite coordinates (first at index {first}); \
+         --drop-invalid ignores them"
+    )]
     NonFinite { count: usize, first: usize },
     /// After removing invalid points and duplicates, too few points remain.
     #[error("needs at least K+1 = {needed} distinct points, got {got}")]

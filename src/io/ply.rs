@@ -33,30 +33,25 @@ pub fn read_ply<R: BufRead>(mut r: R, want_faces: bool) -> Result<PlyData, Fail>
     let mut body = Body::new(r, &header);
     let mut points = Vec::new();
     let mut faces = None;
-    // Face indices are checked once the vertex count is known, which may be after the faces.
-    let mut raw_faces: Vec<[u32; 3]> = Vec::new();
     for (i, element) in header.elements.iter().enumerate().take(last + 1) {
         if i == vertex_idx {
             points = body.read_vertices(element)?;
         } else if Some(i) == face_idx {
-            raw_faces = body.read_faces(element)?;
-            faces = Some(Vec::new());
+            faces = Some(body.read_faces(element)?);
         } else {
             body.skip_element(element)?;
         }
     }
-    if faces.is_some() {
-        let n = points.len();
-        for (f, tri) in raw_faces.iter().enumerate() {
-            if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
-                return Err(Fail::Format(FormatError::BadIndex {
-                    triangle: f as u64,
-                    index: v as i64,
-                    vertices: n,
-                }));
-            }
+    // Indices are checked only now: the face element may come before the vertices.
+    let n = points.len();
+    for (f, tri) in faces.iter().flatten().enumerate() {
+        if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
+            return Err(Fail::Format(FormatError::BadIndex {
+                triangle: f as u64,
+                index: v as i64,
+                vertices: n,
+            }));
         }
-        faces = Some(raw_faces);
     }
     Ok(PlyData {
         encoding: header.encoding,
