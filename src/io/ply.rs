@@ -161,9 +161,14 @@ impl<R: BufRead> Body<R> {
                     Ok(v) if !ty.is_integer() || v.fract() == 0.0 => Ok(Some(v)),
                     _ => {
                         let shown: String = tok.chars().take(32).collect();
+                        let kind = if ty.is_integer() {
+                            "an integer"
+                        } else {
+                            "a number"
+                        };
                         Err(Fail::Format(FormatError::bad_value(
                             format!("body line {}", t.line_no()),
-                            format!("'{shown}' is not a valid {ty:?} value"),
+                            format!("'{shown}' is not {kind}"),
                         )))
                     }
                 }
