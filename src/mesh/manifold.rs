@@ -17,7 +17,6 @@
 //! Everything is O(F log F) with hash maps keyed by edges.
 
 use super::geom::{cos_limit_from_deg, fold_ok, triangle_quality, P3};
-use super::orient::orient_faces;
 use super::soup::TriangleSoup;
 use super::topo::{ekey, fans, fx_map_with_capacity, FxMap};
 use rayon::prelude::*;
@@ -61,6 +60,8 @@ pub struct ManifoldStats {
     pub refused_edge: usize,
     pub refused_vertex: usize,
     pub refused_fold: usize,
+    /// Refused because the surface would become non-orientable (a twist).
+    pub refused_orientation: usize,
     pub pinch_faces: usize,
     /// Faces removed to make every vertex a single fan.
     pub removed_nonmanifold: usize,
@@ -94,6 +95,7 @@ enum Mode {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Refusal {
     Edge,
+    Orientation,
     Duplicate,
     Fold,
     Vertex,
@@ -133,9 +135,47 @@ struct Builder<'a> {
     edges: FxMap<u64, EdgeSlot>,
     vs: Vec<VState>,
     cos_fold: Option<f64>,
+    /// Union-find over faces with orientation parity: the face's winding relative to its
+    /// component's is `stored winding` flipped iff the parity to the root is 1.
+    uf_parent: Vec<u32>,
+    uf_par: Vec<bool>,
 }
 
 impl<'a> Builder<'a> {
+    /// Root and parity-to-root of face `f` (with path compression).
+    fn find(&mut self, f: u32) -> (u32, bool) {
+        let mut path = f;
+        let mut parity = false;
+        while self.uf_parent[path as usize] != path {
+            parity ^= self.uf_par[path as usize];
+            path = self.uf_parent[path as usize];
+        }
+        let root = path;
+        // compress
+        let mut x = f;
+        let mut px = parity;
+        while self.uf_parent[x as usize] != x {
+            let next = self.uf_parent[x as usize];
+            let pn = px ^ self.uf_par[x as usize];
+            self.uf_parent[x as usize] = root;
+            self.uf_par[x as usize] = px;
+            x = next;
+            px = pn;
+        }
+        (root, parity)
+    }
+
+    /// Winding of face `f` consistent with its component.
+    fn oriented(&mut self, f: u32) -> [u32; 3] {
+        let (_, p) = self.find(f);
+        let t = self.faces[f as usize];
+        if p {
+            [t[0], t[2], t[1]]
+        } else {
+            t
+        }
+    }
+
     fn new(verts: &'a [P3], cap: usize, cos_fold: Option<f64>) -> Self {
         Self {
             verts,
@@ -144,6 +184,8 @@ impl<'a> Builder<'a> {
             edges: fx_map_with_capacity(cap * 3 / 2 + 16),
             vs: vec![VState::default(); verts.len()],
             cos_fold,
+            uf_parent: Vec::with_capacity(cap),
+            uf_par: Vec::with_capacity(cap),
         }
     }
 
@@ -256,6 +298,29 @@ impl<'a> Builder<'a> {
                 cnt[i] = s.n;
             }
         }
+        // orientation: the new face must traverse each shared edge opposite to its neighbour
+        let mut joins: [(u32, bool); 3] = [(u32::MAX, false); 3];
+        let mut nj = 0;
+        for (i, &(x, y, _)) in es.iter().enumerate() {
+            if cnt[i] != 1 {
+                continue;
+            }
+            let Some(g) = self.edges.get(&ekey(x, y)).map(|s| s.f[0]) else {
+                continue;
+            };
+            let (root, pg) = self.find(g);
+            let s_fwd = has_directed(self.faces[g as usize], x, y) ^ pg;
+            let d = has_directed(tri, x, y);
+            let q = d ^ !s_fwd;
+            if let Some(&(_, q0)) = joins[..nj].iter().find(|j| j.0 == root) {
+                if q0 != q {
+                    return Err(Refusal::Orientation);
+                }
+                continue;
+            }
+            joins[nj] = (root, q);
+            nj += 1;
+        }
         // vertex a: link (b, c): deg(b)=cnt[ab], deg(c)=cnt[ca]
         let pa = self.plan(a, b, c, cnt[0], cnt[2], mode)?;
         let pb = self.plan(b, c, a, cnt[1], cnt[0], mode)?;
@@ -266,6 +331,18 @@ impl<'a> Builder<'a> {
         let fid = self.faces.len() as u32;
         self.faces.push(tri);
         self.rank.push(rank);
+        if nj == 0 {
+            self.uf_parent.push(fid);
+            self.uf_par.push(false);
+        } else {
+            let (r1, q1) = joins[0];
+            self.uf_parent.push(r1);
+            self.uf_par.push(q1);
+            for &(r2, q2) in &joins[1..nj] {
+                self.uf_parent[r2 as usize] = r1;
+                self.uf_par[r2 as usize] = q1 ^ q2;
+            }
+        }
         for &(x, y, _) in &es {
             let s = self.edges.entry(ekey(x, y)).or_insert(EdgeSlot {
                 n: 0,
@@ -277,46 +354,12 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    /// The winding of `tri` that agrees with every neighbour (in `oriented`) across its edges,
-    /// or None when the neighbours disagree.
-    fn consistent_winding(&self, oriented: &[[u32; 3]], tri: [u32; 3]) -> Option<[u32; 3]> {
-        let mut want: Option<[u32; 3]> = None;
-        for i in 0..3 {
-            let (x, y) = (tri[i], tri[(i + 1) % 3]);
-            let Some(s) = self.edges.get(&ekey(x, y)) else {
-                continue;
-            };
-            for &f in &s.f[..s.n as usize] {
-                let g = *oriented.get(f as usize)?;
-                // the new face must traverse the shared edge opposite to g
-                let w = if has_directed(g, x, y) {
-                    [tri[0], tri[2], tri[1]]
-                } else {
-                    tri
-                };
-                match want {
-                    None => want = Some(w),
-                    Some(p) if p != w => return None,
-                    _ => {}
-                }
-            }
-        }
-        Some(want.unwrap_or(tri))
-    }
-
     /// Joins the fans of pinched vertices with small triangles. Returns faces added.
     fn repair_pinches(&mut self, min_q: f64) -> usize {
         let mut work: Vec<u32> = (0..self.vs.len() as u32)
             .rev()
             .filter(|&v| self.vs[v as usize].paths.len() > 1)
             .collect();
-        if work.is_empty() {
-            return 0;
-        }
-        // A consistent orientation of the current faces: a repair triangle must agree with its
-        // neighbours, otherwise joining two fans could twist the surface (non-orientable).
-        let mut oriented = self.faces.clone();
-        orient_faces(self.verts, &mut oriented, false);
         let budget = self.faces.len() + self.vs.len();
         let mut added = 0usize;
         let mut cands: Vec<(f64, [u32; 3])> = Vec::new();
@@ -343,11 +386,7 @@ impl<'a> Builder<'a> {
                 cands.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
                 let mut ok = false;
                 for &(_, tri) in cands.iter() {
-                    let Some(o) = self.consistent_winding(&oriented, tri) else {
-                        continue;
-                    };
                     if self.try_add(tri, u32::MAX, Mode::Lenient).is_ok() {
-                        oriented.push(o);
                         ok = true;
                         added += 1;
                         for &w in &tri[1..] {
@@ -535,18 +574,31 @@ pub fn select_manifold(
             }
         })
         .collect();
-    let mut order: Vec<u32> = (0..tris.len() as u32)
-        .filter(|&i| quality[i as usize] > 0.0)
+    // Priority as one sortable integer: votes desc, confidence desc, quality desc (as f32),
+    // then index asc (the soup is sorted by key, so this is key asc).
+    let ord_f32 = |x: f32| {
+        let b = x.to_bits();
+        if b >> 31 == 1 {
+            !b
+        } else {
+            b | 0x8000_0000
+        }
+    };
+    let mut prio: Vec<u128> = tris
+        .par_iter()
+        .enumerate()
+        .filter(|(i, _)| quality[*i] > 0.0)
+        .map(|(i, t)| {
+            let v = 3u128 - t.votes.min(3) as u128;
+            let c = !ord_f32(t.confidence) as u128;
+            let q = !ord_f32(quality[i] as f32) as u128;
+            (v << 96) | (c << 64) | (q << 32) | i as u128
+        })
         .collect();
-    stats.invalid = tris.len() - order.len();
-    order.par_sort_unstable_by(|&i, &j| {
-        let (a, b) = (&tris[i as usize], &tris[j as usize]);
-        b.votes
-            .cmp(&a.votes)
-            .then(b.confidence.total_cmp(&a.confidence))
-            .then(quality[j as usize].total_cmp(&quality[i as usize]))
-            .then(a.key.cmp(&b.key))
-    });
+    stats.invalid = tris.len() - prio.len();
+    prio.par_sort_unstable();
+    let order: Vec<u32> = prio.iter().map(|&p| p as u32).collect();
+    drop(prio);
     let cos_fold = cos_limit_from_deg(opts.min_dihedral_deg);
     let mut b = Builder::new(vertices, order.len().min(4 * nv + 16), cos_fold);
     for (r, &i) in order.iter().enumerate() {
@@ -555,6 +607,7 @@ pub fn select_manifold(
             Err(Refusal::Edge) | Err(Refusal::Duplicate) => stats.refused_edge += 1,
             Err(Refusal::Fold) => stats.refused_fold += 1,
             Err(Refusal::Vertex) => stats.refused_vertex += 1,
+            Err(Refusal::Orientation) => stats.refused_orientation += 1,
         }
     }
     if opts.repair_pinches {
@@ -589,8 +642,12 @@ pub fn select_manifold(
                 }
             }
         }
-        faces = b2.faces;
+        faces = (0..b2.faces.len() as u32).map(|f| b2.oriented(f)).collect();
         rank = b2.rank;
+    } else {
+        let mut b = b;
+        b.faces = faces;
+        faces = (0..b.faces.len() as u32).map(|f| b.oriented(f)).collect();
     }
     drop(rank);
     stats.faces = faces.len();

@@ -82,8 +82,7 @@ pub fn orient_faces(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], outward: bool
             comp.push(f as u32);
             closed &= !boundary[f];
             let t = faces[f];
-            for s in 0..3 {
-                let g = adj[f][s];
+            for &g in &adj[f] {
                 if g == u32::MAX {
                     closed = false;
                     continue;
