@@ -44,7 +44,7 @@ pub fn decode_rows(rows: &[[f64; 3]], c: [f64; 3], fit_tol: f64) -> Result<(usiz
             (e2, v) = (e, k);
         }
     }
-    if v == usize::MAX || !(e2 <= fit_tol) {
+    if v == usize::MAX || e2.is_nan() || e2 > fit_tol {
         return Err(Reject::BadFit);
     }
     let (a, b) = (rows[u], rows[v]);

@@ -31,13 +31,18 @@ fn u32s(v: &Value) -> Vec<u32> {
 /// Runs the whole parity check; returns (patches, selected cells, triangles) compared.
 fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let model = Model::load(model_path).unwrap();
-    let doc: Value =
-        serde_json::from_str(&std::fs::read_to_string(golden_path).unwrap()).unwrap();
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(golden_path).unwrap()).unwrap();
     let k = doc["k"].as_u64().unwrap() as usize;
     assert_eq!(k, model.config.k);
     assert_eq!(doc["eta0"].as_f64().unwrap(), model.config.eta0);
-    assert_eq!(doc["fit_tol"].as_f64().unwrap(), model.config.decode.fit_tol);
-    assert_eq!(doc["n_cells"].as_u64().unwrap() as usize, model.anchors.n_cells());
+    assert_eq!(
+        doc["fit_tol"].as_f64().unwrap(),
+        model.config.decode.fit_tol
+    );
+    assert_eq!(
+        doc["n_cells"].as_u64().unwrap() as usize,
+        model.anchors.n_cells()
+    );
     assert_eq!(doc["s"].as_u64().unwrap() as usize, model.config.s);
     let threshold = doc["threshold"].as_f64().unwrap() as f32;
 
@@ -57,7 +62,10 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
         let c = centres[p] as usize;
         // (serde_json's default float parsing is not always correctly rounded: 1 ulp slack.)
         for (a, b) in f64s(&r["p"]).iter().zip(cloud[c]) {
-            assert!((a - b).abs() <= 1e-15 * b.abs().max(1e-300), "cloud point {c}");
+            assert!(
+                (a - b).abs() <= 1e-15 * b.abs().max(1e-300),
+                "cloud point {c}"
+            );
         }
         assert_eq!(
             patches.neighbours(p),
@@ -98,7 +106,10 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
             .enumerate()
         {
             worst = worst.max((g as f64 - w).abs() / w.abs().max(1.0));
-            assert!(close(g as f64, w, 1e-4), "logit {t} of patch {p}: {g} vs {w}");
+            assert!(
+                close(g as f64, w, 1e-4),
+                "logit {t} of patch {p}: {g} vs {w}"
+            );
         }
         let want_cells = u32s(&r["selected_cells"]);
         let want_offsets = r["selected_offsets"].as_array().unwrap();
@@ -148,7 +159,11 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let got_tris: Vec<Vec<u32>> = cands.iter().map(|c| c.tri.to_vec()).collect();
     assert_eq!(got_tris, want_tris, "decoded triangles");
     for (c, &w) in cands.iter().zip(&want_conf) {
-        assert!(close(c.confidence as f64, w, 1e-4), "{} vs {w}", c.confidence);
+        assert!(
+            close(c.confidence as f64, w, 1e-4),
+            "{} vs {w}",
+            c.confidence
+        );
     }
     let distinct: HashSet<_> = got_tris.iter().collect();
     eprintln!(
@@ -163,7 +178,10 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
 #[test]
 fn parity_random_model() {
     let (p, s, t) = parity(&data("random-model.onnx"), &data("golden-random.json"));
-    assert!(p > 0 && s > 0 && t > 0, "golden file exercises selection and decoding");
+    assert!(
+        p > 0 && s > 0 && t > 0,
+        "golden file exercises selection and decoding"
+    );
 }
 
 #[test]
@@ -171,7 +189,11 @@ fn parity_v1_model() {
     let golden = data("golden-v1.json");
     let model = repo("models/circmesh-v1.onnx");
     if !golden.exists() || !model.exists() {
-        eprintln!("skipped: {} or {} not present yet", golden.display(), model.display());
+        eprintln!(
+            "skipped: {} or {} not present yet",
+            golden.display(),
+            model.display()
+        );
         return;
     }
     let (p, s, t) = parity(&model, &golden);

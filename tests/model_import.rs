@@ -72,7 +72,10 @@ fn refuses_truncated_file() {
     }
     let err = Model::from_bytes(&b[..b.len() / 2], "t.onnx").unwrap_err();
     assert!(matches!(err, ModelError::Corrupt { .. }), "{err}");
-    assert!(err.to_string().contains("corrupted/truncated ONNX"), "{err}");
+    assert!(
+        err.to_string().contains("corrupted/truncated ONNX"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -126,7 +129,9 @@ fn refuses_wrong_architecture() {
     set_config(&mut p, |v| v["format_version"] = 2.into());
     assert!(refuse(&p).contains("format_version 2, expected 1"));
     let mut p = proto();
-    set_config(&mut p, |v| v["anchors"]["offset_order"] = serde_json::json!(["phi", "theta", "rho"]));
+    set_config(&mut p, |v| {
+        v["anchors"]["offset_order"] = serde_json::json!(["phi", "theta", "rho"])
+    });
     assert!(refuse(&p).contains("offset_order"));
     let mut p = proto();
     set_config(&mut p, |v| v["widths"]["star_beta"] = 5.into());
@@ -139,21 +144,36 @@ fn refuses_wrong_architecture() {
 #[test]
 fn refuses_missing_initializer() {
     let mut p = proto();
-    p.graph.as_mut().unwrap().initializer.retain(|t| t.name != "star.b");
-    assert_eq!(refuse(&p), "model file m.onnx: graph: missing initializer star.b");
+    p.graph
+        .as_mut()
+        .unwrap()
+        .initializer
+        .retain(|t| t.name != "star.b");
+    assert_eq!(
+        refuse(&p),
+        "model file m.onnx: graph: missing initializer star.b"
+    );
 }
 
 #[test]
 fn refuses_bad_initializer_shape_or_values() {
     let mut p = proto();
     let g = p.graph.as_mut().unwrap();
-    let t = g.initializer.iter_mut().find(|t| t.name == "head.logit.w").unwrap();
+    let t = g
+        .initializer
+        .iter_mut()
+        .find(|t| t.name == "head.logit.w")
+        .unwrap();
     t.dims.reverse();
     assert!(refuse(&p).contains("initializer head.logit.w has shape"));
 
     let mut p = proto();
     let g = p.graph.as_mut().unwrap();
-    let t = g.initializer.iter_mut().find(|t| t.name == "pe.freq").unwrap();
+    let t = g
+        .initializer
+        .iter_mut()
+        .find(|t| t.name == "pe.freq")
+        .unwrap();
     let mut v = t.floats().unwrap();
     v[5] = 3.0;
     t.raw_data = v.iter().flat_map(|x| x.to_le_bytes()).collect();
@@ -162,7 +182,11 @@ fn refuses_bad_initializer_shape_or_values() {
 
     let mut p = proto();
     let g = p.graph.as_mut().unwrap();
-    let t = g.initializer.iter_mut().find(|t| t.name == "point.1.b").unwrap();
+    let t = g
+        .initializer
+        .iter_mut()
+        .find(|t| t.name == "point.1.b")
+        .unwrap();
     t.raw_data.truncate(4);
     t.float_data.clear();
     assert!(refuse(&p).contains("point.1.b"));

@@ -13,8 +13,10 @@ use super::{
 use crate::knn::Patches;
 use crate::model::{Dense, Model};
 
-/// Patches per rayon task.
-pub const DEFAULT_CHUNK: usize = 128;
+/// Patches per rayon task (the rows of the global MLP and head GEMMs).
+pub const DEFAULT_CHUNK: usize = 256;
+/// Patches per block of the per-neighbour stages (encode, point MLP, star conv).
+const NEIGHBOUR_BLOCK: usize = 32;
 /// Patches per star-convolution sub-block (keeps the `[rows, C*beta]` buffer in L2).
 const STAR_BLOCK: usize = 4;
 
@@ -101,19 +103,24 @@ impl CpuDetector {
             let w = &m.weights;
             let k = cfg.k;
             let np = rows.len() / (k * 3);
-            let r = np * k;
             let t_cells = cfg.n_cells();
 
-            // encode
-            let pe = grow(&mut sc.pe, r * cfg.pe_width());
-            encode(rows, cfg.pe_levels, pe);
-
-            // point MLP
-            let h = mlp(pe, r, &w.point, &mut sc.ha, &mut sc.hb);
-
-            // star conv
+            // Per-neighbour stages in sub-blocks (buffers stay in cache), one star-conv row
+            // per patch.
             let s = grow(&mut sc.s, np * w.star.n_out);
-            star_conv(h, np, k, &w.star, cfg.widths.star_beta, &mut sc.g, s);
+            for p0 in (0..np).step_by(NEIGHBOUR_BLOCK) {
+                let nb = NEIGHBOUR_BLOCK.min(np - p0);
+                let r = nb * k;
+                let block = &rows[p0 * k * 3..(p0 + nb) * k * 3];
+                // encode
+                let pe = grow(&mut sc.pe, r * cfg.pe_width());
+                encode(block, cfg.pe_levels, pe);
+                // point MLP
+                let h = mlp(pe, r, &w.point, &mut sc.ha, &mut sc.hb);
+                // star conv
+                let s_block = &mut s[p0 * w.star.n_out..(p0 + nb) * w.star.n_out];
+                star_conv(h, nb, k, &w.star, cfg.widths.star_beta, &mut sc.g, s_block);
+            }
 
             // global MLP
             let z = mlp(s, np, &w.global, &mut sc.za, &mut sc.zb);
@@ -330,7 +337,14 @@ pub fn cell_logits(z: &[f32], np: usize, logit: &Dense, out: &mut [f32]) {
 }
 
 /// Cells with `logit > lt`, ordered by patch then cell.
-pub fn select(logits: &[f32], np: usize, t_cells: usize, base: u32, lt: f32, out: &mut Vec<Selected>) {
+pub fn select(
+    logits: &[f32],
+    np: usize,
+    t_cells: usize,
+    base: u32,
+    lt: f32,
+    out: &mut Vec<Selected>,
+) {
     for q in 0..np {
         for (t, &l) in logits[q * t_cells..(q + 1) * t_cells].iter().enumerate() {
             if l > lt {

@@ -108,13 +108,20 @@ impl ModelConfig {
         if a.n_rho == 0 || a.n_theta == 0 || a.n_phi == 0 {
             return Err("empty anchor grid".into());
         }
-        for (name, d) in [("d_rho", a.d_rho), ("d_theta", a.d_theta), ("d_phi", a.d_phi)] {
+        for (name, d) in [
+            ("d_rho", a.d_rho),
+            ("d_theta", a.d_theta),
+            ("d_phi", a.d_phi),
+        ] {
             if !(d.is_finite() && d > 0.0) {
                 return Err(format!("anchors.{name} = {d} is not positive"));
             }
         }
         if a.cell_order != CELL_ORDER {
-            return Err(format!("anchors.cell_order \"{}\" unsupported", a.cell_order));
+            return Err(format!(
+                "anchors.cell_order \"{}\" unsupported",
+                a.cell_order
+            ));
         }
         if a.offset_order != ["rho", "theta", "phi"] {
             return Err(format!(

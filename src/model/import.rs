@@ -197,7 +197,9 @@ impl<'a> Walker<'a> {
                     .get(name)
                     .ok_or_else(|| format!("node {at}: input {name} is not an initializer"))?;
                 if !name.starts_with(prefix) {
-                    return Err(format!("node {at}: constant {name} should start with {prefix}"));
+                    return Err(format!(
+                        "node {at}: constant {name} should start with {prefix}"
+                    ));
                 }
                 if t.data_type != data_type::INT64 {
                     return Err(format!("constant {name} is not int64"));
@@ -302,7 +304,12 @@ fn check_graph(g: &super::onnx::GraphProto, cfg: &ModelConfig) -> Result<Weights
         required.push(format!("global.{i}.w"));
         required.push(format!("global.{i}.b"));
     }
-    for n in ["head.logit.w", "head.logit.b", "head.offset.w", "head.offset.b"] {
+    for n in [
+        "head.logit.w",
+        "head.logit.b",
+        "head.offset.w",
+        "head.offset.b",
+    ] {
         required.push(n.into());
     }
     if let Some(m) = required.iter().find(|n| !inits.contains_key(n.as_str())) {
@@ -362,7 +369,10 @@ fn check_graph(g: &super::onnx::GraphProto, cfg: &ModelConfig) -> Result<Weights
     let add = w.op_commutative("Add", Value(mm), Init("star.b"))?;
     let relu = w.op("Relu", &[Value(add)])?;
     let at = w.pos;
-    let g4 = w.op("Reshape", &[Value(relu), Const("shape.", vec![0, 0, c, beta])])?;
+    let g4 = w.op(
+        "Reshape",
+        &[Value(relu), Const("shape.", vec![0, 0, c, beta])],
+    )?;
     if w.attr_int(at, "allowzero").unwrap_or(0) != 0 {
         return Err(format!("node {at} (Reshape): allowzero must be 0"));
     }
@@ -374,7 +384,9 @@ fn check_graph(g: &super::onnx::GraphProto, cfg: &ModelConfig) -> Result<Weights
         return Err(format!("node {at} (ReduceSum): keepdims must be 0"));
     }
     if w.attr_int(at, "noop_with_empty_axes").unwrap_or(0) != 0 {
-        return Err(format!("node {at} (ReduceSum): noop_with_empty_axes must be 0"));
+        return Err(format!(
+            "node {at} (ReduceSum): noop_with_empty_axes must be 0"
+        ));
     }
     let at = w.pos;
     cur = w.op("Reshape", &[Value(r), Const("shape.", vec![0, -1])])?;
@@ -400,12 +412,17 @@ fn check_graph(g: &super::onnx::GraphProto, cfg: &ModelConfig) -> Result<Weights
     let mm = w.op("MatMul", &[Value(z), Init("head.offset.w")])?;
     let add = w.op_commutative("Add", Value(mm), Init("head.offset.b"))?;
     let at = w.pos;
-    let offsets = w.op("Reshape", &[Value(add), Const("shape.", vec![0, t_cells, s, 3])])?;
+    let offsets = w.op(
+        "Reshape",
+        &[Value(add), Const("shape.", vec![0, t_cells, s, 3])],
+    )?;
     if w.attr_int(at, "allowzero").unwrap_or(0) != 0 {
         return Err(format!("node {at} (Reshape): allowzero must be 0"));
     }
     if offsets != "offsets" {
-        return Err(format!("offset Reshape outputs {offsets}, expected offsets"));
+        return Err(format!(
+            "offset Reshape outputs {offsets}, expected offsets"
+        ));
     }
     if w.pos != g.node.len() {
         return Err(format!(

@@ -148,7 +148,9 @@ impl TensorProto {
                 self.name, self.data_type
             ));
         }
-        let n = self.numel().ok_or_else(|| format!("tensor {}: bad dims", self.name))?;
+        let n = self
+            .numel()
+            .ok_or_else(|| format!("tensor {}: bad dims", self.name))?;
         if self.data_location != 0 || !self.external_data.is_empty() {
             return Err(format!("tensor {} uses external data", self.name));
         }
@@ -187,7 +189,9 @@ impl TensorProto {
                 self.name, self.data_type
             ));
         }
-        let n = self.numel().ok_or_else(|| format!("tensor {}: bad dims", self.name))?;
+        let n = self
+            .numel()
+            .ok_or_else(|| format!("tensor {}: bad dims", self.name))?;
         let v: Vec<i64> = if !self.raw_data.is_empty() {
             if Some(self.raw_data.len()) != n.checked_mul(8) {
                 return Err(format!(
