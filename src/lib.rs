@@ -7,6 +7,7 @@
 pub mod cloud;
 pub mod decode;
 pub mod detect;
+pub mod gpu;
 pub mod io;
 pub mod knn;
 pub mod mesh;

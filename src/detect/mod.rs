@@ -8,8 +8,10 @@
 //! → `star_conv` → `dense` (global MLP) → `cell_logits` → `select` → `offsets` → `decode`.
 
 pub mod cpu;
+pub mod gpu;
 
 pub use cpu::CpuDetector;
+pub use gpu::{GpuDetector, GpuOptions};
 
 use crate::knn::Patches;
 use crate::mesh::Candidate;

@@ -1,0 +1,55 @@
+//! Every WGSL file in shaders/ parses and validates with naga, and the GPU backend embeds
+//! exactly those files (one per stage).
+
+use std::path::Path;
+
+#[test]
+fn shaders_parse_and_validate() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("shaders/ exists") {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+            continue;
+        }
+        let src = std::fs::read_to_string(&path).unwrap();
+        let module = naga::front::wgsl::parse_str(&src)
+            .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
+        let mut v = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::default(),
+        );
+        v.validate(&module)
+            .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
+        assert!(
+            module
+                .entry_points
+                .iter()
+                .any(|ep| ep.name == "main" && ep.stage == naga::ShaderStage::Compute),
+            "{}: no compute entry point `main`",
+            path.display()
+        );
+        names.push(path.file_stem().unwrap().to_str().unwrap().to_string());
+    }
+    names.sort();
+    let mut embedded: Vec<String> = circmesh::gpu::SHADERS
+        .iter()
+        .map(|(n, _)| n.to_string())
+        .collect();
+    embedded.sort();
+    assert_eq!(names, embedded, "shaders/ and gpu::SHADERS disagree");
+    for stage in [
+        "encode",
+        "dense",
+        "star_conv",
+        "cell_logits",
+        "select",
+        "offsets",
+        "decode",
+    ] {
+        assert!(
+            names.iter().any(|n| n == stage),
+            "missing shaders/{stage}.wgsl"
+        );
+    }
+}
