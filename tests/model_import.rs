@@ -268,3 +268,26 @@ fn anchor_grid_from_metadata() {
         }
     }
 }
+
+#[test]
+fn corrupted_bytes_never_panic() {
+    let b = bytes();
+    let mut x: u64 = 0x2545F4914F6CDD1D;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    for _ in 0..300 {
+        let mut c = b.clone();
+        for _ in 0..1 + next() % 4 {
+            let pos = (next() % c.len() as u64) as usize;
+            c[pos] = next() as u8;
+        }
+        // Ok (a weight byte changed) or a one-line refusal; never a panic.
+        if let Err(e) = Model::from_bytes(&c, "c.onnx") {
+            assert!(e.to_string().starts_with("model file c.onnx: "));
+        }
+    }
+}
