@@ -88,9 +88,17 @@ struct NoisyResult {
     total_recovered: f64,
     boundary_with_holes: usize,
     boundary_without: usize,
+    false_faces: usize,
+    faces: usize,
 }
 
-fn noisy(name: &str, seed: u64, drop_frac: f64, noise_per_face: f64) -> Option<NoisyResult> {
+fn noisy(
+    name: &str,
+    seed: u64,
+    drop_frac: f64,
+    noise_per_face: f64,
+    retain: f64,
+) -> Option<NoisyResult> {
     let m = load(name)?;
     let mut r = rng(seed);
     let truth = face_set(&m.faces);
@@ -100,8 +108,8 @@ fn noisy(name: &str, seed: u64, drop_frac: f64, noise_per_face: f64) -> Option<N
     kept.drain(..n_drop);
     let kept_set = face_set(&kept);
     let mut cands = candidates_from_faces(&kept, &mut r, (0.8, 1.0));
-    // a quarter of the true faces are seen by fewer than three of their vertices
-    cands.retain(|_| r.random_bool(0.85));
+    // each vertex sees its true face with probability `retain` (fewer votes)
+    cands.retain(|_| r.random_bool(retain));
     let n_noise = (noise_per_face * m.faces.len() as f64) as usize;
     let noise = noise_candidates(m.vertices.len(), &m.faces, n_noise, &mut r, (0.3, 0.95));
     cands.extend(noise);
@@ -130,6 +138,8 @@ fn noisy(name: &str, seed: u64, drop_frac: f64, noise_per_face: f64) -> Option<N
         total_recovered: total_rec as f64 / truth.len() as f64,
         boundary_with_holes: rep.boundary_edges,
         boundary_without: rep0.boundary_edges,
+        false_faces: got.len() - total_rec,
+        faces: got.len(),
     };
     eprintln!(
         "{name}: kept recovered {:.4}, all true faces {:.4}, boundary edges {} -> {} after hole filling, false faces {}",
@@ -143,7 +153,38 @@ fn noisy(name: &str, seed: u64, drop_frac: f64, noise_per_face: f64) -> Option<N
 }
 
 fn noisy_check(name: &str, seed: u64) {
-    let Some(r) = noisy(name, seed, 0.05, 0.5) else {
+    let Some(r) = noisy(name, seed, 0.05, 0.5, 0.85) else {
+        return;
+    };
+    assert!(
+        r.kept_recovered >= 0.99,
+        "kept recovered {}",
+        r.kept_recovered
+    );
+    assert!(
+        r.total_recovered >= 0.97,
+        "total recovered {}",
+        r.total_recovered
+    );
+    assert!(
+        r.false_faces * 100 < r.faces,
+        "false faces {} of {}",
+        r.false_faces,
+        r.faces
+    );
+    assert!(r.boundary_without > 0);
+    assert!(
+        r.boundary_with_holes * 10 <= r.boundary_without,
+        "hole filling: {} -> {}",
+        r.boundary_without,
+        r.boundary_with_holes
+    );
+}
+
+/// Harder: 40% of the per-vertex predictions missing (many single-vote true faces), as much
+/// noise as true faces.
+fn noisy_hard_check(name: &str, seed: u64) {
+    let Some(r) = noisy(name, seed, 0.05, 1.0, 0.6) else {
         return;
     };
     assert!(
@@ -152,17 +193,22 @@ fn noisy_check(name: &str, seed: u64) {
         r.kept_recovered
     );
     assert!(
-        r.total_recovered >= 0.93,
-        "total recovered {}",
-        r.total_recovered
+        r.false_faces * 20 < r.faces,
+        "false faces {} of {}",
+        r.false_faces,
+        r.faces
     );
-    assert!(r.boundary_without > 0);
-    assert!(
-        r.boundary_with_holes * 4 < r.boundary_without,
-        "hole filling: {} -> {}",
-        r.boundary_without,
-        r.boundary_with_holes
-    );
+    assert!(r.boundary_with_holes * 4 <= r.boundary_without);
+}
+
+#[test]
+fn noisy_hard_fandisk() {
+    noisy_hard_check("fandisk.off", 31);
+}
+
+#[test]
+fn noisy_hard_elephant() {
+    noisy_hard_check("elephant.off", 32);
 }
 
 #[test]
@@ -260,29 +306,23 @@ fn survey_exact_recovery() {
 }
 
 #[test]
-#[ignore]
-fn debug_one() {
-    let name = std::env::var("MESH").unwrap_or("mpi.off".into());
-    let Some(m) = load(&name) else { return };
-    let orig = circmesh::mesh::check_faces(m.vertices.len(), &m.faces);
-    eprintln!("orig {orig:?}");
-    let mut r = rng(1);
-    let cands = candidates_from_faces(&m.faces, &mut r, (0.9, 0.9));
-    for rp in [false, true] {
-        for mh in [0, 20] {
-            let o = AssembleOptions {
-                repair_pinches: rp,
-                max_hole: mh,
-                ..Default::default()
-            };
-            let (mesh, stats) = assemble(&m.vertices, &cands, &o);
-            eprintln!(
-                "pinch {rp} hole {mh}: {:?}\n   {:?}\n  {:?}\n  {:?}",
-                stats.manifold,
-                stats.holes,
-                stats.orient,
-                check_mesh(&mesh)
-            );
-        }
-    }
+fn exact_recovery_with_single_votes() {
+    // every face predicted by one of its vertices only, random confidences
+    let Some(m) = load("fandisk.off") else { return };
+    let mut r = rng(21);
+    let cands: Vec<Candidate> = m
+        .faces
+        .iter()
+        .map(|t| {
+            let k = r.random_range(0..3);
+            Candidate {
+                tri: [t[k], t[(k + 1) % 3], t[(k + 2) % 3]],
+                confidence: r.random_range(0.5..1.0),
+            }
+        })
+        .collect();
+    let (mesh, stats) = assemble(&m.vertices, &cands, &AssembleOptions::default());
+    assert_eq!(face_set(&mesh.faces), face_set(&m.faces), "{stats:?}");
+    assert!(check_mesh(&mesh).is_closed());
+    assert!(consistently_oriented(&mesh.faces));
 }

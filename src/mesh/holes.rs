@@ -343,7 +343,8 @@ pub fn fill_holes(
     opts: &HoleOptions,
 ) -> HoleStats {
     let mut st = HoleStats::default();
-    if opts.max_hole < 3 {
+    let nv = vertices.len();
+    if opts.max_hole < 3 || faces.iter().any(|t| t.iter().any(|&v| v as usize >= nv)) {
         return st;
     }
     let em = edge_map(faces);

@@ -5,7 +5,10 @@
 //!    (opening angle at a shared edge below `min_dihedral_deg`) or a duplicate, and every
 //!    vertex link stays a disjoint union of paths (several open fans are tolerated here, so
 //!    growth from separate seeds is not blocked) or one single cycle (a closed fan, which then
-//!    accepts nothing more).
+//!    accepts nothing more). Each accepted face also joins an orientation union-find (with
+//!    parity): a triangle whose neighbours demand contradictory windings inside one component
+//!    would make the surface non-orientable (a twist) and is refused, so the output is
+//!    orientable and comes out consistently wound.
 //! 2. *Pinch repair*: a vertex left with several fans gets small triangles joining the end of
 //!    one fan to the end of another (the common case: one missing face between two fans).
 //! 3. *Resolution*: at each vertex still holding several fans, the faces of all but the
@@ -139,6 +142,8 @@ struct Builder<'a> {
     /// component's is `stored winding` flipped iff the parity to the root is 1.
     uf_parent: Vec<u32>,
     uf_par: Vec<bool>,
+    /// Most votes among the faces at each vertex (drives the second-fan rule).
+    vmax: Vec<u8>,
 }
 
 impl<'a> Builder<'a> {
@@ -186,6 +191,7 @@ impl<'a> Builder<'a> {
             cos_fold,
             uf_parent: Vec::with_capacity(cap),
             uf_par: Vec::with_capacity(cap),
+            vmax: vec![0; verts.len()],
         }
     }
 
@@ -196,14 +202,32 @@ impl<'a> Builder<'a> {
             .position(|p| p[0] == x || p[1] == x)
     }
 
-    fn plan(&self, v: u32, x: u32, y: u32, dx: u8, dy: u8, mode: Mode) -> Result<Plan, Refusal> {
+    #[allow(clippy::too_many_arguments)]
+    fn plan(
+        &self,
+        v: u32,
+        x: u32,
+        y: u32,
+        dx: u8,
+        dy: u8,
+        mode: Mode,
+        votes: u8,
+    ) -> Result<Plan, Refusal> {
         let st = &self.vs[v as usize];
         if st.closed {
             return Err(Refusal::Vertex);
         }
         match (dx, dy) {
             (0, 0) => {
-                if mode == Mode::Strict && !st.paths.is_empty() {
+                // A triangle predicted by a single vertex may not start a second fan at a
+                // vertex that already has a face confirmed by several of its vertices: that is
+                // the signature of noise overlapping a surface (it would pinch it).
+                let second_fan_ok = match mode {
+                    Mode::Strict => false,
+                    Mode::Lenient => votes >= 2 || self.vmax[v as usize] <= 1,
+                    Mode::Force => true,
+                };
+                if !st.paths.is_empty() && !second_fan_ok {
                     Err(Refusal::Vertex)
                 } else {
                     Ok(Plan::New(x, y))
@@ -268,7 +292,7 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn try_add(&mut self, tri: [u32; 3], rank: u32, mode: Mode) -> Result<(), Refusal> {
+    fn try_add(&mut self, tri: [u32; 3], rank: u32, votes: u8, mode: Mode) -> Result<(), Refusal> {
         let [a, b, c] = tri;
         let es = [(a, b, c), (b, c, a), (c, a, b)];
         let mut cnt = [0u8; 3];
@@ -322,12 +346,16 @@ impl<'a> Builder<'a> {
             nj += 1;
         }
         // vertex a: link (b, c): deg(b)=cnt[ab], deg(c)=cnt[ca]
-        let pa = self.plan(a, b, c, cnt[0], cnt[2], mode)?;
-        let pb = self.plan(b, c, a, cnt[1], cnt[0], mode)?;
-        let pc = self.plan(c, a, b, cnt[2], cnt[1], mode)?;
+        let pa = self.plan(a, b, c, cnt[0], cnt[2], mode, votes)?;
+        let pb = self.plan(b, c, a, cnt[1], cnt[0], mode, votes)?;
+        let pc = self.plan(c, a, b, cnt[2], cnt[1], mode, votes)?;
         self.apply(a, pa);
         self.apply(b, pb);
         self.apply(c, pc);
+        for v in tri {
+            let m = &mut self.vmax[v as usize];
+            *m = (*m).max(votes);
+        }
         let fid = self.faces.len() as u32;
         self.faces.push(tri);
         self.rank.push(rank);
@@ -386,7 +414,7 @@ impl<'a> Builder<'a> {
                 cands.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
                 let mut ok = false;
                 for &(_, tri) in cands.iter() {
-                    if self.try_add(tri, u32::MAX, Mode::Lenient).is_ok() {
+                    if self.try_add(tri, u32::MAX, 1, Mode::Lenient).is_ok() {
                         ok = true;
                         added += 1;
                         for &w in &tri[1..] {
@@ -537,8 +565,8 @@ pub fn enforce_manifold(
     removed
 }
 
-/// Selects an edge- and vertex-manifold subset of the soup (plus a few pinch-repair triangles).
-/// Returns the faces (vertex order as in the soup key, i.e. unoriented) and counters.
+/// Selects an edge- and vertex-manifold, orientable subset of the soup (plus a few pinch-repair
+/// triangles). Returns the faces, consistently wound within each component, and counters.
 pub fn select_manifold(
     vertices: &[[f64; 3]],
     soup: &TriangleSoup,
@@ -602,7 +630,8 @@ pub fn select_manifold(
     let cos_fold = cos_limit_from_deg(opts.min_dihedral_deg);
     let mut b = Builder::new(vertices, order.len().min(4 * nv + 16), cos_fold);
     for (r, &i) in order.iter().enumerate() {
-        match b.try_add(tris[i as usize].key, r as u32, Mode::Lenient) {
+        let t = &tris[i as usize];
+        match b.try_add(t.key, r as u32, t.votes, Mode::Lenient) {
             Ok(()) => stats.accepted_greedy += 1,
             Err(Refusal::Edge) | Err(Refusal::Duplicate) => stats.refused_edge += 1,
             Err(Refusal::Fold) => stats.refused_fold += 1,
@@ -625,7 +654,7 @@ pub fn select_manifold(
         let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
         let mut used = vec![false; order.len()];
         for (f, t) in faces.iter().enumerate() {
-            if alive[f] && b2.try_add(*t, rank[f], Mode::Force).is_ok() {
+            if alive[f] && b2.try_add(*t, rank[f], 3, Mode::Force).is_ok() {
                 if let Some(u) = used.get_mut(rank[f] as usize) {
                     *u = true;
                 }
@@ -633,11 +662,8 @@ pub fn select_manifold(
         }
         if opts.refill {
             for (r, &i) in order.iter().enumerate() {
-                if !used[r]
-                    && b2
-                        .try_add(tris[i as usize].key, r as u32, Mode::Strict)
-                        .is_ok()
-                {
+                let t = &tris[i as usize];
+                if !used[r] && b2.try_add(t.key, r as u32, t.votes, Mode::Strict).is_ok() {
                     stats.refilled += 1;
                 }
             }
