@@ -33,6 +33,8 @@ struct Params {
 @group(0) @binding(4) var<storage, read> anchors: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<u32>;
 
+// ---- accurate sin/cos (shared by encode.wgsl and decode.wgsl) ----
+
 // 32 x 32 -> 64 bit product as (hi, lo).
 fn mul_wide(a: u32, b: u32) -> vec2<u32> {
     let a0 = a & 0xffffu;
@@ -49,6 +51,36 @@ fn mul_wide(a: u32, b: u32) -> vec2<u32> {
     return vec2<u32>(hi, lo);
 }
 
+// m * floor(2^96 / (2 pi)) as four little-endian words (m < 2^24).
+fn turns_product(m: u32) -> vec4<u32> {
+    let q0 = mul_wide(m, 0x7f09d5f4u);
+    let q1 = mul_wide(m, 0x9391054au);
+    let q2 = mul_wide(m, 0x28be60dbu);
+    let s1 = q0.x + q1.y;
+    let c1 = select(0u, 1u, s1 < q0.x);
+    let s2a = q1.x + q2.y;
+    let c2a = select(0u, 1u, s2a < q1.x);
+    let s2 = s2a + c1;
+    let c2b = select(0u, 1u, s2 < s2a);
+    return vec4<u32>(q0.y, s1, s2, q2.x + c2a + c2b);
+}
+
+// The 32 bits of p at [lo, lo + 32) (lo in (-32, 96)); bits below 0 are zero.
+fn extract32(p: vec4<u32>, lo: i32) -> u32 {
+    if (lo <= -32 || lo >= 96) {
+        return 0u;
+    }
+    if (lo < 0) {
+        return p.x << u32(-lo);
+    }
+    let w = u32(lo) >> 5u;
+    let s = u32(lo) & 31u;
+    let a = select(select(p.x, p.y, w == 1u), p.z, w == 2u);
+    let b = select(select(p.y, p.z, w == 1u), p.w, w == 2u);
+    // (b << 32) is undefined in WGSL: shift in two steps.
+    return (a >> s) | ((b << (31u - s)) << 1u);
+}
+
 // sin and cos of r, |r| <= pi/4 (Taylor to r^13 / r^14: truncation < 1e-12).
 fn sincos_poly(r: f32) -> vec2<f32> {
     let r2 = r * r;
@@ -59,69 +91,42 @@ fn sincos_poly(r: f32) -> vec2<f32> {
     return vec2<f32>(s, c);
 }
 
-// (sin, cos) of a * 2^level for any finite f32 a (exact argument, accurate reduction).
-fn sincos_scaled(a: f32, level: u32) -> vec2<f32> {
-    let bits = bitcast<u32>(a);
-    let neg = (bits >> 31u) != 0u;
-    let ex = (bits >> 23u) & 0xffu;
-    let scaled_small = abs(a) * exp2(f32(level));
-    var sc: vec2<f32>;
-    if (ex == 0u || scaled_small <= 0.78539816) {
-        // Small argument (or zero/subnormal): no reduction needed.
-        sc = sincos_poly(scaled_small);
-    } else {
-        // |a| = m * 2^(ex - 150); turns = |a| 2^level / (2 pi) = m * C * 2^(ex - 150 + level - 96)
-        // with C = floor(2^96 / (2 pi)). The binary point of m*C sits at bit 246 - ex - level.
-        let m = (bits & 0x7fffffu) | 0x800000u;
-        let q0 = mul_wide(m, 0x7f09d5f4u);
-        let q1 = mul_wide(m, 0x9391054au);
-        let q2 = mul_wide(m, 0x28be60dbu);
-        var p: array<u32, 4>;
-        p[0] = q0.y;
-        let s1 = q0.x + q1.y;
-        let c1 = select(0u, 1u, s1 < q0.x);
-        p[1] = s1;
-        let s2a = q1.x + q2.y;
-        let c2a = select(0u, 1u, s2a < q1.x);
-        let s2 = s2a + c1;
-        let c2b = select(0u, 1u, s2 < s2a);
-        p[2] = s2;
-        p[3] = q2.x + c2a + c2b;
-        let bp = i32(246u) - i32(ex) - i32(level);
-        // The 32 bits just below the binary point: the fraction of a turn.
-        let lo = bp - 32;
-        var f: u32 = 0u;
-        if (lo >= 0 && lo < 96) {
-            let w = u32(lo) / 32u;
-            let s = u32(lo) % 32u;
-            if (s == 0u) {
-                f = p[w];
-            } else {
-                f = (p[w] >> s) | (p[w + 1u] << (32u - s));
-            }
-        } else if (lo < 0 && lo > -32) {
-            // Binary point so low that the fraction's low bits fall off the product (huge
-            // arguments): keep what there is.
-            f = p[0] << u32(-lo);
-        }
-        // Octant-centred reduction: q = round(turns * 4) mod 4, r in [-pi/4, pi/4).
-        let g = f + 0x20000000u;
-        let quadrant = g >> 30u;
-        let rem = i32(g & 0x3fffffffu) - 0x20000000;
-        let r = f32(rem) * 1.4629180792671596e-9; // 2 pi / 2^32
-        let t = sincos_poly(r);
-        switch quadrant {
-            case 0u: { sc = t; }
-            case 1u: { sc = vec2<f32>(t.y, -t.x); }
-            case 2u: { sc = vec2<f32>(-t.x, -t.y); }
-            default: { sc = vec2<f32>(-t.y, t.x); }
-        }
+// (sin, cos) of the angle f * 2 pi / 2^32 (f = fraction of a turn in fixed point).
+fn sincos_turn(f: u32) -> vec2<f32> {
+    // Octant-centred: quadrant = round(turns * 4) mod 4, r in [-pi/4, pi/4).
+    let g = f + 0x20000000u;
+    let quadrant = g >> 30u;
+    let rem = i32(g & 0x3fffffffu) - 0x20000000;
+    let t = sincos_poly(f32(rem) * 1.4629180792671596e-9); // 2 pi / 2^32
+    // q = 1: (cos, -sin); q = 2: -(sin, cos); q = 3: -(cos, -sin).
+    var sc = select(t, vec2<f32>(t.y, -t.x), (quadrant & 1u) != 0u);
+    return select(sc, -sc, (quadrant & 2u) != 0u);
+}
+
+// (sin, cos) of |a| * 2^level, given p = turns_product(mantissa of a) and its biased exponent.
+fn sincos_level(a_abs: f32, ex: u32, p: vec4<u32>, level: u32) -> vec2<f32> {
+    let scaled = a_abs * exp2(f32(level));
+    if (ex == 0u || scaled <= 0.78539816) {
+        return sincos_poly(scaled);
     }
-    if (neg) {
+    // |a| = m * 2^(ex - 150): the binary point of p sits at bit 246 - ex - level.
+    let lo = i32(246u) - i32(ex) - i32(level) - 32;
+    return sincos_turn(extract32(p, lo));
+}
+
+// (sin, cos) of any finite f32 a.
+fn sincos_accurate(a: f32) -> vec2<f32> {
+    let bits = bitcast<u32>(a);
+    let ex = (bits >> 23u) & 0xffu;
+    let p = turns_product((bits & 0x7fffffu) | 0x800000u);
+    var sc = sincos_level(abs(a), ex, p, 0u);
+    if ((bits >> 31u) != 0u) {
         sc.x = -sc.x;
     }
     return sc;
 }
+
+// ---- end of shared sin/cos ----
 
 const ACCEPT: u32 = 0u;
 const ZERO_RADIUS: u32 = 2u;
@@ -148,8 +153,8 @@ fn main(
     let rho = max(anchors[cell * 3u] + off[o] * prm.d_rho, 0.0);
     let theta = anchors[cell * 3u + 1u] + off[o + 1u] * prm.d_theta;
     let phi = anchors[cell * 3u + 2u] + off[o + 2u] * prm.d_phi;
-    let st = sincos_scaled(theta, 0u);
-    let sp = sincos_scaled(phi, 0u);
+    let st = sincos_accurate(theta);
+    let sp = sincos_accurate(phi);
     let c = vec3<f32>(rho * sp.y * st.y, rho * sp.y * st.x, rho * sp.x);
     let r = sqrt(dot(c, c));
     var status = ACCEPT;

@@ -1,13 +1,15 @@
 // Stage `encode` (CPU twin: detect::cpu::encode): positional encoding of the patch rows.
 //
-// pe[r, 0..3]           = x_r
-// pe[r, 3 + c*L + i]    = sin(2^i x_c)
+// pe[r, 0..3]             = x_r
+// pe[r, 3 + c*L + i]      = sin(2^i x_c)
 // pe[r, 3 + 3L + c*L + i] = cos(2^i x_c)
 //
-// One invocation per (row, c*L + i); it computes both the sine and the cosine. The argument
-// 2^i x is exact in f32; it is reduced modulo 2 pi in fixed point (x times a 96-bit 1/(2 pi)),
-// so the result is accurate (~1e-7 absolute) at every level, unlike the hardware sin/cos,
-// whose accuracy is only specified on [-pi, pi].
+// One invocation per (row, coordinate c); it loops over the L levels. The argument 2^i x is
+// exact in f32; it is reduced modulo 2 pi in fixed point: |x| / (2 pi) = m * C * 2^e with m the
+// 24-bit mantissa and C a 96-bit 1/(2 pi), so the 128-bit product m*C is computed once per
+// coordinate and each level only moves the binary point by one bit. The result is accurate to
+// ~1e-7 absolute at every level, unlike the hardware sin/cos, whose accuracy is only
+// specified on [-pi, pi].
 
 struct Params {
     rows: u32,     // number of rows (patches * K)
@@ -19,6 +21,8 @@ struct Params {
 @group(0) @binding(0) var<uniform> prm: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(2) var<storage, read_write> pe: array<f32>;
+
+// ---- accurate sin/cos (shared by encode.wgsl and decode.wgsl) ----
 
 // 32 x 32 -> 64 bit product as (hi, lo).
 fn mul_wide(a: u32, b: u32) -> vec2<u32> {
@@ -36,6 +40,36 @@ fn mul_wide(a: u32, b: u32) -> vec2<u32> {
     return vec2<u32>(hi, lo);
 }
 
+// m * floor(2^96 / (2 pi)) as four little-endian words (m < 2^24).
+fn turns_product(m: u32) -> vec4<u32> {
+    let q0 = mul_wide(m, 0x7f09d5f4u);
+    let q1 = mul_wide(m, 0x9391054au);
+    let q2 = mul_wide(m, 0x28be60dbu);
+    let s1 = q0.x + q1.y;
+    let c1 = select(0u, 1u, s1 < q0.x);
+    let s2a = q1.x + q2.y;
+    let c2a = select(0u, 1u, s2a < q1.x);
+    let s2 = s2a + c1;
+    let c2b = select(0u, 1u, s2 < s2a);
+    return vec4<u32>(q0.y, s1, s2, q2.x + c2a + c2b);
+}
+
+// The 32 bits of p at [lo, lo + 32) (lo in (-32, 96)); bits below 0 are zero.
+fn extract32(p: vec4<u32>, lo: i32) -> u32 {
+    if (lo <= -32 || lo >= 96) {
+        return 0u;
+    }
+    if (lo < 0) {
+        return p.x << u32(-lo);
+    }
+    let w = u32(lo) >> 5u;
+    let s = u32(lo) & 31u;
+    let a = select(select(p.x, p.y, w == 1u), p.z, w == 2u);
+    let b = select(select(p.y, p.z, w == 1u), p.w, w == 2u);
+    // (b << 32) is undefined in WGSL: shift in two steps.
+    return (a >> s) | ((b << (31u - s)) << 1u);
+}
+
 // sin and cos of r, |r| <= pi/4 (Taylor to r^13 / r^14: truncation < 1e-12).
 fn sincos_poly(r: f32) -> vec2<f32> {
     let r2 = r * r;
@@ -46,69 +80,42 @@ fn sincos_poly(r: f32) -> vec2<f32> {
     return vec2<f32>(s, c);
 }
 
-// (sin, cos) of a * 2^level for any finite f32 a (exact argument, accurate reduction).
-fn sincos_scaled(a: f32, level: u32) -> vec2<f32> {
-    let bits = bitcast<u32>(a);
-    let neg = (bits >> 31u) != 0u;
-    let ex = (bits >> 23u) & 0xffu;
-    let scaled_small = abs(a) * exp2(f32(level));
-    var sc: vec2<f32>;
-    if (ex == 0u || scaled_small <= 0.78539816) {
-        // Small argument (or zero/subnormal): no reduction needed.
-        sc = sincos_poly(scaled_small);
-    } else {
-        // |a| = m * 2^(ex - 150); turns = |a| 2^level / (2 pi) = m * C * 2^(ex - 150 + level - 96)
-        // with C = floor(2^96 / (2 pi)). The binary point of m*C sits at bit 246 - ex - level.
-        let m = (bits & 0x7fffffu) | 0x800000u;
-        let q0 = mul_wide(m, 0x7f09d5f4u);
-        let q1 = mul_wide(m, 0x9391054au);
-        let q2 = mul_wide(m, 0x28be60dbu);
-        var p: array<u32, 4>;
-        p[0] = q0.y;
-        let s1 = q0.x + q1.y;
-        let c1 = select(0u, 1u, s1 < q0.x);
-        p[1] = s1;
-        let s2a = q1.x + q2.y;
-        let c2a = select(0u, 1u, s2a < q1.x);
-        let s2 = s2a + c1;
-        let c2b = select(0u, 1u, s2 < s2a);
-        p[2] = s2;
-        p[3] = q2.x + c2a + c2b;
-        let bp = i32(246u) - i32(ex) - i32(level);
-        // The 32 bits just below the binary point: the fraction of a turn.
-        let lo = bp - 32;
-        var f: u32 = 0u;
-        if (lo >= 0 && lo < 96) {
-            let w = u32(lo) / 32u;
-            let s = u32(lo) % 32u;
-            if (s == 0u) {
-                f = p[w];
-            } else {
-                f = (p[w] >> s) | (p[w + 1u] << (32u - s));
-            }
-        } else if (lo < 0 && lo > -32) {
-            // Binary point so low that the fraction's low bits fall off the product (huge
-            // arguments): keep what there is.
-            f = p[0] << u32(-lo);
-        }
-        // Octant-centred reduction: q = round(turns * 4) mod 4, r in [-pi/4, pi/4).
-        let g = f + 0x20000000u;
-        let quadrant = g >> 30u;
-        let rem = i32(g & 0x3fffffffu) - 0x20000000;
-        let r = f32(rem) * 1.4629180792671596e-9; // 2 pi / 2^32
-        let t = sincos_poly(r);
-        switch quadrant {
-            case 0u: { sc = t; }
-            case 1u: { sc = vec2<f32>(t.y, -t.x); }
-            case 2u: { sc = vec2<f32>(-t.x, -t.y); }
-            default: { sc = vec2<f32>(-t.y, t.x); }
-        }
+// (sin, cos) of the angle f * 2 pi / 2^32 (f = fraction of a turn in fixed point).
+fn sincos_turn(f: u32) -> vec2<f32> {
+    // Octant-centred: quadrant = round(turns * 4) mod 4, r in [-pi/4, pi/4).
+    let g = f + 0x20000000u;
+    let quadrant = g >> 30u;
+    let rem = i32(g & 0x3fffffffu) - 0x20000000;
+    let t = sincos_poly(f32(rem) * 1.4629180792671596e-9); // 2 pi / 2^32
+    // q = 1: (cos, -sin); q = 2: -(sin, cos); q = 3: -(cos, -sin).
+    var sc = select(t, vec2<f32>(t.y, -t.x), (quadrant & 1u) != 0u);
+    return select(sc, -sc, (quadrant & 2u) != 0u);
+}
+
+// (sin, cos) of |a| * 2^level, given p = turns_product(mantissa of a) and its biased exponent.
+fn sincos_level(a_abs: f32, ex: u32, p: vec4<u32>, level: u32) -> vec2<f32> {
+    let scaled = a_abs * exp2(f32(level));
+    if (ex == 0u || scaled <= 0.78539816) {
+        return sincos_poly(scaled);
     }
-    if (neg) {
+    // |a| = m * 2^(ex - 150): the binary point of p sits at bit 246 - ex - level.
+    let lo = i32(246u) - i32(ex) - i32(level) - 32;
+    return sincos_turn(extract32(p, lo));
+}
+
+// (sin, cos) of any finite f32 a.
+fn sincos_accurate(a: f32) -> vec2<f32> {
+    let bits = bitcast<u32>(a);
+    let ex = (bits >> 23u) & 0xffu;
+    let p = turns_product((bits & 0x7fffffu) | 0x800000u);
+    var sc = sincos_level(abs(a), ex, p, 0u);
+    if ((bits >> 31u) != 0u) {
         sc.x = -sc.x;
     }
     return sc;
 }
+
+// ---- end of shared sin/cos ----
 
 @compute @workgroup_size(64)
 fn main(
@@ -117,20 +124,25 @@ fn main(
     @builtin(local_invocation_index) li: u32,
 ) {
     let gid = (wg.y * nwg.x + wg.x) * 64u + li;
-    let per_row = 3u * prm.levels;
-    let row = gid / per_row;
+    let row = gid / 3u;
     if (row >= prm.rows) {
         return;
     }
-    let j = gid % per_row;
-    let c = j / prm.levels;
-    let level = j % prm.levels;
-    let xv = x[row * 3u + c];
+    let c = gid % 3u;
+    let xv = x[gid];
     let base = row * prm.width;
-    if (j < 3u) {
-        pe[base + j] = x[row * 3u + j];
+    pe[base + c] = xv;
+    let bits = bitcast<u32>(xv);
+    let ex = (bits >> 23u) & 0xffu;
+    let neg = (bits >> 31u) != 0u;
+    let p = turns_product((bits & 0x7fffffu) | 0x800000u);
+    let a = abs(xv);
+    let levels = prm.levels;
+    let so = base + 3u + c * levels;
+    let co = so + 3u * levels;
+    for (var i = 0u; i < levels; i++) {
+        let sc = sincos_level(a, ex, p, i);
+        pe[so + i] = select(sc.x, -sc.x, neg);
+        pe[co + i] = sc.y;
     }
-    let sc = sincos_scaled(xv, level);
-    pe[base + 3u + j] = sc.x;
-    pe[base + 3u + 3u * prm.levels + j] = sc.y;
 }

@@ -167,7 +167,7 @@ struct Weights {
     star: DenseBuf,
     global: Vec<DenseBuf>,
     logit: DenseBuf,
-    /// `head.offset.w` as `[T][G][S3]`.
+    /// `head.offset.w` as `[T][G][S4]` vec4.
     offset_w: wgpu::Buffer,
     offset_b: wgpu::Buffer,
     anchors: wgpu::Buffer,
@@ -306,12 +306,13 @@ impl GpuDetector {
             decode: ctx.pipeline("decode")?,
         };
 
-        // Offsets transposed per cell: [T][G][S3].
-        let mut ow = vec![0f32; t_cells * g * s3];
+        // Offsets transposed per cell: [T][G][S4 * 4], zero-padded columns.
+        let s4 = s3.div_ceil(4);
+        let mut ow = vec![0f32; t_cells * g * s4 * 4];
         for t in 0..t_cells {
             for i in 0..g {
                 for col in 0..s3 {
-                    ow[(t * g + i) * s3 + col] = w.offset.at(i, t * s3 + col);
+                    ow[(t * g + i) * s4 * 4 + col] = w.offset.at(i, t * s3 + col);
                 }
             }
         }
@@ -694,7 +695,7 @@ impl GpuDetector {
             0,
             &self.pipes.encode,
             &[&st.params[0], &st.rows, &st.pe],
-            (rows * 3 * levels) as u64,
+            (rows * 3) as u64,
         );
         if want.dump {
             self.dump_copy(&mut enc, &mut dumps, &st.pe, rows * pw);
@@ -836,7 +837,13 @@ impl GpuDetector {
         self.write_params(
             st,
             SLOT_OFFSETS,
-            &[count as u32, g as u32, s3 as u32, t_cells as u32],
+            &[
+                count as u32,
+                g as u32,
+                s3 as u32,
+                t_cells as u32,
+                s3.div_ceil(4) as u32,
+            ],
         );
         self.pass(
             &mut enc,
