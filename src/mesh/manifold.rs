@@ -5,7 +5,9 @@
 //!    (opening angle at a shared edge below `min_dihedral_deg`) or a duplicate, and every
 //!    vertex link stays a disjoint union of paths (several open fans are tolerated here, so
 //!    growth from separate seeds is not blocked) or one single cycle (a closed fan, which then
-//!    accepts nothing more). Each accepted face also joins an orientation union-find (with
+//!    accepts nothing more). A triangle predicted by a single vertex may not start a second
+//!    fan at a vertex that already has a multi-vote face (the signature of noise overlapping a
+//!    confirmed surface). Each accepted face also joins an orientation union-find (with
 //!    parity): a triangle whose neighbours demand contradictory windings inside one component
 //!    would make the surface non-orientable (a twist) and is refused, so the output is
 //!    orientable and comes out consistently wound.
@@ -186,7 +188,7 @@ impl<'a> Builder<'a> {
             verts,
             faces: Vec::with_capacity(cap),
             rank: Vec::with_capacity(cap),
-            edges: fx_map_with_capacity(cap * 3 / 2 + 16),
+            edges: fx_map_with_capacity(cap * 2 + 16),
             vs: vec![VState::default(); verts.len()],
             cos_fold,
             uf_parent: Vec::with_capacity(cap),
@@ -583,7 +585,7 @@ pub fn select_manifold(
     } else {
         0.0
     };
-    // quality (None = invalid)
+    // shape quality; -1 marks invalid triangles (bad index, degenerate, below min_quality)
     let quality: Vec<f64> = tris
         .par_iter()
         .map(|t| {
@@ -644,7 +646,7 @@ pub fn select_manifold(
     }
     let pinched = b.vs.iter().any(|s| s.paths.len() > 1);
     let mut faces = std::mem::take(&mut b.faces);
-    let mut rank = std::mem::take(&mut b.rank);
+    let rank = std::mem::take(&mut b.rank);
     if pinched || opts.refill {
         let mut alive = vec![true; faces.len()];
         if pinched {
@@ -669,13 +671,11 @@ pub fn select_manifold(
             }
         }
         faces = (0..b2.faces.len() as u32).map(|f| b2.oriented(f)).collect();
-        rank = b2.rank;
     } else {
         let mut b = b;
         b.faces = faces;
         faces = (0..b.faces.len() as u32).map(|f| b.oriented(f)).collect();
     }
-    drop(rank);
     stats.faces = faces.len();
     (faces, stats)
 }
