@@ -8,6 +8,7 @@
 use std::num::NonZeroUsize;
 use std::ops::Range;
 
+use crate::patch_frame::{canonical_frame, rotate};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
@@ -266,6 +267,7 @@ impl<'a> KnnIndex<'a> {
             let scale = self.params.eta0 / d0;
             out.centre.push(i);
             out.d0.push(d0);
+            let start = out.rows_f64.len();
             for &(_, j) in &nb {
                 let q = self.points[j as usize];
                 let x = [
@@ -275,6 +277,12 @@ impl<'a> KnnIndex<'a> {
                 ];
                 out.idx.push(j);
                 out.rows_f64.push(x);
+            }
+            // Into the patch's canonical frame (docs/model-contract.md).
+            let rows = &mut out.rows_f64[start..];
+            let frame = canonical_frame(rows);
+            for x in rows.iter_mut() {
+                *x = rotate(&frame, *x);
                 out.rows_f32.extend(x.iter().map(|&v| v as f32));
             }
         }

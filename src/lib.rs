@@ -13,6 +13,7 @@ pub mod knn;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod patch_frame;
 pub mod pipeline;
 pub mod progress;
 pub mod shipped;

@@ -126,8 +126,8 @@ fn refuses_wrong_architecture() {
         "model file m.onnx: architecture pointnet-9000, expected circnet-star-v1"
     );
     let mut p = proto();
-    set_config(&mut p, |v| v["format_version"] = 2.into());
-    assert!(refuse(&p).contains("format_version 2, expected 1"));
+    set_config(&mut p, |v| v["format_version"] = 1.into());
+    assert!(refuse(&p).contains("format_version 1, expected 2"));
     let mut p = proto();
     set_config(&mut p, |v| {
         v["anchors"]["offset_order"] = serde_json::json!(["phi", "theta", "rho"])

@@ -150,8 +150,9 @@ mod tests {
             let c = g.decode(t, [0.3, -0.2, 0.1]);
             let (t2, off) = g.locate(c).unwrap();
             assert_eq!(t2, t);
-            assert!((off[0] - 0.3).abs() < 1e-9 && (off[1] + 0.2).abs() < 1e-9);
-            assert!((off[2] - 0.1).abs() < 1e-9);
+            // Offsets enter as f32: 0.3f32 differs from 0.3 by ~1e-8.
+            assert!((off[0] - 0.3).abs() < 1e-6 && (off[1] + 0.2).abs() < 1e-6);
+            assert!((off[2] - 0.1).abs() < 1e-6);
         }
         assert!(g.locate([0.25, 0.0, 0.0]).is_none());
         assert_eq!(g.locate([1e-3, 0.0, 0.0]).unwrap().0, g.cell_index(0, 6, 3));

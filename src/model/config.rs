@@ -5,9 +5,11 @@ use serde::{Deserialize, Serialize};
 /// Metadata key holding the JSON config.
 pub const CONFIG_KEY: &str = "circmesh.config";
 /// The only format version this importer understands.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// The only architecture this importer implements.
 pub const ARCHITECTURE: &str = "circnet-star-v1";
+/// The only canonical patch frame implemented (`crate::patch_frame`).
+pub const FRAME: &str = "pca-nn-v1";
 /// The cell ordering string of the contract.
 pub const CELL_ORDER: &str = "t = (i_rho * n_theta + i_theta) * n_phi + i_phi";
 
@@ -17,6 +19,8 @@ pub struct ModelConfig {
     pub architecture: String,
     pub k: usize,
     pub eta0: f64,
+    /// Canonical patch frame the rows are rotated into.
+    pub frame: String,
     pub pe_levels: usize,
     pub s: usize,
     pub anchors: AnchorConfig,
@@ -91,6 +95,9 @@ impl ModelConfig {
                 "architecture {}, expected {ARCHITECTURE}",
                 self.architecture
             ));
+        }
+        if self.frame != FRAME {
+            return Err(format!("patch frame {}, expected {FRAME}", self.frame));
         }
         let a = &self.anchors;
         if self.k < 2 {

@@ -85,11 +85,11 @@ def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict
             q = np.asarray(query[j], np.int64)
         else:
             q = rng.choice(it.has_faces, size=min(per_mesh, it.has_faces.shape[0]), replace=False)
-        x, idx, scale, q = build_patches(v, q, k, eta0, tree=cKDTree(v))
+        x, idx, scale, q, frames = build_patches(v, q, k, eta0, tree=cKDTree(v), return_frames=True)
         if query is None:  # training: drop the rare exploded patches (d0 far below the spacing)
             ok = np.abs(x).max(axis=(1, 2)) < max_extent
-            x, idx, scale, q = x[ok], idx[ok], scale[ok], q[ok]
-        pairs = adjacent_pairs(v, it.faces, it.csr, q, idx, scale, grid, min_angle, max_angle)
+            x, idx, scale, q, frames = x[ok], idx[ok], scale[ok], q[ok], frames[ok]
+        pairs = adjacent_pairs(v, it.faces, it.csr, q, idx, scale, frames, grid, min_angle, max_angle)
         occ, ign, pr, pc, pg, pn = cell_targets(pairs, q.shape[0], grid.n_cells)
         xs.append(x)
         occs.append(occ)

@@ -17,7 +17,8 @@ from onnx import TensorProto, helper, numpy_helper
 from .anchors import DEFAULT_GRID, AnchorGrid
 from .model import ARCHITECTURE, CircNet, ModelConfig
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+FRAME = "pca-nn-v1"  # canonical patch frame of docs/model-contract.md
 OPSET = 17
 
 
@@ -25,7 +26,7 @@ def model_metadata(cfg: ModelConfig, grid: AnchorGrid = DEFAULT_GRID, threshold:
                    fit_tol: float = 0.2, eta0: float = 0.01, training: dict | None = None) -> dict:
     return {
         "format_version": FORMAT_VERSION, "architecture": ARCHITECTURE,
-        "k": cfg.k, "eta0": eta0, "pe_levels": cfg.pe_levels, "s": cfg.s,
+        "k": cfg.k, "eta0": eta0, "frame": FRAME, "pe_levels": cfg.pe_levels, "s": cfg.s,
         "anchors": grid.to_metadata(),
         "widths": cfg.widths(),
         "threshold": threshold, "decode": {"fit_tol": fit_tol},

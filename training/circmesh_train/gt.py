@@ -1,7 +1,7 @@
 """Ground truth for patches (docs/model-contract.md, "Ground truth").
 
 For each query vertex p and each adjacent face (p, a, b): the 3D circumcentre, in p's normalised
-patch frame, matched to an anchor cell. A pair is a *positive* when its centre is finite, within
+and rotated (canonical) patch frame, matched to an anchor cell. A pair is a *positive* when its centre is finite, within
 R, both other vertices are in the patch, and the triangle is not degenerate (every angle in
 [min_angle, max_angle]). Cells holding only non-positive pairs that are in range are *ignored* by
 the loss (neither positive nor negative).
@@ -25,7 +25,7 @@ def gather_ranges(ptr: np.ndarray, items: np.ndarray, query: np.ndarray):
     return items[np.repeat(starts, counts) + off], rows
 
 
-def adjacent_pairs(verts, faces, csr, query, idx, scale, grid: AnchorGrid = DEFAULT_GRID,
+def adjacent_pairs(verts, faces, csr, query, idx, scale, frames, grid: AnchorGrid = DEFAULT_GRID,
                    min_angle: float = 15.0, max_angle: float = 150.0) -> dict:
     """All (query vertex, adjacent face) pairs with their centre, cell, offsets and flags."""
     ptr, fids = csr
@@ -37,6 +37,7 @@ def adjacent_pairs(verts, faces, csr, query, idx, scale, grid: AnchorGrid = DEFA
     a, b = tri[ar, (pos + 1) % 3], tri[ar, (pos + 2) % 3]
     vp, va, vb = verts[p], verts[a], verts[b]
     c = (circumcentres(vp, va, vb) - vp) * scale[rows, None]
+    c = np.einsum("nij,nj->ni", frames[rows], c)  # into the patch's canonical frame
     finite = np.all(np.isfinite(c), axis=1)
     c = np.where(finite[:, None], c, 0.0)
     ang = triangle_angles(vp, va, vb)

@@ -1,6 +1,8 @@
-"""K-nearest-neighbour patches (docs/model-contract.md, "Patches").
+"""K-nearest-neighbour patches (docs/model-contract.md, "Patches" and "Canonical frame").
 
-K other points (never p itself), sorted by squared distance then by index; rows scaled by eta0 / d0.
+K other points (never p itself), sorted by squared distance then by index; rows scaled by eta0 / d0,
+then rotated into the patch's canonical frame (normal = smallest principal axis, x towards the
+nearest neighbour), so the network never has to learn rotation equivariance.
 """
 from __future__ import annotations
 
@@ -71,13 +73,42 @@ def normalise(points: np.ndarray, query: np.ndarray, idx: np.ndarray, d2: np.nda
     return x, scale
 
 
+def canonical_frames(x: np.ndarray) -> np.ndarray:
+    """Per-patch rotation R [n, 3, 3] with rows (e1, e2, nrm), docs/model-contract.md:
+    nrm = unit eigenvector of the smallest eigenvalue of the rows' covariance (about their mean),
+    signed so that its first component with |value| > 0.5 is positive; e1 = the in-plane part of
+    the first row whose in-plane part is at least half its length, normalised; e2 = nrm x e1."""
+    m = x.mean(axis=1, keepdims=True)
+    d = x - m
+    cov = np.einsum("nki,nkj->nij", d, d) / x.shape[1]
+    _, vec = np.linalg.eigh(cov)
+    nrm = vec[:, :, 0]
+    first = np.argmax(np.abs(nrm) > 0.5, axis=1)
+    nrm = nrm * np.sign(nrm[np.arange(len(nrm)), first])[:, None]
+    inpl = x - np.einsum("nk,ni->nki", np.einsum("nki,ni->nk", x, nrm), nrm)
+    ok = np.linalg.norm(inpl, axis=2) >= 0.5 * np.linalg.norm(x, axis=2)
+    k0 = np.argmax(ok, axis=1)
+    e1 = inpl[np.arange(len(x)), k0]
+    e1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(nrm, e1)
+    return np.stack([e1, e2, nrm], axis=1)
+
+
+def rotate_rows(frames: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x'_k = R x_k for every row of every patch."""
+    return np.einsum("nij,nkj->nki", frames, x)
+
+
 def build_patches(points: np.ndarray, query: np.ndarray | None = None, k: int = K_DEFAULT,
-                  eta0: float = ETA0_DEFAULT, tree: cKDTree | None = None):
-    """Returns (x f64 [n, k, 3], idx int64 [n, k], scale f64 [n], query int64 [n])."""
+                  eta0: float = ETA0_DEFAULT, tree: cKDTree | None = None, return_frames: bool = False):
+    """Returns (x f64 [n, k, 3] in the canonical frame, idx int64 [n, k], scale f64 [n],
+    query int64 [n]), plus the frames R [n, 3, 3] when return_frames is set."""
     pts = check_cloud(points)
     if query is None:
         query = np.arange(pts.shape[0])
     query = np.asarray(query, dtype=np.int64)
     idx, d2 = knn(pts, query, k, tree)
     x, scale = normalise(pts, query, idx, d2, eta0)
-    return x, idx, scale, query
+    frames = canonical_frames(x)
+    x = rotate_rows(frames, x)
+    return (x, idx, scale, query, frames) if return_frames else (x, idx, scale, query)
