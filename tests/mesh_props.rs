@@ -214,3 +214,36 @@ fn hostile_inputs_do_not_panic() {
     let (m, _) = assemble(&pts, &[], &AssembleOptions::default());
     assert!(m.faces.is_empty());
 }
+
+#[test]
+fn enforce_manifold_on_raw_face_sets() {
+    for seed in 0..300u64 {
+        let mut r = rng(5000 + seed);
+        let n = r.random_range(3..40u32);
+        let m = r.random_range(0..150);
+        let faces: Vec<[u32; 3]> = (0..m)
+            .map(|_| {
+                [
+                    r.random_range(0..n + 2), // a few out-of-range indices
+                    r.random_range(0..n),
+                    r.random_range(0..n),
+                ]
+            })
+            .collect();
+        let rank: Vec<u32> = (0..faces.len() as u32)
+            .map(|_| r.random_range(0..1000))
+            .collect();
+        let mut alive = vec![true; faces.len()];
+        let removed = circmesh::mesh::enforce_manifold(n as usize, &faces, &rank, &mut alive);
+        let kept: Vec<[u32; 3]> = faces
+            .iter()
+            .zip(&alive)
+            .filter(|x| *x.1)
+            .map(|x| *x.0)
+            .collect();
+        assert_eq!(kept.len() + removed, faces.len());
+        let rep = circmesh::mesh::check_faces(n as usize, &kept);
+        assert!(rep.is_manifold(), "seed {seed}: {rep:?}");
+        assert_eq!(rep.degenerate_faces, 0);
+    }
+}

@@ -96,7 +96,9 @@ pub fn assemble(
     };
     stats.holes = fill_holes(vertices, &mut faces, &hopts);
     let t3 = Instant::now();
-    // Safety net: the stages above are manifold by construction; verify and repair anyway.
+    stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
+    let t4 = Instant::now();
+    // Safety net: the stages above are manifold by construction; verify, and repair anyway.
     let mut report = check_faces(vertices.len(), &faces);
     if !report.is_manifold() || report.degenerate_faces > 0 || report.duplicate_faces > 0 {
         let rank: Vec<u32> = (0..faces.len() as u32).collect();
@@ -114,20 +116,18 @@ pub fn assemble(
             s.sort_unstable();
             seen.insert(s)
         });
+        stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
+        report = check_faces(vertices.len(), &faces);
     }
-    let t4 = Instant::now();
-    stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
-    let t5 = Instant::now();
-    report = check_faces(vertices.len(), &faces);
     stats.report = report;
-    let t6 = Instant::now();
+    let t5 = Instant::now();
     stats.seconds = StageSeconds {
         soup: (t1 - t0).as_secs_f64(),
         select: (t2 - t1).as_secs_f64(),
         holes: (t3 - t2).as_secs_f64(),
-        orient: (t5 - t4).as_secs_f64(),
-        check: (t4 - t3).as_secs_f64() + (t6 - t5).as_secs_f64(),
-        total: (t6 - t0).as_secs_f64(),
+        orient: (t4 - t3).as_secs_f64(),
+        check: (t5 - t4).as_secs_f64(),
+        total: (t5 - t0).as_secs_f64(),
     };
     (
         Mesh {
