@@ -1,6 +1,7 @@
 //! GPU vs CPU detector throughput on one cloud:
 //! `cargo run --release --example bench_gpu -- [CLOUD] [MODEL] [N_PATCHES] [CHUNK]`
-//! (defaults: examples/kitten.ply, the shipped model, every point, 2048). Times detect + decode
+//! (defaults: examples/kitten.ply, the shipped model, every point, 2048). MODEL `synthetic-v1`
+//! is the random test model re-widthed to the v1 training config with random weights. Times detect + decode
 //! (`candidates`) on both backends over the same patches, prints patches per second, the GPU
 //! time per stage from timestamp queries, and the FLOPs per patch of the model.
 
@@ -16,6 +17,8 @@ fn main() -> anyhow::Result<()> {
     let cloud_path = args.get(1).cloned().unwrap_or("examples/kitten.ply".into());
     let model = match args.get(2).map(String::as_str) {
         None | Some("shipped") => circmesh::shipped::shipped_model()?,
+        Some("synthetic-v1") => synthetic_v1(&Model::load("tests/data/random-model.onnx")?),
+        Some("synthetic-v1-big") => synthetic_big(&Model::load("tests/data/random-model.onnx")?),
         Some(p) => Model::load(p)?,
     };
     let cloud = circmesh::io::read_points(std::path::Path::new(&cloud_path))?;
@@ -32,6 +35,12 @@ fn main() -> anyhow::Result<()> {
     let thr = cfg.threshold as f32;
     let index = KnnIndex::new(&cloud.points, None, PatchParams::from_config(cfg))?;
     let patches = index.patches_range(0..n)?;
+    let model = if args.get(2).is_some_and(|a| a.starts_with("synthetic")) {
+        calibrate(model, &patches, 10.0)?
+    } else {
+        model
+    };
+    let cfg = &model.config;
 
     // FLOPs per patch (multiply-add = 2).
     let w = &model.weights;
@@ -104,4 +113,105 @@ fn main() -> anyhow::Result<()> {
     }
     println!("GPU time per stage:\n{}", st.stage_table());
     Ok(())
+}
+
+/// The random test model with the v1 widths (point 32x3, beta 8, global 256x2), random weights.
+fn synthetic_v1(base: &Model) -> Model {
+    use circmesh::model::Dense;
+    let mut m = base.clone();
+    let (c, beta, g) = (32usize, 8usize, 256usize);
+    m.config.widths.point = vec![c, c, c];
+    m.config.widths.star_beta = beta;
+    m.config.widths.global = vec![g, g];
+    let mut x: u64 = 0x9e3779b97f4a7c15;
+    let mut rnd = move || {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut dense = |n_in: usize, n_out: usize, bias: f32| Dense {
+        n_in,
+        n_out,
+        w: (0..n_in * n_out)
+            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
+            .collect(),
+        b: (0..n_out).map(|_| bias + 0.1 * rnd() as f32).collect(),
+    };
+    let pw = m.config.pe_width();
+    let t = m.config.n_cells();
+    let s3 = m.config.s * 3;
+    m.weights.point = vec![dense(pw, c, 0.0), dense(c, c, 0.0), dense(c, c, 0.0)];
+    m.weights.star = dense(c, c * beta, 0.0);
+    m.weights.global = vec![dense(c * beta, g, 0.0), dense(g, g, 0.0)];
+    m.weights.logit = dense(g, t, -4.0);
+    m.weights.offset = dense(g, t * s3, 0.0);
+    m
+}
+
+/// The reference CircNet widths (point 32x3, beta 16, global 1024x2).
+fn synthetic_big(base: &Model) -> Model {
+    let mut m = synthetic_v1(base);
+    let (c, beta, g) = (32usize, 16usize, 1024usize);
+    let v1 = synthetic_v1(base);
+    m.config.widths.star_beta = beta;
+    m.config.widths.global = vec![g, g];
+    let mut x: u64 = 7;
+    let mut rnd = move || {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut dense = |n_in: usize, n_out: usize| circmesh::model::Dense {
+        n_in,
+        n_out,
+        w: (0..n_in * n_out)
+            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
+            .collect(),
+        b: (0..n_out).map(|_| 0.1 * rnd() as f32).collect(),
+    };
+    let t = m.config.n_cells();
+    let s3 = m.config.s * 3;
+    m.weights.point = v1.weights.point;
+    m.weights.star = dense(c, c * beta);
+    m.weights.global = vec![dense(c * beta, g), dense(g, g)];
+    m.weights.logit = dense(g, t);
+    m.weights.offset = dense(g, t * s3);
+    m
+}
+
+/// Shifts the logit biases of a synthetic model so that about `per_patch` cells per patch pass
+/// the threshold (as a trained model would), measured on the CPU backend.
+fn calibrate(
+    mut model: Model,
+    patches: &circmesh::knn::Patches,
+    per_patch: f64,
+) -> anyhow::Result<Model> {
+    use circmesh::detect::{DetectOptions, Detector};
+    let n = patches.len().min(256);
+    let sample = circmesh::knn::Patches {
+        k: patches.k,
+        centre: patches.centre[..n].to_vec(),
+        idx: patches.idx[..n * patches.k].to_vec(),
+        rows_f32: patches.input(0..n).to_vec(),
+        rows_f64: patches.rows_f64[..n * patches.k].to_vec(),
+        d0: patches.d0[..n].to_vec(),
+        skipped: Vec::new(),
+    };
+    let det = CpuDetector::new(model.clone()).detect(
+        &sample,
+        &DetectOptions {
+            threshold: model.config.threshold as f32,
+            keep_logits: true,
+        },
+    )?;
+    let mut l = det.logits.unwrap_or_default();
+    l.sort_unstable_by(|a, b| b.total_cmp(a));
+    let q = l[((per_patch * n as f64) as usize).min(l.len() - 1)];
+    let shift = circmesh::detect::logit_threshold(model.config.threshold as f32) - q;
+    for b in &mut model.weights.logit.b {
+        *b += shift;
+    }
+    Ok(model)
 }
