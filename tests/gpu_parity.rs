@@ -55,6 +55,35 @@ fn cmp(stage: &str, got: &[f32], want: &[f32], rel: f64) -> f64 {
     worst
 }
 
+/// `s[c*beta + j] = sum_k relu(h_k . W[:, c*beta + j] + b) * h[k, c]`, accumulated in f64.
+fn star_reference(
+    h: &[f32],
+    np: usize,
+    k: usize,
+    star: &circmesh::model::Dense,
+    beta: usize,
+) -> Vec<f32> {
+    let (c_in, cb) = (star.n_in, star.n_out);
+    let mut s = vec![0f32; np * cb];
+    for p in 0..np {
+        let mut acc = vec![0f64; cb];
+        for kk in 0..k {
+            let hk = &h[(p * k + kk) * c_in..(p * k + kk + 1) * c_in];
+            for (o, a) in acc.iter_mut().enumerate() {
+                let mut g = star.b[o] as f64;
+                for (i, &hv) in hk.iter().enumerate() {
+                    g += hv as f64 * star.at(i, o) as f64;
+                }
+                *a += g.max(0.0) * hk[o / beta] as f64;
+            }
+        }
+        for (o, a) in acc.iter().enumerate() {
+            s[p * cb + o] = *a as f32;
+        }
+    }
+    s
+}
+
 fn offset_t(model: &Model) -> Vec<f32> {
     let cfg = &model.config;
     let (t_cells, s3, g) = (cfg.n_cells(), cfg.s * 3, cfg.global_width());
@@ -114,9 +143,8 @@ fn stage_parity(
         input = &d.point[i];
     }
 
-    let mut g = Vec::new();
-    let mut sv = vec![0f32; np * w.star.n_out];
-    cpu::star_conv(input, np, k, &w.star, cfg.widths.star_beta, &mut g, &mut sv);
+    // The contract's star convolution in f64 (the CPU twin's blocking parameters are its own).
+    let sv = star_reference(input, np, k, &w.star, cfg.widths.star_beta);
     rep.worst
         .push(("star_conv", cmp("star_conv", &d.star, &sv, rel)));
 
@@ -275,11 +303,13 @@ fn gpu_stages_golden_patches() {
 
 #[test]
 fn gpu_stages_real_cloud_chunked() {
-    // Small chunks, so that the run spans several chunks and selection regrowth.
     let model = Model::load(data("random-model.onnx")).unwrap();
     let patches = kitten_patches(&model, 20);
+    // Small chunks (several chunks, selection regrowth) and a tiny workgroup-grid limit, so
+    // that every dispatch takes the 2D path.
     let opts = GpuOptions {
         chunk_patches: 96,
+        max_workgroups_per_dim: 7,
         ..GpuOptions::default()
     };
     let Some(g) = gpu("gpu_stages_real_cloud_chunked", &model, opts) else {

@@ -62,6 +62,9 @@ pub struct GpuOptions {
     pub timestamps: bool,
     /// Margin on the decode error `e` below which an f32 decision is redone in f64.
     pub decode_margin: f32,
+    /// Lowers the workgroups-per-dimension limit past which dispatches go 2D (0: the
+    /// adapter's limit, normally 65,535); tests set it small to exercise the 2D path.
+    pub max_workgroups_per_dim: u32,
 }
 
 impl Default for GpuOptions {
@@ -70,6 +73,7 @@ impl Default for GpuOptions {
             chunk_patches: 2048,
             timestamps: true,
             decode_margin: 3e-5,
+            max_workgroups_per_dim: 0,
         }
     }
 }
@@ -574,7 +578,11 @@ impl GpuDetector {
         });
         p.set_pipeline(pipe);
         p.set_bind_group(0, &bg, &[]);
-        let (x, y) = self.ctx.grid(threads);
+        let limit = match self.opts.max_workgroups_per_dim {
+            0 => u32::MAX,
+            l => l,
+        };
+        let (x, y) = self.ctx.grid_limited(threads, limit);
         p.dispatch_workgroups(x, y, 1);
     }
 
@@ -622,7 +630,11 @@ impl GpuDetector {
 
     fn grow_selection(&self, st: &mut State, need: usize) {
         let cfg = &self.model.config;
-        let cap = need.next_power_of_two();
+        // Never past a whole chunk's cells: that bound is what the chunk size was fitted to.
+        let cap = need
+            .next_power_of_two()
+            .min(self.chunk * cfg.n_cells())
+            .max(need);
         st.cap = cap;
         st.keys = self.ctx.storage("keys", cap as u64 * 4);
         st.vals = self.ctx.storage("vals", cap as u64 * 4);

@@ -232,16 +232,25 @@ impl GpuContext {
 
     /// Compiles one of [`SHADERS`] into a compute pipeline (entry point `main`, auto layout).
     pub fn pipeline(&self, name: &str) -> Result<wgpu::ComputePipeline, GpuError> {
-        let src = SHADERS
+        let embedded = SHADERS
             .iter()
             .find(|(n, _)| *n == name)
             .map(|(_, s)| *s)
             .ok_or_else(|| GpuError::Device(format!("no shader {name}")))?;
+        // Kernel development: CIRCMESH_SHADER_DIR overrides the embedded sources.
+        let src: Cow<str> = match std::env::var_os("CIRCMESH_SHADER_DIR") {
+            Some(dir) => {
+                std::fs::read_to_string(std::path::Path::new(&dir).join(format!("{name}.wgsl")))
+                    .map(Cow::Owned)
+                    .unwrap_or(Cow::Borrowed(embedded))
+            }
+            None => Cow::Borrowed(embedded),
+        };
         let module = self
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(name),
-                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(src)),
+                source: wgpu::ShaderSource::Wgsl(src),
             });
         let p = self
             .device
@@ -350,8 +359,17 @@ impl GpuContext {
     /// Workgroup grid for `threads` invocations of [`WORKGROUP`]: 1D up to the per-dimension
     /// limit, 2D past it (kernels linearise `wg.y * num_workgroups.x + wg.x`).
     pub fn grid(&self, threads: u64) -> (u32, u32) {
+        self.grid_limited(threads, u32::MAX)
+    }
+
+    /// [`GpuContext::grid`] with the per-dimension limit lowered to `limit` (tests).
+    pub fn grid_limited(&self, threads: u64, limit: u32) -> (u32, u32) {
         let groups = threads.div_ceil(WORKGROUP as u64).max(1);
-        let max = self.limits.max_compute_workgroups_per_dimension.max(1) as u64;
+        let max = self
+            .limits
+            .max_compute_workgroups_per_dimension
+            .min(limit)
+            .max(1) as u64;
         if groups <= max {
             (groups as u32, 1)
         } else {
