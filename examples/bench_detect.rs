@@ -97,6 +97,27 @@ fn main() {
     let t_det = t1.elapsed().as_secs_f64();
     let c_det = cpu_seconds() - c1;
 
+    // Optional block-size sweep: CIRCMESH_BENCH_BLOCKS="32x4,64x8" (interleaved, 3 rounds).
+    if let Ok(spec) = std::env::var("CIRCMESH_BENCH_BLOCKS") {
+        let configs: Vec<(usize, usize)> = spec
+            .split(',')
+            .map(|c| {
+                let (a, b) = c.split_once('x').expect("NxM");
+                (a.parse().unwrap(), b.parse().unwrap())
+            })
+            .collect();
+        let model = det.model().clone();
+        for round in 0..3 {
+            for &(nb, sb) in &configs {
+                let d2 = CpuDetector::new(model.clone()).with_blocks(nb, sb);
+                let c0 = cpu_seconds();
+                d2.detect(&patches, &DetectOptions::new(threshold)).unwrap();
+                let c = cpu_seconds() - c0;
+                println!("round {round} blocks {nb}x{sb}: {c:.2} CPU s");
+            }
+        }
+    }
+
     let t2 = Instant::now();
     let cands = circmesh::decode::decode_detections(&patches, &d, &grid, fit_tol);
     let t_dec = t2.elapsed().as_secs_f64();

@@ -28,7 +28,43 @@ fn u32s(v: &Value) -> Vec<u32> {
         .collect()
 }
 
-/// Runs the whole parity check; returns (patches, selected cells, triangles) compared.
+/// Eigenvalues (ascending) of the covariance of a patch's rows (rotation invariant).
+fn cov_eigenvalues(rows: &[[f64; 3]]) -> [f64; 3] {
+    let n = rows.len() as f64;
+    let m: [f64; 3] = std::array::from_fn(|a| rows.iter().map(|x| x[a]).sum::<f64>() / n);
+    let mut c = [[0.0; 3]; 3];
+    for x in rows {
+        for i in 0..3 {
+            for j in 0..3 {
+                c[i][j] += (x[i] - m[i]) * (x[j] - m[j]) / n;
+            }
+        }
+    }
+    // Closed form for symmetric 3x3 (trigonometric method).
+    let p1 = c[0][1].powi(2) + c[0][2].powi(2) + c[1][2].powi(2);
+    let q = (c[0][0] + c[1][1] + c[2][2]) / 3.0;
+    let p2 = (0..3).map(|i| (c[i][i] - q).powi(2)).sum::<f64>() + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if p == 0.0 {
+        return [q; 3];
+    }
+    let b: [[f64; 3]; 3] = std::array::from_fn(|i| {
+        std::array::from_fn(|j| (c[i][j] - if i == j { q } else { 0.0 }) / p)
+    });
+    let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+        - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
+    let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    let e_max = q + 2.0 * p * phi.cos();
+    let e_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+    [e_min, 3.0 * q - e_max - e_min, e_max]
+}
+
+/// Runs the whole parity check; returns (patches compared, selected cells, triangles).
+///
+/// Per the contract, a patch whose two smallest covariance eigenvalues are within 1e-3 of the
+/// largest has an ill-conditioned canonical frame (LAPACK and the Rust Jacobi solver may pick
+/// different axes): such a patch is only compared when its rows agree anyway.
 fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let model = Model::load(model_path).unwrap();
     let doc: Value = serde_json::from_str(&std::fs::read_to_string(golden_path).unwrap()).unwrap();
@@ -58,6 +94,7 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let index = KnnIndex::new(&cloud, None, PatchParams::from_config(&model.config)).unwrap();
     let patches = index.patches(&centres).unwrap();
     assert_eq!(patches.centre, centres, "no patch skipped");
+    let mut compare = vec![true; recs.len()];
     for (p, r) in recs.iter().enumerate() {
         let c = centres[p] as usize;
         // (serde_json's default float parsing is not always correctly rounded: 1 ulp slack.)
@@ -74,11 +111,19 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
         );
         let want = f64s(&r["patch"]);
         let got = &patches.rows_f32[p * k * 3..(p + 1) * k * 3];
-        for (i, (&g, &w)) in got.iter().zip(&want).enumerate() {
+        let rows_agree = got
+            .iter()
+            .zip(&want)
+            .all(|(&g, &w)| (g as f64 - w).abs() <= 1e-6);
+        if !rows_agree {
+            let ev = cov_eigenvalues(patches.rows(p));
+            let gap = (ev[1] - ev[0]) / ev[2];
             assert!(
-                (g as f64 - w).abs() <= 1e-6,
-                "patch row value {i} of point {c}: {g} vs {w}"
+                gap <= 1e-3,
+                "patch rows of point {c} differ with a well-conditioned frame (gap {gap:.2e})"
             );
+            eprintln!("point {c}: ill-conditioned frame (gap {gap:.2e}), rows differ; skipped");
+            compare[p] = false;
         }
     }
 
@@ -99,6 +144,19 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let mut n_sel = 0;
     let mut sel_iter = out.selected.iter().enumerate().peekable();
     for (p, r) in recs.iter().enumerate() {
+        let mut got_cells = Vec::new();
+        let mut got_sel = Vec::new();
+        while let Some((n, sel)) = sel_iter.peek().copied() {
+            if sel.patch as usize != p {
+                break;
+            }
+            sel_iter.next();
+            got_cells.push(sel.cell);
+            got_sel.push(n);
+        }
+        if !compare[p] {
+            continue;
+        }
         let want = f64s(&r["logits"]);
         for (t, (&g, &w)) in logits[p * t_cells..(p + 1) * t_cells]
             .iter()
@@ -112,67 +170,69 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
             );
         }
         let want_cells = u32s(&r["selected_cells"]);
+        assert_eq!(got_cells, want_cells, "selected cells of patch {p}");
         let want_offsets = r["selected_offsets"].as_array().unwrap();
-        let mut got_cells = Vec::new();
-        while let Some((n, sel)) = sel_iter.peek().copied() {
-            if sel.patch as usize != p {
-                break;
-            }
-            sel_iter.next();
-            got_cells.push(sel.cell);
-            if let Some(pos) = want_cells.iter().position(|&c| c == sel.cell) {
-                let wo = f64s(&want_offsets[pos]);
-                for j in 0..model.config.s {
-                    let o = out.offset(n, j);
-                    for a in 0..3 {
-                        let w = wo[j * 3 + a];
-                        assert!(
-                            close(o[a] as f64, w, 1e-4),
-                            "offset ({j},{a}) of cell {} patch {p}: {} vs {w}",
-                            sel.cell,
-                            o[a]
-                        );
-                    }
+        for (pos, &n) in got_sel.iter().enumerate() {
+            let wo = f64s(&want_offsets[pos]);
+            for j in 0..model.config.s {
+                let o = out.offset(n, j);
+                for a in 0..3 {
+                    let w = wo[j * 3 + a];
+                    assert!(
+                        close(o[a] as f64, w, 1e-4),
+                        "offset ({j},{a}) of cell {} patch {p}: {} vs {w}",
+                        got_cells[pos],
+                        o[a]
+                    );
                 }
             }
         }
-        assert_eq!(got_cells, want_cells, "selected cells of patch {p}");
         n_sel += got_cells.len();
     }
     eprintln!("worst logit relative error {worst:.2e}");
 
-    // Decoding.
+    // Decoding, patch by patch (candidates come in patch order, tri[0] = the centre).
     let cands = circmesh::detect::candidates(&det, &patches, threshold).unwrap();
-    let mut want_tris = Vec::new();
-    let mut want_conf = Vec::new();
-    for r in recs {
-        for (tri, conf) in r["triangles"]
+    let mut n_tri = 0;
+    let mut distinct = HashSet::new();
+    for (p, r) in recs.iter().enumerate() {
+        let mine: Vec<_> = cands.iter().filter(|c| c.tri[0] == centres[p]).collect();
+        if !compare[p] {
+            continue;
+        }
+        let want_tris: Vec<Vec<u32>> = r["triangles"]
             .as_array()
             .unwrap()
             .iter()
+            .map(u32s)
+            .collect();
+        let got_tris: Vec<Vec<u32>> = mine.iter().map(|c| c.tri.to_vec()).collect();
+        assert_eq!(got_tris, want_tris, "decoded triangles of patch {p}");
+        for (c, w) in mine
+            .iter()
             .zip(r["triangle_confidence"].as_array().unwrap())
         {
-            want_tris.push(u32s(tri));
-            want_conf.push(conf.as_f64().unwrap());
+            let w = w.as_f64().unwrap();
+            assert!(
+                close(c.confidence as f64, w, 1e-4),
+                "{} vs {w}",
+                c.confidence
+            );
         }
+        n_tri += got_tris.len();
+        distinct.extend(got_tris);
     }
-    let got_tris: Vec<Vec<u32>> = cands.iter().map(|c| c.tri.to_vec()).collect();
-    assert_eq!(got_tris, want_tris, "decoded triangles");
-    for (c, &w) in cands.iter().zip(&want_conf) {
-        assert!(
-            close(c.confidence as f64, w, 1e-4),
-            "{} vs {w}",
-            c.confidence
-        );
-    }
-    let distinct: HashSet<_> = got_tris.iter().collect();
+    let n_cmp = compare.iter().filter(|&&c| c).count();
     eprintln!(
-        "{} patches, {n_sel} selected cells, {} triangles ({} distinct)",
+        "{n_cmp} of {} patches compared, {n_sel} selected cells, {n_tri} triangles ({} distinct)",
         recs.len(),
-        got_tris.len(),
         distinct.len()
     );
-    (recs.len(), n_sel, got_tris.len())
+    assert!(
+        n_cmp * 10 >= recs.len() * 9,
+        "at least 90% of the patches compared"
+    );
+    (n_cmp, n_sel, n_tri)
 }
 
 #[test]
@@ -210,4 +270,22 @@ fn parity_env_model() {
         return;
     };
     parity(Path::new(&m), Path::new(&g));
+}
+
+#[test]
+fn covariance_eigenvalues_closed_form() {
+    // Rows spread 3:2:1 along rotated axes: variances 9:4:1 (times a common factor).
+    let (c, s) = (0.6f64, 0.8f64);
+    let mut rows = Vec::new();
+    for &(a, b, d) in &[(3.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 1.0)] {
+        for sign in [-1.0, 1.0] {
+            let x = [sign * a, sign * b, sign * d];
+            rows.push([c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]]);
+        }
+    }
+    let ev = cov_eigenvalues(&rows);
+    let want = [1.0 / 3.0, 4.0 / 3.0, 9.0 / 3.0];
+    for i in 0..3 {
+        assert!((ev[i] - want[i]).abs() < 1e-12, "{ev:?}");
+    }
 }

@@ -1,6 +1,7 @@
 //! KNN patches against brute force, with ties, masks and batching.
 
 use circmesh::knn::{KnnError, KnnIndex, PatchParams};
+use circmesh::patch_frame::{canonical_frame, rotate};
 
 const P: PatchParams = PatchParams { k: 50, eta0: 0.01 };
 
@@ -43,11 +44,18 @@ fn random_cloud_matches_brute_force() {
         let rows = patches.rows(p);
         let n0 = rows[0].iter().map(|v| v * v).sum::<f64>().sqrt();
         assert!((n0 - 0.01).abs() < 1e-15, "|x_0| = eta0");
-        let q = pts[patches.neighbours(p)[7] as usize];
+        // Rows are the scaled offsets rotated into the patch's canonical frame.
         let s = 0.01 / patches.d0[p];
-        for a in 0..3 {
-            assert_eq!(rows[7][a], (q[a] - pts[p][a]) * s);
-            assert_eq!(patches.rows_f32[(p * 50 + 7) * 3 + a], rows[7][a] as f32);
+        let world: Vec<[f64; 3]> = patches
+            .neighbours(p)
+            .iter()
+            .map(|&j| std::array::from_fn(|a| (pts[j as usize][a] - pts[p][a]) * s))
+            .collect();
+        let frame = canonical_frame(&world);
+        for k in 0..50 {
+            assert_eq!(rows[k], rotate(&frame, world[k]));
+            let f32_row = &patches.rows_f32[(p * 50 + k) * 3..(p * 50 + k + 1) * 3];
+            assert_eq!(f32_row, rows[k].map(|v| v as f32).as_slice());
         }
     }
 }

@@ -16,9 +16,9 @@ use crate::model::{Dense, Model};
 /// Patches per rayon task (the rows of the global MLP and head GEMMs).
 pub const DEFAULT_CHUNK: usize = 256;
 /// Patches per block of the per-neighbour stages (encode, point MLP, star conv).
-const NEIGHBOUR_BLOCK: usize = 32;
+pub const DEFAULT_NEIGHBOUR_BLOCK: usize = 32;
 /// Patches per star-convolution sub-block (keeps the `[rows, C*beta]` buffer in L2).
-const STAR_BLOCK: usize = 4;
+pub const DEFAULT_STAR_BLOCK: usize = 4;
 
 /// The CPU backend.
 pub struct CpuDetector {
@@ -27,6 +27,8 @@ pub struct CpuDetector {
     /// are `S*3` contiguous dot products with `z`.
     offset_t: Vec<f32>,
     chunk: usize,
+    neighbour_block: usize,
+    star_block: usize,
 }
 
 /// Per-thread buffers, grown on demand and reused across chunks and calls.
@@ -86,12 +88,23 @@ impl CpuDetector {
             model,
             offset_t,
             chunk: DEFAULT_CHUNK,
+            neighbour_block: DEFAULT_NEIGHBOUR_BLOCK,
+            star_block: DEFAULT_STAR_BLOCK,
         }
     }
 
     /// Sets the number of patches per rayon task (default [`DEFAULT_CHUNK`]).
     pub fn with_chunk(mut self, chunk: usize) -> Self {
         self.chunk = chunk.max(1);
+        self
+    }
+
+    /// Sets the block sizes (in patches) of the per-neighbour stages and of the star
+    /// convolution (defaults [`DEFAULT_NEIGHBOUR_BLOCK`], [`DEFAULT_STAR_BLOCK`]); results do
+    /// not depend on them beyond f32 rounding.
+    pub fn with_blocks(mut self, neighbour: usize, star: usize) -> Self {
+        self.neighbour_block = neighbour.max(1);
+        self.star_block = star.max(1);
         self
     }
 
@@ -108,8 +121,8 @@ impl CpuDetector {
             // Per-neighbour stages in sub-blocks (buffers stay in cache), one star-conv row
             // per patch.
             let s = grow(&mut sc.s, np * w.star.n_out);
-            for p0 in (0..np).step_by(NEIGHBOUR_BLOCK) {
-                let nb = NEIGHBOUR_BLOCK.min(np - p0);
+            for p0 in (0..np).step_by(self.neighbour_block) {
+                let nb = self.neighbour_block.min(np - p0);
                 let r = nb * k;
                 let block = &rows[p0 * k * 3..(p0 + nb) * k * 3];
                 // encode
@@ -119,7 +132,16 @@ impl CpuDetector {
                 let h = mlp(pe, r, &w.point, &mut sc.ha, &mut sc.hb);
                 // star conv
                 let s_block = &mut s[p0 * w.star.n_out..(p0 + nb) * w.star.n_out];
-                star_conv(h, nb, k, &w.star, cfg.widths.star_beta, &mut sc.g, s_block);
+                star_conv(
+                    h,
+                    nb,
+                    k,
+                    &w.star,
+                    cfg.widths.star_beta,
+                    self.star_block,
+                    &mut sc.g,
+                    s_block,
+                );
             }
 
             // global MLP
@@ -283,22 +305,24 @@ pub fn dense(input: &[f32], rows: usize, layer: &Dense, out: &mut [f32], relu: b
 
 /// Star convolution: `g = relu(h @ W_s + b_s)` per neighbour, then
 /// `s[c*beta + j] = sum_k g[k, c*beta + j] * h[k, c]` per patch. `h` is `[np*k, C]`, `s` is
-/// `[np, C*beta]`; `g` is scratch.
+/// `[np, C*beta]`; `g` is scratch; `block` patches go through one GEMM.
+#[allow(clippy::too_many_arguments)]
 pub fn star_conv(
     h: &[f32],
     np: usize,
     k: usize,
     star: &Dense,
     beta: usize,
+    block: usize,
     g: &mut Vec<f32>,
     s: &mut [f32],
 ) {
     let c_in = star.n_in;
     let cb = star.n_out;
-    let gbuf = grow(g, STAR_BLOCK * k * cb);
+    let gbuf = grow(g, block * k * cb);
     let bias = &star.b;
-    for p0 in (0..np).step_by(STAR_BLOCK) {
-        let nb = STAR_BLOCK.min(np - p0);
+    for p0 in (0..np).step_by(block) {
+        let nb = block.min(np - p0);
         let rows = nb * k;
         gemm(
             rows,

@@ -102,7 +102,11 @@ pub fn sigmoid(x: f32) -> f32 {
 }
 
 /// Checks common to all backends.
-pub fn check_call(model: &Model, patches: &Patches, opts: &DetectOptions) -> Result<(), DetectError> {
+pub fn check_call(
+    model: &Model,
+    patches: &Patches,
+    opts: &DetectOptions,
+) -> Result<(), DetectError> {
     if !(opts.threshold > 0.0 && opts.threshold < 1.0) {
         return Err(DetectError::BadThreshold(opts.threshold));
     }
