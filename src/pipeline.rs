@@ -148,8 +148,8 @@ pub fn mesh_cloud(
         assemble(&cloud.points, &found, &opts.assemble)
     });
     progress.detail(&format!(
-        "assembly: {} candidates, {} soup triangles, {:?}",
-        stats.candidates, stats.soup_triangles, stats.seconds
+        "assembly: {} candidates, {} soup triangles\n  selection: {:?}\n  holes: {:?}\n  seconds: {:?}",
+        stats.candidates, stats.soup_triangles, stats.manifold, stats.holes, stats.seconds
     ));
     let summary = MeshSummary {
         points: cloud.points.len(),
