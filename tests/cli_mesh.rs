@@ -55,7 +55,10 @@ fn meshes_the_example_into_a_manifold_mesh_of_the_input_points() {
     // few edges left open.
     let n = input.points.len();
     assert!(report.faces as f64 > 1.7 * n as f64, "{report:?}");
-    assert!(report.unused_vertices as f64 <= 0.05 * n as f64, "{report:?}");
+    assert!(
+        report.unused_vertices as f64 <= 0.05 * n as f64,
+        "{report:?}"
+    );
     assert!(
         (report.boundary_edges as f64) < 0.05 * report.edges as f64,
         "{report:?}"
@@ -77,7 +80,11 @@ fn writes_obj_by_extension() {
         "-q",
     ]);
     assert!(out.status.success(), "stderr: {}", stderr(&out));
-    assert!(stderr(&out).is_empty(), "-q must be silent: {}", stderr(&out));
+    assert!(
+        stderr(&out).is_empty(),
+        "-q must be silent: {}",
+        stderr(&out)
+    );
     let text = std::fs::read_to_string(&out_path).unwrap();
     assert!(text.lines().any(|l| l.starts_with("v ")));
     assert!(text.lines().any(|l| l.starts_with("f ")));
