@@ -1,6 +1,6 @@
 //! GPU vs CPU detector throughput on one cloud:
 //! `cargo run --release --example bench_gpu -- [CLOUD] [MODEL] [N_PATCHES] [CHUNK]`
-//! (defaults: examples/kitten.ply, the shipped model, every point, 2048). MODEL `synthetic-v1`
+//! (defaults: examples/kitten.ply, the shipped model, every point, automatic chunk). MODEL `synthetic-v1`
 //! is the random test model re-widthed to the v1 training config with random weights. Times detect + decode
 //! (`candidates`) on both backends over the same patches, prints patches per second, the GPU
 //! time per stage from timestamp queries, and the FLOPs per patch of the model.
@@ -27,10 +27,7 @@ fn main() -> anyhow::Result<()> {
         .map(|s| s.parse().expect("N_PATCHES"))
         .unwrap_or(cloud.points.len())
         .min(cloud.points.len());
-    let chunk: usize = args
-        .get(4)
-        .map(|s| s.parse().expect("CHUNK"))
-        .unwrap_or(2048);
+    let chunk: usize = args.get(4).map(|s| s.parse().expect("CHUNK")).unwrap_or(0);
     let cfg = &model.config;
     let thr = cfg.threshold as f32;
     let index = KnnIndex::new(&cloud.points, None, PatchParams::from_config(cfg))?;

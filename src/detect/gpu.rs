@@ -53,10 +53,17 @@ pub mod status {
     pub const UNCERTAIN: u32 = 16;
 }
 
+/// Automatic chunk size on software adapters (lavapipe): keeps buffers near 100 MB.
+pub const SOFTWARE_CHUNK: usize = 2048;
+/// Automatic chunk size on hardware GPUs.
+pub const HARDWARE_CHUNK: usize = 32768;
+
 /// Options of the GPU backend.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpuOptions {
-    /// Patches per chunk (capped by the adapter's storage-binding limit).
+    /// Patches per chunk, capped by the adapter's storage-binding limit; 0 = automatic:
+    /// [`SOFTWARE_CHUNK`] on software adapters, [`HARDWARE_CHUNK`] on real GPUs (which need
+    /// large dispatches to fill their cores).
     pub chunk_patches: usize,
     /// Collect per-stage GPU times with timestamp queries when the adapter supports them.
     pub timestamps: bool,
@@ -70,7 +77,7 @@ pub struct GpuOptions {
 impl Default for GpuOptions {
     fn default() -> Self {
         GpuOptions {
-            chunk_patches: 2048,
+            chunk_patches: 0,
             timestamps: true,
             decode_margin: 3e-5,
             max_workgroups_per_dim: 0,
@@ -360,7 +367,12 @@ impl GpuDetector {
         .unwrap_or(1) as u64
             * 4;
         let by_limit = (ctx.max_binding() / per_patch).max(1) as usize;
-        let chunk = opts.chunk_patches.clamp(1, by_limit);
+        let want = match opts.chunk_patches {
+            0 if ctx.adapter.is_hardware() => HARDWARE_CHUNK,
+            0 => SOFTWARE_CHUNK,
+            n => n,
+        };
+        let chunk = want.clamp(1, by_limit);
 
         let n = chunk as u64;
         let cap = (chunk * 16).max(256);
