@@ -12,6 +12,8 @@
 //! given set of offsets gives exactly the CPU twin's triangles.
 
 use std::ops::Range;
+
+use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -502,35 +504,42 @@ impl GpuDetector {
             let ch = self
                 .run_chunk(&mut st, patches, range, lt, want)
                 .map_err(be)?;
-            let mut redone = 0;
-            for (n, sel) in ch.selected.iter().enumerate() {
-                for j in 0..s {
-                    let (u, v, stt) = ch.decode[n * s + j];
-                    let p = sel.patch as usize;
-                    let tri = if stt & status::UNCERTAIN != 0 {
-                        redone += 1;
-                        let o = &ch.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
-                        let c = self
-                            .model
-                            .anchors
-                            .decode(sel.cell as usize, [o[0], o[1], o[2]]);
-                        decode_patch(patches, p, c, fit_tol).ok()
-                    } else if stt == status::ACCEPT {
-                        let nb = patches.neighbours(p);
-                        let (a, b) = (nb[u as usize], nb[v as usize]);
-                        (a != b).then_some([patches.centre[p], a, b])
-                    } else {
-                        None
-                    };
-                    if let Some(tri) = tri {
-                        out.push(Candidate {
+            // Host side in parallel: map rows to point indices, redo flagged centres in f64.
+            let anchors = &self.model.anchors;
+            let redone: usize = ch
+                .decode
+                .iter()
+                .filter(|d| d.2 & status::UNCERTAIN != 0)
+                .count();
+            let found: Vec<Candidate> = ch
+                .selected
+                .par_iter()
+                .enumerate()
+                .with_min_len(256)
+                .flat_map_iter(|(n, sel)| {
+                    let (ch, p) = (&ch, sel.patch as usize);
+                    (0..s).filter_map(move |j| {
+                        let (u, v, stt) = ch.decode[n * s + j];
+                        let tri = if stt & status::UNCERTAIN != 0 {
+                            let o = &ch.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
+                            let c = anchors.decode(sel.cell as usize, [o[0], o[1], o[2]]);
+                            decode_patch(patches, p, c, fit_tol).ok()
+                        } else if stt == status::ACCEPT {
+                            let nb = patches.neighbours(p);
+                            let (a, b) = (nb[u as usize], nb[v as usize]);
+                            (a != b).then_some([patches.centre[p], a, b])
+                        } else {
+                            None
+                        };
+                        tri.map(|tri| Candidate {
                             tri,
                             confidence: sel.confidence,
-                        });
-                    }
-                }
-            }
-            st.stats.redone_f64 += redone;
+                        })
+                    })
+                })
+                .collect();
+            out.extend(found);
+            st.stats.redone_f64 += redone as u64;
         }
         st.stats.wall_seconds += t0.elapsed().as_secs_f64();
         Ok(out)
@@ -955,7 +964,7 @@ impl GpuDetector {
 
         // Sort by key = (patch, cell): the CPU backend's order.
         let mut order: Vec<u32> = (0..count as u32).collect();
-        order.sort_unstable_by_key(|&i| keys[i as usize]);
+        order.par_sort_unstable_by_key(|&i| keys[i as usize]);
         out.selected.reserve(count);
         out.offsets.reserve(count * s3);
         for &i in &order {
