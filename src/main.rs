@@ -117,7 +117,7 @@ fn run_eval(args: EvalArgs) -> CmdResult {
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&checks)?);
             } else {
-                println!("{checks:#?}");
+                println!("{checks}");
             }
         }
     }
