@@ -11,14 +11,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 
 def _read(path: Path) -> list[dict]:
     if not path.exists():
         return []
     with open(path) as fh:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        return [{k: float(v) for k, v in r.items() if v not in (None, "")} for r in csv.DictReader(fh)]
 
 
 def plot(run: Path, out: Path):

@@ -49,11 +49,24 @@ def load_items(folder) -> list[MeshItem]:
 
 
 def _append_csv(path: Path, row: dict):
-    new = not path.exists()
-    with open(path, "a", newline="") as fh:
+    """Append a row; when the row brings new columns, rewrite the file with the wider header."""
+    if path.exists():
+        with open(path, newline="") as fh:
+            r = csv.DictReader(fh)
+            header = list(r.fieldnames or [])
+            if any(k not in header for k in row):
+                rows = list(r)
+                header += [k for k in row if k not in header]
+                with open(path, "w", newline="") as out:
+                    w = csv.DictWriter(out, fieldnames=header)
+                    w.writeheader()
+                    w.writerows(rows)
+        with open(path, "a", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=header).writerow(row)
+        return
+    with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(row.keys()))
-        if new:
-            w.writeheader()
+        w.writeheader()
         w.writerow(row)
 
 
@@ -136,7 +149,9 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         chosen = [items[i] for i in rng.choice(len(items), size=n_mesh, replace=False)]
         b = to_torch(make_patch_batch(chosen, rng, acfg, per_mesh, min_angle=min_a, max_angle=max_a))
         logits, offsets = model.forward_train(b["patch"], b["pos_row"], b["pos_cell"])
-        loss, parts = circnet_loss(logits, offsets, b, neg_ratio, offsets_are_positive=True)
+        late = elapsed >= float(tcfg.get("late_after_min", 1e9)) * 60
+        w_off = float(tcfg.get("w_off_late", 1.0) if late else tcfg.get("w_off", 1.0))
+        loss, parts = circnet_loss(logits, offsets, b, neg_ratio, w_off=w_off, offsets_are_positive=True)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), float(tcfg.get("clip_grad", 5.0)))
@@ -153,7 +168,8 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         if step % int(tcfg.get("log_every_steps", 10)) == 0:
             bar.set_postfix(loss=f"{ema:.4f}", lr=f"{sched.get_last_lr()[0]:.1e}")
             _append_csv(run_dir / "train.csv", {"step": step, "minutes": round(elapsed / 60, 3),
-                                                "lr": sched.get_last_lr()[0], "loss_ema": round(ema, 5),
+                                                "lr": sched.get_last_lr()[0], "w_off": w_off,
+                                                "loss_ema": round(ema, 5),
                                                 **{k: (round(v, 5) if isinstance(v, float) else v)
                                                    for k, v in parts.items()}})
         if step % ck_every == 0:

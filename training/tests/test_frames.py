@@ -48,7 +48,7 @@ def test_plane_patch_is_flat_in_its_frame():
 
 def test_centres_rotate_with_rows():
     pts = cloud()
-    x, idx, scale, q, frames = build_patches(pts, np.array([11]), return_frames=True)
+    x, idx, scale, _q, frames = build_patches(pts, np.array([11]), return_frames=True)
     p, a, b = pts[11], pts[idx[0, 0]], pts[idx[0, 1]]
     c = (circumcentres(p[None], a[None], b[None])[0] - p) * scale[0]
     c_rot = frames[0] @ c
