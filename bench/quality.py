@@ -35,7 +35,7 @@ def build_tools() -> None:
 def timed(cmd: list[str]) -> tuple[float, float]:
     """Runs cmd; returns (wall seconds, peak RSS MiB) from GNU time."""
     t0 = time.perf_counter()
-    res = subprocess.run(["/usr/bin/time", "-f", "%M", *cmd], capture_output=True, text=True)
+    res = subprocess.run(["/usr/bin/time", "-f", "%M", *cmd], check=False, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")
@@ -47,7 +47,7 @@ def evaluate(mesh: Path, reference: Path | None) -> dict:
     cmd = [str(CIRCMESH), "eval", str(mesh), "--json"]
     if reference is not None:
         cmd += ["--reference", str(reference)]
-    out = subprocess.run(cmd, capture_output=True, text=True)
+    out = subprocess.run(cmd, check=False, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(out.stderr)
     ev = json.loads(out.stdout)
