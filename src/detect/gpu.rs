@@ -240,12 +240,13 @@ pub struct GpuDetector {
     state: Mutex<State>,
 }
 
-fn pad8(n: usize) -> usize {
-    n.div_ceil(8) * 8
+/// Column padding of dense weights: a multiple of the dense kernel's 16-column block.
+fn pad16(n: usize) -> usize {
+    n.div_ceil(16) * 16
 }
 
 fn upload_dense(ctx: &GpuContext, d: &Dense, label: &str) -> DenseBuf {
-    let n_pad = pad8(d.n_out);
+    let n_pad = pad16(d.n_out);
     let mut w = vec![0f32; d.n_in * n_pad];
     for i in 0..d.n_in {
         w[i * n_pad..i * n_pad + d.n_out].copy_from_slice(&d.w[i * d.n_out..(i + 1) * d.n_out]);
@@ -804,7 +805,7 @@ impl GpuDetector {
             7,
             &self.pipes.logits,
             &[&st.params[7], z, &lw.w, &lw.b, &st.logits],
-            (np.div_ceil(8) * (lw.n_pad / 8)) as u64,
+            (np.div_ceil(8) * (lw.n_pad / 16)) as u64,
         );
         if want.logits {
             self.dump_copy(&mut enc, &mut dumps, &st.logits, np * t_cells);
@@ -1020,7 +1021,7 @@ impl GpuDetector {
             slot,
             &self.pipes.dense,
             &[&st.params[slot], src, &layer.w, &layer.b, dst],
-            (m.div_ceil(8) * (layer.n_pad / 8)) as u64,
+            (m.div_ceil(8) * (layer.n_pad / 16)) as u64,
         );
     }
 }
