@@ -278,7 +278,7 @@ def plot_renders(path: Path, mesh: str = "fandisk", methods=("circmesh", "afsr",
     files = [WORK / "meshes" / "clean" / f"{mesh}.{m}.{'off' if m == 'afsr' else 'ply'}" for m in methods]
     if not all(f.exists() for f in files):
         return False
-    fig = plt.figure(figsize=(4 * len(methods), 4), dpi=75)
+    fig = plt.figure(figsize=(3.6 * len(methods), 3.8), dpi=80)
     light = np.array([0.4, 0.3, 0.85]) / np.linalg.norm([0.4, 0.3, 0.85])
     for i, (m, f) in enumerate(zip(methods, files)):
         tm = o3d.io.read_triangle_mesh(str(f))
@@ -301,6 +301,7 @@ def plot_renders(path: Path, mesh: str = "fandisk", methods=("circmesh", "afsr",
         ax.set_ylim(c[1] - r, c[1] + r)
         ax.set_zlim(c[2] - r, c[2] + r)
         ax.view_init(elev=25, azim=35)
+        ax.set_box_aspect(None, zoom=1.5)
         ax.set_axis_off()
         ax.set_title(f"{LABEL[m]}: {len(t)} faces, {len(bnd)} boundary edges (red)", fontsize=8)
     fig.tight_layout()

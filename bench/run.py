@@ -183,8 +183,9 @@ def run(args) -> None:
     for m in methods:
         if m not in METHODS:
             die(f"unknown method {m!r}; methods are {', '.join(METHODS)}")
-    meshes_dir = WORK / "meshes"
-    ROWS.parent.mkdir(parents=True, exist_ok=True)
+    rows_path = WORK / f"rows-{args.tag}.jsonl" if args.tag else ROWS
+    meshes_dir = WORK / (f"meshes-{args.tag}" if args.tag else "meshes")
+    rows_path.parent.mkdir(parents=True, exist_ok=True)
     for kind in args.kinds.split(","):
         if kind not in ALL_KINDS:
             die(f"unknown kind {kind!r}; kinds are {', '.join(ALL_KINDS)}")
@@ -216,7 +217,7 @@ def run(args) -> None:
                     row.update(evaluate(out, reference))
                     if method != "poisson9":
                         row["input_used_pct"] = input_points_used(out, cloud)
-                with ROWS.open("a") as f:
+                with rows_path.open("a") as f:
                     f.write(json.dumps(row) + "\n")
                 print(f"{kind:10s} {name:20s} {method:9s} {row['status']:7s} {row['wall_s']:7.2f}s "
                       f"rss={row.get('peak_rss_mib') or 0:7.1f}MiB cd1={row.get('cd1', '-')} "
@@ -236,6 +237,8 @@ def main() -> None:
     ap.add_argument("--timeout-1m", type=float, default=300.0, help="seconds per method at 1M points")
     ap.add_argument("--quick", action="store_true", help="clean + noise0.2 on fandisk and anchor")
     ap.add_argument("--build", action="store_true", help="cargo build --release first")
+    ap.add_argument("--tag", default=None,
+                    help="write rows to rows-TAG.jsonl (sweeps; not used by RESULTS.md), implies --no-report")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--no-report", action="store_true")
     args = ap.parse_args()
@@ -246,7 +249,7 @@ def main() -> None:
             args.kinds, args.meshes = "clean,noise0.2", "fandisk,anchor"
         setup(args.build)
         run(args)
-    if not args.no_report:
+    if not args.no_report and not args.tag:
         sys.path.insert(0, str(BENCH))
         import report
 
