@@ -9,6 +9,7 @@ Kinds (per evaluation mesh unless said otherwise):
   100k        100k Poisson-disk sample (a few meshes)
   1m          1,000,000 points sampled uniformly by area (Open3D sample_points_uniformly; Poisson
               disk is too slow at that size) on one mesh
+  uniform100k 100k points sampled uniformly by area (diagnostic: random vs blue-noise spacing)
   building    building.ply of the CGAL points data (100k points, no ground truth)
 
 Each cloud is written as binary PLY (circmesh, Open3D peers) and XYZ (CGAL driver) under
@@ -29,7 +30,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_clouds import ROOT, cgal_data, write_ply, write_xyz
 
-KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building"]
+KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building", "uniform100k"]
 DEFAULT_OUT = ROOT / "bench" / "work" / "bench"
 
 
@@ -84,13 +85,14 @@ def make(kind: str, name: str, out: Path) -> Path:
             pts = dense[keep]
         elif kind == "100k":
             pts = poisson_disk(mesh, 100_000, seed_of(name, kind))
-        elif kind == "1m":
+        elif kind in ("1m", "uniform100k"):
             o3d.utility.random.seed(seed_of(name, kind))
-            pts = np.asarray(mesh.sample_points_uniformly(number_of_points=1_000_000).points)
+            n = 1_000_000 if kind == "1m" else 100_000
+            pts = np.asarray(mesh.sample_points_uniformly(number_of_points=n).points)
         else:
             raise SystemExit(f"clouds: unknown kind {kind!r}; kinds are {', '.join(KINDS)}")
     # float32 storage must not merge points: drop exact duplicates after rounding
-    pts32 = np.unique(pts.astype(np.float32), axis=0) if kind == "1m" else pts.astype(np.float32)
+    pts32 = np.unique(pts.astype(np.float32), axis=0) if kind in ("1m", "uniform100k") else pts.astype(np.float32)
     write_ply(dest, pts32)
     write_xyz(dest.with_suffix(".xyz"), pts32)
     print(f"clouds: {kind}/{name}: {len(pts32)} points", file=sys.stderr)

@@ -41,6 +41,7 @@ SHIPPED_MODEL = ROOT / "models" / "circmesh-v1.onnx"
 
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
 ALL_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building"]
+EXTRA_KINDS = ["uniform100k"]  # diagnostics, run only when named
 MESHES_100K = "fandisk,armadillo,bunny00"
 MESH_1M = "bunny00"
 
@@ -159,7 +160,7 @@ def input_points_used(mesh: Path, cloud: Path) -> float | None:
 def mesh_names(kind: str, args) -> list[str]:
     if kind == "building":
         return ["building"]
-    if kind == "100k":
+    if kind in ("100k", "uniform100k"):
         return args.meshes_100k.split(",")
     if kind == "1m":
         return [args.mesh_1m]
@@ -187,8 +188,8 @@ def run(args) -> None:
     meshes_dir = WORK / (f"meshes-{args.tag}" if args.tag else "meshes")
     rows_path.parent.mkdir(parents=True, exist_ok=True)
     for kind in args.kinds.split(","):
-        if kind not in ALL_KINDS:
-            die(f"unknown kind {kind!r}; kinds are {', '.join(ALL_KINDS)}")
+        if kind not in ALL_KINDS + EXTRA_KINDS:
+            die(f"unknown kind {kind!r}; kinds are {', '.join(ALL_KINDS + EXTRA_KINDS)}")
         for name in mesh_names(kind, args):
             cloud = clouds.make(kind, name, WORK)
             reference = None if kind == "building" else WORK / "ref" / f"{name}.off"
