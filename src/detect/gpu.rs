@@ -767,7 +767,7 @@ impl GpuDetector {
             4,
             &self.pipes.star,
             &[&st.params[4], h, &sw.w, &sw.b, &st.s],
-            (np.div_ceil(4) * (sw.n_pad / 8)) as u64,
+            (np.div_ceil(8) * (sw.n_pad / 8)) as u64,
         );
         if want.dump {
             self.dump_copy(&mut enc, &mut dumps, &st.s, np * sw.n_out);
