@@ -53,6 +53,14 @@ pub struct MeshArgs {
     /// Fill boundary loops of at most this many edges.
     #[arg(long, default_value_t = circmesh::MeshOptions::DEFAULT_MAX_HOLE)]
     pub max_hole: usize,
+    /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched).
+    /// Default: tiled with 200000-point tiles when the cloud is larger, in memory otherwise.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub tile_points: Option<u64>,
+    /// Write each finalised tile as a PLY plus manifest.json into DIR while the run goes on
+    /// (implies tiled meshing).
+    #[arg(long, value_name = "DIR")]
+    pub stream: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,

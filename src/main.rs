@@ -82,6 +82,24 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         ..MeshOptions::default()
     };
     opts.assemble.max_hole = args.max_hole;
+    let default_tile = circmesh::TileOptions::DEFAULT_TILE_POINTS;
+    let tiled = args.tile_points.is_some() || args.stream.is_some() || cloud.len() > default_tile;
+    if tiled {
+        let topts = circmesh::TileOptions {
+            tile_points: args.tile_points.map_or(default_tile, |n| n as usize),
+            stream_dir: args.stream.clone(),
+        };
+        let (mesh, mut summary) =
+            circmesh::mesh_tiled(&cloud, detector.as_ref(), &opts, &topts, &progress)?;
+        let t = Instant::now();
+        io::write_mesh(&args.output, &mesh)?;
+        summary.mesh.times.add("write", t.elapsed().as_secs_f64());
+        summary.mesh.times.add("read", read_s);
+        if verbosity != Verbosity::Quiet {
+            eprintln!("circmesh: {summary}");
+        }
+        return Ok(());
+    }
     let (mesh, mut summary) = mesh_cloud(&cloud, detector.as_ref(), &opts, &progress)?;
     let t = Instant::now();
     io::write_mesh(&args.output, &mesh)?;

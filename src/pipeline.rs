@@ -54,6 +54,8 @@ pub enum MeshError {
     Knn(#[from] KnnError),
     #[error("{0}")]
     Detect(#[from] DetectError),
+    #[error("tiling: {0}")]
+    Tiling(String),
 }
 
 /// What a run produced, for the end-of-run summary line.

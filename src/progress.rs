@@ -56,6 +56,23 @@ impl Progress {
         bar
     }
 
+    /// A bar over the `total` points of `tiles` tiles (message: the current tile), with rate
+    /// and ETA.
+    pub fn tile_bar(&self, total: u64, tiles: usize) -> ProgressBar {
+        if self.verbosity == Verbosity::Quiet || !self.terminal {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        let template = "{prefix:>9} [{bar:32}] {human_pos}/{human_len} points {per_sec} \
+                        eta {eta} {msg}";
+        if let Ok(style) = ProgressStyle::with_template(template) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix("tiles");
+        bar.set_message(format!("tile 0/{tiles}"));
+        bar
+    }
+
     /// Prints a verbose detail line to stderr.
     pub fn detail(&self, line: &str) {
         if self.verbosity == Verbosity::Verbose {
@@ -105,4 +122,13 @@ impl std::fmt::Display for StageTimes {
             .collect();
         write!(f, "{}", parts.join(", "))
     }
+}
+
+/// Peak resident set size of this process (VmHWM in /proc/self/status), in bytes; `None` where
+/// /proc is not available.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

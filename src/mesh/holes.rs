@@ -342,13 +342,26 @@ pub fn fill_holes(
     faces: &mut Vec<[u32; 3]>,
     opts: &HoleOptions,
 ) -> HoleStats {
+    fill_holes_where(vertices, faces, opts, |_| true)
+}
+
+/// [`fill_holes`] for the loops that `accept` (given the loop's vertices) allows; the others
+/// are left open and not counted. Tiled meshing uses it to close only loops whose vertices can
+/// receive no more faces from tiles still to come.
+pub fn fill_holes_where(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    opts: &HoleOptions,
+    accept: impl Fn(&[u32]) -> bool,
+) -> HoleStats {
     let mut st = HoleStats::default();
     let nv = vertices.len();
     if opts.max_hole < 3 || faces.iter().any(|t| t.iter().any(|&v| v as usize >= nv)) {
         return st;
     }
     let em = edge_map(faces);
-    let loops = loops_from_map(vertices.len(), &em);
+    let mut loops = loops_from_map(vertices.len(), &em);
+    loops.retain(|lp| accept(lp));
     st.loops = loops.len();
     let mut f = Filler {
         pos: vertices,

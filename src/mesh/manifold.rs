@@ -72,6 +72,8 @@ pub struct ManifoldStats {
     pub removed_nonmanifold: usize,
     pub refilled: usize,
     pub faces: usize,
+    /// Fixed faces that could not be seeded (see [`select_manifold_with_fixed`]; expected 0).
+    pub fixed_refused: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -146,6 +148,11 @@ struct Builder<'a> {
     uf_par: Vec<bool>,
     /// Most votes among the faces at each vertex (drives the second-fan rule).
     vmax: Vec<u8>,
+    /// Per union-find root: 0 = no fixed face in the component, 1 + b = fixed faces present,
+    /// each with parity `b` to the root (they must keep their stored winding).
+    uf_fixed: Vec<u8>,
+    /// Faces that were given as fixed (never removed, never re-wound).
+    is_fixed: Vec<bool>,
 }
 
 impl<'a> Builder<'a> {
@@ -172,11 +179,16 @@ impl<'a> Builder<'a> {
         (root, parity)
     }
 
-    /// Winding of face `f` consistent with its component.
+    /// Winding of face `f` consistent with its component (and with the stored winding of the
+    /// component's fixed faces, when it has some).
     fn oriented(&mut self, f: u32) -> [u32; 3] {
-        let (_, p) = self.find(f);
+        let (root, p) = self.find(f);
         let t = self.faces[f as usize];
-        if p {
+        let flip = match self.uf_fixed[root as usize] {
+            0 => p,
+            x => p ^ (x == 2),
+        };
+        if flip {
             [t[0], t[2], t[1]]
         } else {
             t
@@ -194,6 +206,8 @@ impl<'a> Builder<'a> {
             uf_parent: Vec::with_capacity(cap),
             uf_par: Vec::with_capacity(cap),
             vmax: vec![0; verts.len()],
+            uf_fixed: Vec::with_capacity(cap),
+            is_fixed: Vec::with_capacity(cap),
         }
     }
 
@@ -295,6 +309,19 @@ impl<'a> Builder<'a> {
     }
 
     fn try_add(&mut self, tri: [u32; 3], rank: u32, votes: u8, mode: Mode) -> Result<(), Refusal> {
+        self.try_add_fixed(tri, rank, votes, mode, false)
+    }
+
+    /// [`Self::try_add`]; a `fixed` face keeps its stored winding: it may not join components
+    /// whose fixed faces would then need another winding, and neither may any later face.
+    fn try_add_fixed(
+        &mut self,
+        tri: [u32; 3],
+        rank: u32,
+        votes: u8,
+        mode: Mode,
+        fixed: bool,
+    ) -> Result<(), Refusal> {
         let [a, b, c] = tri;
         let es = [(a, b, c), (b, c, a), (c, a, b)];
         let mut cnt = [0u8; 3];
@@ -347,6 +374,20 @@ impl<'a> Builder<'a> {
             joins[nj] = (root, q);
             nj += 1;
         }
+        // fixed faces: the parity of every fixed face of the merged component to its root
+        // must agree (their windings cannot change)
+        let q1 = if nj == 0 { false } else { joins[0].1 };
+        let mut fb: Option<bool> = fixed.then_some(q1);
+        for &(r, q) in &joins[..nj] {
+            let x = self.uf_fixed[r as usize];
+            if x != 0 {
+                let rel = (x == 2) ^ q1 ^ q;
+                match fb {
+                    Some(b) if b != rel => return Err(Refusal::Orientation),
+                    _ => fb = Some(rel),
+                }
+            }
+        }
         // vertex a: link (b, c): deg(b)=cnt[ab], deg(c)=cnt[ca]
         let pa = self.plan(a, b, c, cnt[0], cnt[2], mode, votes)?;
         let pb = self.plan(b, c, a, cnt[1], cnt[0], mode, votes)?;
@@ -361,6 +402,14 @@ impl<'a> Builder<'a> {
         let fid = self.faces.len() as u32;
         self.faces.push(tri);
         self.rank.push(rank);
+        self.is_fixed.push(fixed);
+        self.uf_fixed.push(0);
+        let fcode = fb.map_or(0, |b| 1 + b as u8);
+        if nj == 0 {
+            self.uf_fixed[fid as usize] = fcode;
+        } else {
+            self.uf_fixed[joins[0].0 as usize] = fcode;
+        }
         if nj == 0 {
             self.uf_parent.push(fid);
             self.uf_par.push(false);
@@ -447,8 +496,28 @@ pub fn enforce_manifold(
     rank: &[u32],
     alive: &mut [bool],
 ) -> usize {
+    enforce_manifold_keep(n_vertices, faces, rank, alive, &[])
+}
+
+/// [`enforce_manifold`] where the faces with `keep[f]` rank before all others, and at a vertex
+/// with several fans the fan holding a kept face stays (kept faces must be manifold together;
+/// they are then never removed).
+pub fn enforce_manifold_keep(
+    n_vertices: usize,
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+    keep: &[bool],
+) -> usize {
     let nf = faces.len().min(alive.len());
-    let rank_of = |f: usize| rank.get(f).copied().unwrap_or(u32::MAX);
+    let kept = |f: usize| keep.get(f).copied().unwrap_or(false);
+    let rank_of = |f: usize| {
+        if kept(f) {
+            0
+        } else {
+            rank.get(f).copied().unwrap_or(u32::MAX) as u64 + 1
+        }
+    };
     let mut removed = 0usize;
     for (f, t) in faces.iter().enumerate().take(nf) {
         let bad = t.iter().any(|&v| v as usize >= n_vertices)
@@ -461,7 +530,7 @@ pub fn enforce_manifold(
         }
     }
     // edges with more than two faces
-    let mut er: Vec<(u64, u32, u32)> = Vec::with_capacity(nf * 3);
+    let mut er: Vec<(u64, u64, u32)> = Vec::with_capacity(nf * 3);
     for (f, t) in faces.iter().enumerate().take(nf) {
         if alive[f] {
             for i in 0..3 {
@@ -513,7 +582,7 @@ pub fn enforce_manifold(
     let mut lf: Vec<u32> = Vec::new();
     let mut comp = Vec::new();
     let mut scratch = Vec::new();
-    let mut score: Vec<(usize, u32)> = Vec::new();
+    let mut score: Vec<(bool, usize, u64)> = Vec::new();
     while let Some(v) = work.pop() {
         queued[v as usize] = false;
         link.clear();
@@ -537,21 +606,22 @@ pub fn enforce_manifold(
             continue;
         }
         score.clear();
-        score.resize(nfans, (0, u32::MAX));
+        score.resize(nfans, (false, 0, u64::MAX));
         for (k, &c) in comp.iter().enumerate() {
             let s = &mut score[c as usize];
-            s.0 += 1;
-            s.1 = s.1.min(rank_of(lf[k] as usize));
+            s.0 |= kept(lf[k] as usize);
+            s.1 += 1;
+            s.2 = s.2.min(rank_of(lf[k] as usize));
         }
         let mut best = 0usize;
         for (c, s) in score.iter().enumerate() {
             let b = score[best];
-            if s.0 > b.0 || (s.0 == b.0 && s.1 < b.1) {
+            if (s.0 && !b.0) || (s.0 == b.0 && (s.1 > b.1 || (s.1 == b.1 && s.2 < b.2))) {
                 best = c;
             }
         }
         for (k, &c) in comp.iter().enumerate() {
-            if c as usize != best {
+            if c as usize != best && !kept(lf[k] as usize) {
                 let f = lf[k] as usize;
                 alive[f] = false;
                 removed += 1;
@@ -572,6 +642,22 @@ pub fn enforce_manifold(
 pub fn select_manifold(
     vertices: &[[f64; 3]],
     soup: &TriangleSoup,
+    opts: &ManifoldOptions,
+) -> (Vec<[u32; 3]>, ManifoldStats) {
+    select_manifold_with_fixed(vertices, soup, &[], opts)
+}
+
+/// [`select_manifold`] around faces that are already final (`fixed`: e.g. the faces of a
+/// neighbouring tile that was finalised earlier). The fixed faces must be edge- and
+/// vertex-manifold and consistently wound together; they seed the edge, vertex-fan and
+/// orientation state, are never removed and keep their winding, and a soup triangle equal to a
+/// fixed face is a duplicate. Returns only the new faces (wound consistently with the fixed
+/// ones); `stats.faces` counts them, `stats.fixed_refused` the fixed faces that could not be
+/// seeded (0 when the fixed faces are manifold).
+pub fn select_manifold_with_fixed(
+    vertices: &[[f64; 3]],
+    soup: &TriangleSoup,
+    fixed: &[[u32; 3]],
     opts: &ManifoldOptions,
 ) -> (Vec<[u32; 3]>, ManifoldStats) {
     let nv = vertices.len();
@@ -630,7 +716,18 @@ pub fn select_manifold(
     let order: Vec<u32> = prio.iter().map(|&p| p as u32).collect();
     drop(prio);
     let cos_fold = cos_limit_from_deg(opts.min_dihedral_deg);
-    let mut b = Builder::new(vertices, order.len().min(4 * nv + 16), cos_fold);
+    let mut b = Builder::new(
+        vertices,
+        order.len().min(4 * nv + 16) + fixed.len(),
+        cos_fold,
+    );
+    for t in fixed {
+        let ok = t.iter().all(|&v| (v as usize) < nv)
+            && b.try_add_fixed(*t, u32::MAX, 3, Mode::Force, true).is_ok();
+        if !ok {
+            stats.fixed_refused += 1;
+        }
+    }
     for (r, &i) in order.iter().enumerate() {
         let t = &tris[i as usize];
         match b.try_add(t.key, r as u32, t.votes, Mode::Lenient) {
@@ -647,16 +744,23 @@ pub fn select_manifold(
     let pinched = b.vs.iter().any(|s| s.paths.len() > 1);
     let mut faces = std::mem::take(&mut b.faces);
     let rank = std::mem::take(&mut b.rank);
+    let is_fixed = std::mem::take(&mut b.is_fixed);
     if pinched || opts.refill {
         let mut alive = vec![true; faces.len()];
         if pinched {
-            stats.removed_nonmanifold = enforce_manifold(nv, &faces, &rank, &mut alive);
+            stats.removed_nonmanifold =
+                enforce_manifold_keep(nv, &faces, &rank, &mut alive, &is_fixed);
         }
-        // rebuild from the surviving faces
+        // rebuild from the surviving faces (fixed ones first: they come first in `faces`)
         let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
         let mut used = vec![false; order.len()];
         for (f, t) in faces.iter().enumerate() {
-            if alive[f] && b2.try_add(*t, rank[f], 3, Mode::Force).is_ok() {
+            if alive[f]
+                && b2
+                    .try_add_fixed(*t, rank[f], 3, Mode::Force, is_fixed[f])
+                    .is_ok()
+                && !is_fixed[f]
+            {
                 if let Some(u) = used.get_mut(rank[f] as usize) {
                     *u = true;
                 }
@@ -670,11 +774,18 @@ pub fn select_manifold(
                 }
             }
         }
-        faces = (0..b2.faces.len() as u32).map(|f| b2.oriented(f)).collect();
+        let fixed2 = std::mem::take(&mut b2.is_fixed);
+        faces = (0..b2.faces.len() as u32)
+            .filter(|&f| !fixed2[f as usize])
+            .map(|f| b2.oriented(f))
+            .collect();
     } else {
         let mut b = b;
         b.faces = faces;
-        faces = (0..b.faces.len() as u32).map(|f| b.oriented(f)).collect();
+        faces = (0..b.faces.len() as u32)
+            .filter(|&f| !is_fixed[f as usize])
+            .map(|f| b.oriented(f))
+            .collect();
     }
     stats.faces = faces.len();
     (faces, stats)

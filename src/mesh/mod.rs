@@ -23,11 +23,14 @@ pub mod holes;
 pub mod manifold;
 pub mod orient;
 pub mod soup;
-mod topo;
+pub(crate) mod topo;
 
 pub use assemble::{assemble, AssembleOptions, AssembleStats, StageSeconds};
 pub use checks::{check_faces, check_mesh, MeshReport};
-pub use holes::{boundary_loops, fill_holes, HoleOptions, HoleStats};
-pub use manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
+pub use holes::{boundary_loops, fill_holes, fill_holes_where, HoleOptions, HoleStats};
+pub use manifold::{
+    enforce_manifold, enforce_manifold_keep, select_manifold, select_manifold_with_fixed,
+    ManifoldOptions, ManifoldStats,
+};
 pub use orient::{orient_faces, OrientStats};
 pub use soup::{SoupTriangle, TriangleSoup};

@@ -1,0 +1,579 @@
+//! The tiled meshing engine: halo planning, detection in sweep order, routing of candidate
+//! triangles to their owner tile, and finalisation (manifold selection around the faces fixed
+//! by earlier tiles, hole filling of settled loops).
+//!
+//! * **Halo**: a tile's cell box grown by `m` cells. Every owned usable point must have its K
+//!   nearest neighbours strictly inside that region (the K-th neighbour distance is below the
+//!   distance to the region's inner boundary); otherwise `m` grows and the check is redone.
+//!   Halos are planned for every tile before detection, so the finalisation schedule is known.
+//! * **Owner rule**: a candidate triangle belongs to the tile owning its smallest-index vertex.
+//! * **Schedule**: tiles are detected in sweep order; tile T is finalised, also in sweep order,
+//!   once every tile whose halo region reaches T's box is detected (then T's soup is complete:
+//!   a triangle predicted by point w lies in w's KNN, inside w's tile's halo region).
+//! * **Stitching**: T's manifold selection is seeded with the final faces of earlier tiles at
+//!   the vertices of T's soup (and their neighbours), which are never removed nor re-wound.
+//!   Hole filling sees them too and closes only loops whose vertices are *settled*: no pending
+//!   triangle of a later tile touches them, and all candidates that could are known.
+
+use super::grid::{CellBox, Grid, TileBox};
+use super::source::{HaloPoints, TileSource};
+use crate::detect::{candidates, Detector};
+use crate::knn::{KnnIndex, PatchParams};
+use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
+use crate::mesh::{
+    fill_holes_where, select_manifold_with_fixed, AssembleOptions, Candidate, HoleOptions,
+    HoleStats, ManifoldOptions, TriangleSoup,
+};
+use crate::pipeline::MeshError;
+use crate::progress::StageTimes;
+use std::time::Instant;
+
+/// The grid, the tiles (in sweep order) and the cell-to-tile map.
+#[derive(Debug, Clone)]
+pub struct TilePlan {
+    pub grid: Grid,
+    pub tiles: Vec<TileBox>,
+    /// Tile of each cell (`u32::MAX`: an empty cell outside every tile).
+    pub cell_tile: Vec<u32>,
+}
+
+impl TilePlan {
+    pub fn new(grid: Grid, counts: &[u32], tile_points: usize) -> TilePlan {
+        let tiles = super::grid::plan_tiles(&grid, counts, tile_points);
+        let mut cell_tile = vec![u32::MAX; grid.n_cells()];
+        for (t, tb) in tiles.iter().enumerate() {
+            grid.for_each_cell(&tb.cells, |c| cell_tile[c] = t as u32);
+        }
+        TilePlan {
+            grid,
+            tiles,
+            cell_tile,
+        }
+    }
+
+    /// Owner tile of a finite point.
+    pub fn tile_of(&self, p: &[f64; 3]) -> u32 {
+        self.cell_tile[self.grid.cell_index(p)]
+    }
+}
+
+/// Where a tile is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TileState {
+    Pending,
+    Detected,
+    Final,
+}
+
+/// Counters of a tiled run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TilingStats {
+    pub tiles: usize,
+    /// Times a halo had to grow because a patch reached past it.
+    pub halo_growths: usize,
+    /// Widest halo, in cells.
+    pub max_halo_cells: u32,
+    /// Most tiles detected but not yet finalised at once.
+    pub max_waiting_tiles: usize,
+    pub candidates: usize,
+    pub soup_triangles: usize,
+    /// Fixed faces a selection could not seed (expected 0).
+    pub fixed_refused: usize,
+    pub holes: HoleStats,
+    pub faces: usize,
+    /// Most fixed faces held in memory at once.
+    pub max_fixed_faces: usize,
+}
+
+/// One finalised tile: its faces (global vertex indices) and the coordinates of their vertices.
+pub struct TileResult<'a> {
+    pub tile: usize,
+    pub faces: &'a [[u32; 3]],
+    /// `(global index, coordinates)` of every vertex of `faces`, ascending.
+    pub vertices: &'a [(u32, [f64; 3])],
+}
+
+#[derive(Default)]
+struct Pending {
+    cands: Vec<Candidate>,
+    coords: FxMap<u32, [f64; 3]>,
+}
+
+/// Final faces kept for the selections of later tiles.
+#[derive(Default)]
+struct Fixed {
+    /// Faces per finalising tile (released when no later tile can reach them).
+    faces: Vec<Vec<[u32; 3]>>,
+    /// Vertex -> (tile << 32 | face index in tile).
+    vfaces: FxMap<u32, Vec<u64>>,
+    /// Vertex coordinates with the number of fixed faces using them.
+    coords: FxMap<u32, ([f64; 3], u32)>,
+    live: usize,
+}
+
+impl Fixed {
+    fn add(&mut self, tile: usize, faces: Vec<[u32; 3]>, coord: impl Fn(u32) -> [f64; 3]) {
+        if self.faces.len() <= tile {
+            self.faces.resize_with(tile + 1, Vec::new);
+        }
+        for (i, f) in faces.iter().enumerate() {
+            for &v in f {
+                self.vfaces
+                    .entry(v)
+                    .or_default()
+                    .push(((tile as u64) << 32) | i as u64);
+                self.coords.entry(v).or_insert_with(|| (coord(v), 0)).1 += 1;
+            }
+        }
+        self.live += faces.len();
+        self.faces[tile] = faces;
+    }
+
+    fn release(&mut self, tile: usize) {
+        let faces = std::mem::take(&mut self.faces[tile]);
+        self.live -= faces.len();
+        for f in &faces {
+            for &v in f {
+                if let Some(list) = self.vfaces.get_mut(&v) {
+                    list.retain(|&x| (x >> 32) as usize != tile);
+                    if list.is_empty() {
+                        self.vfaces.remove(&v);
+                    }
+                }
+                if let Some(c) = self.coords.get_mut(&v) {
+                    c.1 -= 1;
+                    if c.1 == 0 {
+                        self.coords.remove(&v);
+                    }
+                }
+            }
+        }
+    }
+
+    fn face(&self, code: u64) -> [u32; 3] {
+        self.faces[(code >> 32) as usize][(code & 0xffff_ffff) as usize]
+    }
+}
+
+/// Settings of the engine.
+pub struct EngineOptions<'a> {
+    pub detector: &'a dyn Detector,
+    pub threshold: f32,
+    pub batch_points: usize,
+    pub assemble: AssembleOptions,
+}
+
+/// Runs tiled meshing over `source`. `on_detect(tile, owned_points)` is called after each
+/// detection, `on_final(result, states)` after each finalisation (in sweep order).
+pub fn run(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+    eo: &EngineOptions,
+    times: &mut StageTimes,
+    on_detect: &mut dyn FnMut(usize, usize),
+    on_final: &mut dyn FnMut(&TileResult, &[TileState], &[u32]) -> std::io::Result<()>,
+) -> Result<TilingStats, MeshError> {
+    let params = PatchParams::from_config(&eo.detector.model().config);
+    let nt = plan.tiles.len();
+    let mut stats = TilingStats {
+        tiles: nt,
+        ..Default::default()
+    };
+    // 1. halos
+    let t = Instant::now();
+    let mut halo = vec![1u32; nt];
+    for ti in 0..nt {
+        let (m, growths) = plan_halo(plan, source, ti, params, halo[ti.saturating_sub(1)])?;
+        halo[ti] = m;
+        stats.halo_growths += growths;
+        stats.max_halo_cells = stats.max_halo_cells.max(m);
+    }
+    let regions: Vec<CellBox> = (0..nt)
+        .map(|i| plan.tiles[i].cells.grown(halo[i], plan.grid.dims))
+        .collect();
+    // pred[t]: tiles whose halo region reaches t's box (t's soup is complete when all are
+    // detected); near[t]: tiles related to t either way.
+    let mut pred: Vec<Vec<u32>> = vec![Vec::new(); nt];
+    let mut near: Vec<Vec<u32>> = vec![Vec::new(); nt];
+    for a in 0..nt {
+        for u in 0..nt {
+            let ab = &plan.tiles[a].cells;
+            let ub = &plan.tiles[u].cells;
+            if regions[u].intersects(ab) {
+                pred[a].push(u as u32);
+            }
+            if regions[u].intersects(ab) || regions[a].intersects(ub) {
+                near[a].push(u as u32);
+            }
+        }
+    }
+    times.add("halo", t.elapsed().as_secs_f64());
+    let mut undetected_pred: Vec<u32> = pred.iter().map(|p| p.len() as u32).collect();
+    let mut succ: Vec<Vec<u32>> = vec![Vec::new(); nt];
+    for (a, p) in pred.iter().enumerate() {
+        for &u in p {
+            succ[u as usize].push(a as u32);
+        }
+    }
+    let mut state = vec![TileState::Pending; nt];
+    let mut pending: Vec<Pending> = (0..nt).map(|_| Pending::default()).collect();
+    let mut pend_count: FxMap<u32, u32> = fx_map_with_capacity(1024);
+    let mut fixed = Fixed::default();
+    let mut released = vec![false; nt];
+    let mut next_final = 0usize;
+    for ti in 0..nt {
+        // 2. detect tile ti
+        let owned = detect_tile(
+            plan,
+            source,
+            ti,
+            &regions[ti],
+            params,
+            eo,
+            times,
+            &mut pending,
+            &mut pend_count,
+            &mut stats,
+        )?;
+        state[ti] = TileState::Detected;
+        for &a in &succ[ti] {
+            undetected_pred[a as usize] -= 1;
+        }
+        on_detect(ti, owned);
+        let waiting = state.iter().filter(|&&s| s == TileState::Detected).count();
+        stats.max_waiting_tiles = stats.max_waiting_tiles.max(waiting);
+        // 3. finalise what is ready, in sweep order
+        while next_final < nt && undetected_pred[next_final] == 0 {
+            let tf = next_final;
+            next_final += 1;
+            let t = Instant::now();
+            let (faces, verts) = finalise_tile(
+                plan,
+                tf,
+                eo,
+                &mut pending,
+                &mut pend_count,
+                &fixed,
+                &undetected_pred,
+                &mut stats,
+            );
+            times.add("assemble", t.elapsed().as_secs_f64());
+            state[tf] = TileState::Final;
+            stats.faces += faces.len();
+            let t = Instant::now();
+            on_final(
+                &TileResult {
+                    tile: tf,
+                    faces: &faces,
+                    vertices: &verts,
+                },
+                &state,
+                &halo,
+            )
+            .map_err(|e| MeshError::Tiling(format!("writing tile {tf}: {e}")))?;
+            times.add("write", t.elapsed().as_secs_f64());
+            let vmap: FxMap<u32, [f64; 3]> = verts.iter().copied().collect();
+            fixed.add(tf, faces, |v| vmap[&v]);
+            stats.max_fixed_faces = stats.max_fixed_faces.max(fixed.live);
+            // release fixed faces no later tile can reach (all tiles two steps away are final)
+            for &f in &near[tf] {
+                let f = f as usize;
+                if released[f] || state[f] != TileState::Final {
+                    continue;
+                }
+                let done = near[f].iter().all(|&g| {
+                    near[g as usize]
+                        .iter()
+                        .all(|&h| state[h as usize] == TileState::Final)
+                });
+                if done {
+                    fixed.release(f);
+                    released[f] = true;
+                }
+            }
+        }
+    }
+    Ok(stats)
+}
+
+/// Smallest halo (in cells, starting from `start`) in which every owned usable point of tile
+/// `ti` finds its K nearest neighbours exactly. Returns it with the number of growths.
+fn plan_halo(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+    ti: usize,
+    params: PatchParams,
+    start: u32,
+) -> Result<(u32, usize), MeshError> {
+    let grid = &plan.grid;
+    let own = plan.tiles[ti].cells;
+    let mut m = start.max(1);
+    let mut growths = 0;
+    let whole = grid.whole();
+    loop {
+        let region = own.grown(m, grid.dims);
+        let halo = gather(source, grid, &region)?;
+        let usable = halo.usable.iter().filter(|&&u| u).count();
+        if usable <= params.k {
+            if region == whole {
+                return Ok((m, growths));
+            }
+            m = m.saturating_mul(2);
+            growths += 1;
+            continue;
+        }
+        let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params)?;
+        let mut nb = Vec::new();
+        let mut excess = 0.0f64;
+        for i in 0..halo.len() {
+            if !halo.usable[i] || plan.tile_of(&halo.pts[i]) as usize != ti {
+                continue;
+            }
+            index.neighbours_into(i as u32, &mut nb);
+            let dk = nb.last().map_or(0.0, |x| x.0.sqrt());
+            let bd = grid.inner_boundary_distance(&region, &halo.pts[i]) - 1e-9 * grid.cell;
+            if dk >= bd {
+                excess = excess.max(dk - bd);
+            }
+        }
+        if excess == 0.0 || region == whole {
+            return Ok((m, growths));
+        }
+        m += ((excess / grid.cell).ceil() as u32).max(1);
+        growths += 1;
+    }
+}
+
+fn gather(
+    source: &mut dyn TileSource,
+    grid: &Grid,
+    region: &CellBox,
+) -> Result<HaloPoints, MeshError> {
+    source
+        .gather(grid, region)
+        .map_err(|e| MeshError::Tiling(format!("reading tile points: {e}")))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn detect_tile(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+    ti: usize,
+    region: &CellBox,
+    params: PatchParams,
+    eo: &EngineOptions,
+    times: &mut StageTimes,
+    pending: &mut [Pending],
+    pend_count: &mut FxMap<u32, u32>,
+    stats: &mut TilingStats,
+) -> Result<usize, MeshError> {
+    let t = Instant::now();
+    let halo = gather(source, &plan.grid, region)?;
+    let owner: Vec<u32> = halo.pts.iter().map(|p| plan.tile_of(p)).collect();
+    let centres: Vec<u32> = (0..halo.len() as u32)
+        .filter(|&i| halo.usable[i as usize] && owner[i as usize] as usize == ti)
+        .collect();
+    times.add("read", t.elapsed().as_secs_f64());
+    if centres.is_empty() {
+        return Ok(0);
+    }
+    let t = Instant::now();
+    let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params)?;
+    times.add("index", t.elapsed().as_secs_f64());
+    for batch in centres.chunks(eo.batch_points.max(1)) {
+        let t = Instant::now();
+        let patches = index.patches(batch)?;
+        times.add("knn", t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let found = candidates(eo.detector, &patches, eo.threshold)?;
+        times.add("detect", t.elapsed().as_secs_f64());
+        stats.candidates += found.len();
+        for c in found {
+            let min = c.tri.iter().copied().min().unwrap_or(0) as usize;
+            let o = owner[min] as usize;
+            let p = &mut pending[o];
+            for &v in &c.tri {
+                p.coords
+                    .entry(halo.idx[v as usize])
+                    .or_insert(halo.pts[v as usize]);
+                *pend_count.entry(halo.idx[v as usize]).or_insert(0) += 1;
+            }
+            p.cands.push(Candidate {
+                tri: c.tri.map(|v| halo.idx[v as usize]),
+                confidence: c.confidence,
+            });
+        }
+    }
+    Ok(centres.len())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finalise_tile(
+    plan: &TilePlan,
+    tf: usize,
+    eo: &EngineOptions,
+    pending: &mut [Pending],
+    pend_count: &mut FxMap<u32, u32>,
+    fixed: &Fixed,
+    undetected_pred: &[u32],
+    stats: &mut TilingStats,
+) -> (Vec<[u32; 3]>, Vec<(u32, [f64; 3])>) {
+    let p = std::mem::take(&mut pending[tf]);
+    for c in &p.cands {
+        for v in c.tri {
+            if let Some(n) = pend_count.get_mut(&v) {
+                *n -= 1;
+                if *n == 0 {
+                    pend_count.remove(&v);
+                }
+            }
+        }
+    }
+    let soup = TriangleSoup::from_candidates(&p.cands);
+    drop(p.cands);
+    stats.soup_triangles += soup.len();
+    // local vertices: the soup's, the fixed faces at them and at their fixed neighbours
+    let mut soup_verts: Vec<u32> = soup.triangles.iter().flat_map(|t| t.key).collect();
+    soup_verts.sort_unstable();
+    soup_verts.dedup();
+    let mut face_codes: Vec<u64> = Vec::new();
+    let mut ring1: Vec<u32> = Vec::new();
+    for v in &soup_verts {
+        if let Some(list) = fixed.vfaces.get(v) {
+            for &code in list {
+                face_codes.push(code);
+                ring1.extend(fixed.face(code));
+            }
+        }
+    }
+    ring1.sort_unstable();
+    ring1.dedup();
+    for v in &ring1 {
+        if let Some(list) = fixed.vfaces.get(v) {
+            face_codes.extend_from_slice(list);
+        }
+    }
+    face_codes.sort_unstable();
+    face_codes.dedup();
+    let fixed_global: Vec<[u32; 3]> = face_codes.iter().map(|&c| fixed.face(c)).collect();
+    let mut verts: Vec<u32> = soup_verts.clone();
+    verts.extend(fixed_global.iter().flatten());
+    verts.sort_unstable();
+    verts.dedup();
+    let coord = |v: u32| -> [f64; 3] {
+        p.coords
+            .get(&v)
+            .copied()
+            .or_else(|| fixed.coords.get(&v).map(|c| c.0))
+            .unwrap_or([f64::NAN; 3])
+    };
+    let lv: Vec<[f64; 3]> = verts.iter().map(|&v| coord(v)).collect();
+    let local = |v: u32| verts.binary_search(&v).map_or(u32::MAX, |i| i as u32);
+    let mut soup_local = soup;
+    for t in &mut soup_local.triangles {
+        t.key = t.key.map(local);
+    }
+    let fixed_local: Vec<[u32; 3]> = fixed_global.iter().map(|f| f.map(local)).collect();
+    let a = &eo.assemble;
+    let mopts = ManifoldOptions {
+        min_dihedral_deg: a.min_dihedral_deg,
+        min_quality: a.min_quality,
+        repair_pinches: a.repair_pinches,
+        ..Default::default()
+    };
+    let (new_faces, ms) = select_manifold_with_fixed(&lv, &soup_local, &fixed_local, &mopts);
+    drop(soup_local);
+    stats.fixed_refused += ms.fixed_refused;
+    // hole filling over fixed + new faces, loops of settled vertices with complete stars
+    let n_fixed = fixed_local.len();
+    let mut all = fixed_local;
+    all.extend_from_slice(&new_faces);
+    let n_sel = all.len();
+    let complete: Vec<bool> = verts
+        .iter()
+        .map(|v| soup_verts.binary_search(v).is_ok() || ring1.binary_search(v).is_ok())
+        .collect();
+    let settled = |lp: &[u32]| {
+        lp.iter().all(|&l| {
+            let g = verts[l as usize];
+            complete[l as usize]
+                && !pend_count.contains_key(&g)
+                && lv[l as usize].iter().all(|c| c.is_finite())
+                && undetected_pred[plan.tile_of(&lv[l as usize]) as usize] == 0
+        })
+    };
+    let hopts = HoleOptions {
+        max_hole: a.max_hole,
+        min_dihedral_deg: a.min_dihedral_deg,
+        ..Default::default()
+    };
+    let hs = fill_holes_where(&lv, &mut all, &hopts, settled);
+    add_holes(&mut stats.holes, &hs);
+    orient_added(&mut all, n_sel);
+    let out: Vec<[u32; 3]> = all[n_fixed..]
+        .iter()
+        .map(|f| f.map(|l| verts[l as usize]))
+        .collect();
+    let mut used: Vec<u32> = out.iter().flatten().copied().collect();
+    used.sort_unstable();
+    used.dedup();
+    let vout = used
+        .iter()
+        .map(|&g| (g, lv[verts.binary_search(&g).unwrap_or(0)]))
+        .collect();
+    (out, vout)
+}
+
+fn add_holes(acc: &mut HoleStats, h: &HoleStats) {
+    acc.loops += h.loops;
+    acc.filled += h.filled;
+    acc.partially_filled += h.partially_filled;
+    acc.too_large += h.too_large;
+    acc.unfillable += h.unfillable;
+    acc.faces_added += h.faces_added;
+}
+
+/// Winds the faces `faces[from..]` (hole fills) consistently with their already wound
+/// neighbours; the faces before `from` keep their winding.
+fn orient_added(faces: &mut [[u32; 3]], from: usize) {
+    if from >= faces.len() {
+        return;
+    }
+    let mut dir: FxMap<u64, bool> = fx_map_with_capacity(faces.len() * 3);
+    let directed = |t: &[u32; 3], i: usize| (t[i], t[(i + 1) % 3]);
+    let put = |dir: &mut FxMap<u64, bool>, t: &[u32; 3]| {
+        for i in 0..3 {
+            let (x, y) = directed(t, i);
+            dir.insert(ekey(x, y), x < y);
+        }
+    };
+    for t in &faces[..from] {
+        put(&mut dir, t);
+    }
+    let mut todo: Vec<usize> = (from..faces.len()).collect();
+    loop {
+        let before = todo.len();
+        todo.retain(|&f| {
+            let t = faces[f];
+            for i in 0..3 {
+                let (x, y) = directed(&t, i);
+                if let Some(&fwd) = dir.get(&ekey(x, y)) {
+                    // a neighbour traverses (x, y) as `fwd`; this face must go the other way
+                    if fwd == (x < y) {
+                        faces[f].swap(1, 2);
+                    }
+                    put(&mut dir, &faces[f]);
+                    return false;
+                }
+            }
+            true
+        });
+        if todo.is_empty() || todo.len() == before {
+            break;
+        }
+    }
+    for f in todo {
+        put(&mut dir, &faces[f]);
+    }
+}

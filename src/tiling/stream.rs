@@ -1,0 +1,192 @@
+//! `--stream DIR`: each finalised tile as a self-contained binary PLY (its own vertices,
+//! re-indexed, with their global index as a `gid` property) and `manifest.json` (grid, tile
+//! bounds, counts and states), rewritten atomically after every change.
+
+use super::engine::{TilePlan, TileResult, TileState};
+use super::grid::{CellBox, Grid};
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// One tile in the manifest.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TileEntry {
+    pub id: usize,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub cells: CellBox,
+    /// Points owned by the tile.
+    pub points: usize,
+    /// Halo width in cells (0 until planned).
+    pub halo_cells: u32,
+    pub state: TileState,
+    pub vertices: usize,
+    pub faces: usize,
+    /// The tile's PLY, relative to the manifest (once final).
+    pub file: Option<String>,
+}
+
+/// The manifest written next to the tiles.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Manifest {
+    pub format: &'static str,
+    pub version: u32,
+    pub grid: Grid,
+    pub total_tiles: usize,
+    pub final_tiles: usize,
+    pub total_faces: usize,
+    /// True once the run has finished and every tile is final.
+    pub done: bool,
+    pub tiles: Vec<TileEntry>,
+}
+
+/// Writes tiles and the manifest into a directory.
+pub struct TileStreamer {
+    dir: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl TileStreamer {
+    /// Creates `dir` (and parents) and writes the initial manifest (every tile pending).
+    pub fn new(dir: &Path, plan: &TilePlan) -> io::Result<TileStreamer> {
+        std::fs::create_dir_all(dir)?;
+        let tiles = plan
+            .tiles
+            .iter()
+            .enumerate()
+            .map(|(id, t)| {
+                let (min, max) = plan.grid.bounds(&t.cells);
+                TileEntry {
+                    id,
+                    min,
+                    max,
+                    cells: t.cells,
+                    points: t.points,
+                    halo_cells: 0,
+                    state: TileState::Pending,
+                    vertices: 0,
+                    faces: 0,
+                    file: None,
+                }
+            })
+            .collect();
+        let s = TileStreamer {
+            dir: dir.to_path_buf(),
+            manifest: Manifest {
+                format: "circmesh-tiles",
+                version: 1,
+                grid: plan.grid.clone(),
+                total_tiles: plan.tiles.len(),
+                final_tiles: 0,
+                total_faces: 0,
+                done: false,
+                tiles,
+            },
+        };
+        s.write_manifest()?;
+        Ok(s)
+    }
+
+    /// Marks a tile detected.
+    pub fn detected(&mut self, tile: usize) -> io::Result<()> {
+        self.manifest.tiles[tile].state = TileState::Detected;
+        self.write_manifest()
+    }
+
+    /// Writes a finalised tile and updates the manifest.
+    pub fn finalised(&mut self, r: &TileResult, halo: &[u32]) -> io::Result<()> {
+        let name = format!("tile-{:05}.ply", r.tile);
+        write_tile_ply(&self.dir.join(&name), r)?;
+        for (e, &h) in self.manifest.tiles.iter_mut().zip(halo) {
+            e.halo_cells = h;
+        }
+        let e = &mut self.manifest.tiles[r.tile];
+        e.state = TileState::Final;
+        e.faces = r.faces.len();
+        e.vertices = r.vertices.len();
+        e.file = Some(name);
+        self.manifest.final_tiles += 1;
+        self.manifest.total_faces += r.faces.len();
+        self.write_manifest()
+    }
+
+    /// Marks the run finished.
+    pub fn finish(&mut self) -> io::Result<()> {
+        self.manifest.done = true;
+        self.write_manifest()
+    }
+
+    fn write_manifest(&self) -> io::Result<()> {
+        let json = serde_json::to_vec_pretty(&self.manifest).map_err(io::Error::other)?;
+        atomic_write(&self.dir.join("manifest.json"), |w| w.write_all(&json))
+    }
+}
+
+/// Writes `path` through a temporary file in the same directory, renamed into place.
+pub fn atomic_write(
+    path: &Path,
+    body: impl FnOnce(&mut BufWriter<&std::fs::File>) -> io::Result<()>,
+) -> io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".circmesh-").suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    let tmp = builder.tempfile_in(dir)?;
+    {
+        let mut w = BufWriter::with_capacity(1 << 16, tmp.as_file());
+        body(&mut w)?;
+        w.flush()?;
+    }
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
+    atomic_write(path, |w| {
+        let double = !r
+            .vertices
+            .iter()
+            .flat_map(|v| v.1)
+            .all(|c| !c.is_finite() || c.abs() <= f32::MAX as f64);
+        let ty = if double { "double" } else { "float" };
+        write!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment circmesh tile {}\n\
+             element vertex {}\nproperty {ty} x\nproperty {ty} y\nproperty {ty} z\n\
+             property uint gid\nelement face {}\nproperty list uchar int vertex_indices\n\
+             end_header\n",
+            r.tile,
+            r.vertices.len(),
+            r.faces.len()
+        )?;
+        for (g, p) in r.vertices {
+            for &c in p {
+                if double {
+                    w.write_all(&c.to_le_bytes())?;
+                } else {
+                    w.write_all(&(c as f32).to_le_bytes())?;
+                }
+            }
+            w.write_all(&g.to_le_bytes())?;
+        }
+        let mut rec = [0u8; 13];
+        rec[0] = 3;
+        for f in r.faces {
+            for (k, &g) in f.iter().enumerate() {
+                let i = r
+                    .vertices
+                    .binary_search_by_key(&g, |v| v.0)
+                    .map_err(|_| io::Error::other("tile face vertex missing"))?;
+                rec[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
+            }
+            w.write_all(&rec)?;
+        }
+        Ok(())
+    })
+}
