@@ -10,6 +10,7 @@ Kinds (per evaluation mesh unless said otherwise):
   1m          1,000,000 points sampled uniformly by area (Open3D sample_points_uniformly; Poisson
               disk is too slow at that size) on one mesh
   uniform100k 100k points sampled uniformly by area (diagnostic: random vs blue-noise spacing)
+  1m-pd       1,000,000-point Poisson-disk sample (init_factor 3, ~2.5 min; diagnostic)
   building    building.ply of the CGAL points data (100k points, no ground truth)
 
 Each cloud is written as binary PLY (circmesh, Open3D peers) and XYZ (CGAL driver) under
@@ -30,7 +31,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_clouds import ROOT, cgal_data, write_ply, write_xyz
 
-KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building", "uniform100k"]
+KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building", "uniform100k", "1m-pd"]
 DEFAULT_OUT = ROOT / "bench" / "work" / "bench"
 
 
@@ -89,6 +90,9 @@ def make(kind: str, name: str, out: Path) -> Path:
             o3d.utility.random.seed(seed_of(name, kind))
             n = 1_000_000 if kind == "1m" else 100_000
             pts = np.asarray(mesh.sample_points_uniformly(number_of_points=n).points)
+        elif kind == "1m-pd":
+            o3d.utility.random.seed(7)
+            pts = np.asarray(mesh.sample_points_poisson_disk(number_of_points=1_000_000, init_factor=3).points)
         else:
             raise SystemExit(f"clouds: unknown kind {kind!r}; kinds are {', '.join(KINDS)}")
     # float32 storage must not merge points: drop exact duplicates after rounding

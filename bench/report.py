@@ -23,7 +23,8 @@ WORK = ROOT / "bench" / "work" / "bench"
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
 LABEL = {"circmesh": "circmesh", "afsr": "CGAL AFSR", "bpa": "Open3D BPA", "alpha3": "alpha 3%",
          "alpha5": "alpha 5%", "poisson9": "Poisson d9"}
-KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building"]
+KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building",
+         "uniform100k", "1m-pd"]
 KIND_TITLE = {
     "clean": "Clean 10k Poisson-disk clouds",
     "noise0.1": "Gaussian noise, sigma = 0.1 x mean spacing (10k)",
@@ -32,6 +33,8 @@ KIND_TITLE = {
     "nonuniform": "Non-uniform density 1:8 along x (~10k)",
     "100k": "100k Poisson-disk clouds",
     "1m": "1,000,000 points (uniform area sampling)",
+    "uniform100k": "Diagnostic: 100k points sampled uniformly by area (random spacing, vs Poisson disk above)",
+    "1m-pd": "Diagnostic: 1,000,000-point Poisson-disk sample of the same mesh",
     "building": "building.ply (100k points, CGAL data, no ground truth: mesh checks only)",
 }
 # (key, header, digits); lower is better unless marked
@@ -40,6 +43,7 @@ COLS = [("cd1", "CD1↓", 3), ("cd2", "CD2↓", 3), ("f1", "F1↑", 3), ("nc", "
         ("boundary_edges_pct", "bnd edges %", 2), ("input_used_pct", "pts used %", 2),
         ("wall_s", "wall s", 2), ("wall_x", "wall ×AFSR", 2), ("peak_rss_mib", "RSS MiB", 0),
         ("rss_x", "RSS ×AFSR", 2)]
+BAR_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m"]
 CHECK_COLS = [c for c in COLS if c[0] in ("non_manifold_edges_pct", "boundary_edges_pct",
                                            "input_used_pct", "wall_s", "wall_x", "peak_rss_mib", "rss_x")]
 
@@ -214,7 +218,7 @@ def plot_quality(latest: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    kinds = [k for k in KINDS if k != "building" and by_kind(latest, k)]
+    kinds = [k for k in KINDS if k in BAR_KINDS and by_kind(latest, k)]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), dpi=90)
     width = 0.8 / len(METHODS)
     for ax, key, title in ((axes[0], "cd1", "mean CD1 (×100, lower is better, log)"),

@@ -41,7 +41,7 @@ SHIPPED_MODEL = ROOT / "models" / "circmesh-v1.onnx"
 
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
 ALL_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building"]
-EXTRA_KINDS = ["uniform100k"]  # diagnostics, run only when named
+EXTRA_KINDS = ["uniform100k", "1m-pd"]  # diagnostics, run only when named
 MESHES_100K = "fandisk,armadillo,bunny00"
 MESH_1M = "bunny00"
 
@@ -162,7 +162,7 @@ def mesh_names(kind: str, args) -> list[str]:
         return ["building"]
     if kind in ("100k", "uniform100k"):
         return args.meshes_100k.split(",")
-    if kind == "1m":
+    if kind in ("1m", "1m-pd"):
         return [args.mesh_1m]
     if kind.startswith("noise") or kind == "nonuniform":
         return (args.meshes_noise or args.meshes).split(",")
@@ -199,7 +199,7 @@ def run(args) -> None:
                 out = meshes_dir / kind / f"{name}.{method}.{'off' if method == 'afsr' else 'ply'}"
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.unlink(missing_ok=True)
-                timeout = args.timeout_1m if kind == "1m" else args.timeout
+                timeout = args.timeout_1m if kind.startswith("1m") else args.timeout
                 row = {"kind": kind, "mesh": name, "method": method, "points": npts, "batch": batch}
                 if method == "alpha5" and timed_out_alpha3:
                     # the same Delaunay tetrahedralisation dominates both alpha values
