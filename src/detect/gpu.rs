@@ -1068,4 +1068,8 @@ impl Detector for GpuDetector {
         st.stats.wall_seconds += t0.elapsed().as_secs_f64();
         Ok(det)
     }
+
+    fn candidates(&self, patches: &Patches, threshold: f32) -> Result<Vec<Candidate>, DetectError> {
+        GpuDetector::candidates(self, patches, threshold)
+    }
 }

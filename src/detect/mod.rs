@@ -88,6 +88,20 @@ pub trait Detector: Send + Sync {
     fn model(&self) -> &Model;
     /// Runs the network on all patches of the batch.
     fn detect(&self, patches: &Patches, opts: &DetectOptions) -> Result<Detections, DetectError>;
+
+    /// Detect + decode: the triangle candidates of a batch, in (patch, cell, offset slot)
+    /// order. The default decodes [`Detector::detect`]'s output on the CPU; the GPU backend
+    /// decodes on the device and reads back only triangles.
+    fn candidates(&self, patches: &Patches, threshold: f32) -> Result<Vec<Candidate>, DetectError> {
+        let det = self.detect(patches, &DetectOptions::new(threshold))?;
+        let model = self.model();
+        Ok(crate::decode::decode_detections(
+            patches,
+            &det,
+            &model.anchors,
+            model.config.decode.fit_tol,
+        ))
+    }
 }
 
 /// Logit threshold equivalent to a probability threshold: `ln(t / (1 - t))`, as f32.
@@ -125,12 +139,5 @@ pub fn candidates(
     patches: &Patches,
     threshold: f32,
 ) -> Result<Vec<Candidate>, DetectError> {
-    let det = detector.detect(patches, &DetectOptions::new(threshold))?;
-    let model = detector.model();
-    Ok(crate::decode::decode_detections(
-        patches,
-        &det,
-        &model.anchors,
-        model.config.decode.fit_tol,
-    ))
+    detector.candidates(patches, threshold)
 }
