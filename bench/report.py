@@ -305,7 +305,7 @@ def plot_renders(path: Path, mesh: str = "fandisk", methods=("circmesh", "afsr",
         ax.set_ylim(c[1] - r, c[1] + r)
         ax.set_zlim(c[2] - r, c[2] + r)
         ax.view_init(elev=25, azim=35)
-        ax.set_box_aspect(None, zoom=1.5)
+        ax.set_box_aspect(None, zoom=1.15)
         ax.set_axis_off()
         ax.set_title(f"{LABEL[m]}: {len(t)} faces, {len(bnd)} boundary edges (red)", fontsize=8)
     fig.tight_layout()

@@ -200,7 +200,8 @@ def run(args) -> None:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.unlink(missing_ok=True)
                 timeout = args.timeout_1m if kind.startswith("1m") else args.timeout
-                row = {"kind": kind, "mesh": name, "method": method, "points": npts, "batch": batch}
+                row = {"kind": kind, "mesh": name, "method": method, "points": npts, "batch": batch,
+                       "loadavg_1min": os.getloadavg()[0]}
                 if method == "alpha5" and timed_out_alpha3:
                     # the same Delaunay tetrahedralisation dominates both alpha values
                     row.update(status="timeout", wall_s=timeout, timeout_s=timeout,
