@@ -203,6 +203,11 @@ def bars(latest: dict) -> list[str]:
                 continue
             lines.append(f"- 1m: {key} circmesh {ours[key]:.1f} {unit} = {x:.2f} × AFSR "
                          f"{'**met**' if x <= 1 else f'**missed** by {(x - 1) * 100:.0f}%'}")
+        a = latest.get(("1m", ours["mesh"], "afsr"))
+        if a and a.get("batch") == ours["batch"]:
+            lines.append(f"- 1m: same batch {ours['batch']}; AFSR {a['wall_s']:.1f} s, {a['peak_rss_mib']:.0f} MiB; "
+                         f"1-min load average at start: circmesh {ours.get('loadavg_1min', float('nan')):.1f}, "
+                         f"AFSR {a.get('loadavg_1min', float('nan')):.1f} (2 cores)")
     return lines + [""]
 
 
