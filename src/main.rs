@@ -3,7 +3,7 @@
 
 mod cli;
 
-use circmesh::detect::{CpuDetector, Detector};
+use circmesh::detect::{CpuDetector, Detector, GpuDetector, GpuOptions};
 use circmesh::model::Model;
 use circmesh::progress::{Progress, Verbosity};
 use circmesh::{io, mesh_cloud, MeshOptions};
@@ -38,14 +38,44 @@ fn load_model(path: Option<&Path>) -> Result<Model, circmesh::model::ModelError>
     }
 }
 
-fn make_detector(backend: BackendArg, model: Model) -> Result<Box<dyn Detector>, String> {
-    match backend {
-        // Without the wgpu backend in this build, `auto` is the CPU backend.
-        BackendArg::Auto | BackendArg::Cpu => Ok(Box::new(CpuDetector::new(model))),
-        BackendArg::Gpu => Err(
-            "--backend gpu: this build of circmesh has no GPU backend yet; use --backend cpu"
-                .to_string(),
-        ),
+/// The detector a run uses, kept concrete so that `-v` can print backend statistics.
+enum Backend {
+    Cpu(CpuDetector),
+    Gpu(Box<GpuDetector>),
+}
+
+impl Backend {
+    fn detector(&self) -> &dyn Detector {
+        match self {
+            Backend::Cpu(d) => d,
+            Backend::Gpu(d) => d.as_ref(),
+        }
+    }
+}
+
+/// `auto`: a real GPU when wgpu finds one (falling back to the CPU with a warning if it cannot
+/// be set up), else the CPU backend; `gpu`: wgpu on any adapter, software ones included, or a
+/// clear error; `cpu`: the rayon backend.
+fn make_backend(choice: BackendArg, model: Model, progress: &Progress) -> Result<Backend, String> {
+    match choice {
+        BackendArg::Cpu => Ok(Backend::Cpu(CpuDetector::new(model))),
+        BackendArg::Gpu => GpuDetector::new(model, GpuOptions::default())
+            .map(|d| Backend::Gpu(Box::new(d)))
+            .map_err(|e| format!("--backend gpu: {e}")),
+        BackendArg::Auto => {
+            let hardware = circmesh::gpu::probe().filter(|a| a.is_hardware());
+            if let Some(adapter) = hardware {
+                match GpuDetector::new(model.clone(), GpuOptions::default()) {
+                    Ok(d) => return Ok(Backend::Gpu(Box::new(d))),
+                    Err(e) => eprintln!(
+                        "circmesh: warning: GPU {} unusable ({e}); using the CPU backend",
+                        adapter.name
+                    ),
+                }
+            }
+            progress.detail("backend: cpu (no hardware GPU adapter)");
+            Ok(Backend::Cpu(CpuDetector::new(model)))
+        }
     }
 }
 
@@ -71,7 +101,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     }
     let start = Instant::now();
     let model = load_model(args.model.as_deref())?;
-    let detector = make_detector(args.backend, model)?;
+    let backend = make_backend(args.backend, model, &progress)?;
     // Fail on an unwritable destination before the (long) meshing, not after it.
     circmesh::check_output_path(&args.output)?;
     let cloud = io::read_points(&args.input)?;
@@ -90,7 +120,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             stream_dir: args.stream.clone(),
         };
         let (mesh, mut summary) =
-            circmesh::mesh_tiled(&cloud, detector.as_ref(), &opts, &topts, &progress)?;
+            circmesh::mesh_tiled(&cloud, backend.detector(), &opts, &topts, &progress)?;
         let t = Instant::now();
         io::write_mesh(&args.output, &mesh)?;
         summary.mesh.times.add("write", t.elapsed().as_secs_f64());
@@ -100,7 +130,14 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         }
         return Ok(());
     }
-    let (mesh, mut summary) = mesh_cloud(&cloud, detector.as_ref(), &opts, &progress)?;
+    let (mesh, mut summary) = mesh_cloud(&cloud, backend.detector(), &opts, &progress)?;
+    if let Backend::Gpu(gpu) = &backend {
+        progress.detail(&format!(
+            "gpu adapter: {:?}\n{}",
+            gpu.adapter(),
+            gpu.stats().stage_table()
+        ));
+    }
     let t = Instant::now();
     io::write_mesh(&args.output, &mesh)?;
     summary.times.add("write", t.elapsed().as_secs_f64());
