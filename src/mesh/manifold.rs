@@ -153,6 +153,8 @@ struct Builder<'a> {
     uf_fixed: Vec<u8>,
     /// Faces that were given as fixed (never removed, never re-wound).
     is_fixed: Vec<bool>,
+    /// Vertices that take no new face (their star is not fully known); empty: none.
+    frozen: &'a [bool],
 }
 
 impl<'a> Builder<'a> {
@@ -208,6 +210,7 @@ impl<'a> Builder<'a> {
             vmax: vec![0; verts.len()],
             uf_fixed: Vec::with_capacity(cap),
             is_fixed: Vec::with_capacity(cap),
+            frozen: &[],
         }
     }
 
@@ -323,6 +326,14 @@ impl<'a> Builder<'a> {
         fixed: bool,
     ) -> Result<(), Refusal> {
         let [a, b, c] = tri;
+        if !fixed
+            && !self.frozen.is_empty()
+            && tri
+                .iter()
+                .any(|&v| self.frozen.get(v as usize).copied().unwrap_or(false))
+        {
+            return Err(Refusal::Vertex);
+        }
         let es = [(a, b, c), (b, c, a), (c, a, b)];
         let mut cnt = [0u8; 3];
         for (i, &(x, y, z)) in es.iter().enumerate() {
@@ -644,7 +655,7 @@ pub fn select_manifold(
     soup: &TriangleSoup,
     opts: &ManifoldOptions,
 ) -> (Vec<[u32; 3]>, ManifoldStats) {
-    select_manifold_with_fixed(vertices, soup, &[], opts)
+    select_manifold_with_fixed(vertices, soup, &[], &[], opts)
 }
 
 /// [`select_manifold`] around faces that are already final (`fixed`: e.g. the faces of a
@@ -653,11 +664,13 @@ pub fn select_manifold(
 /// orientation state, are never removed and keep their winding, and a soup triangle equal to a
 /// fixed face is a duplicate. Returns only the new faces (wound consistently with the fixed
 /// ones); `stats.faces` counts them, `stats.fixed_refused` the fixed faces that could not be
-/// seeded (0 when the fixed faces are manifold).
+/// seeded (0 when the fixed faces are manifold). Vertices with `frozen[v]` (e.g. those whose
+/// fixed faces were not all passed) receive no new face, soup or pinch repair.
 pub fn select_manifold_with_fixed(
     vertices: &[[f64; 3]],
     soup: &TriangleSoup,
     fixed: &[[u32; 3]],
+    frozen: &[bool],
     opts: &ManifoldOptions,
 ) -> (Vec<[u32; 3]>, ManifoldStats) {
     let nv = vertices.len();
@@ -721,6 +734,7 @@ pub fn select_manifold_with_fixed(
         order.len().min(4 * nv + 16) + fixed.len(),
         cos_fold,
     );
+    b.frozen = frozen;
     for t in fixed {
         let ok = t.iter().all(|&v| (v as usize) < nv)
             && b.try_add_fixed(*t, u32::MAX, 3, Mode::Force, true).is_ok();
@@ -753,6 +767,7 @@ pub fn select_manifold_with_fixed(
         }
         // rebuild from the surviving faces (fixed ones first: they come first in `faces`)
         let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
+        b2.frozen = frozen;
         let mut used = vec![false; order.len()];
         for (f, t) in faces.iter().enumerate() {
             if alive[f]

@@ -299,7 +299,7 @@ pub fn run(
 
 /// Smallest halo (in cells, starting from `start`) in which every owned usable point of tile
 /// `ti` finds its K nearest neighbours exactly. Returns it with the number of growths.
-fn plan_halo(
+pub fn plan_halo(
     plan: &TilePlan,
     source: &mut dyn TileSource,
     ti: usize,
@@ -430,9 +430,40 @@ fn finalise_tile(
             }
         }
     }
-    let soup = TriangleSoup::from_candidates(&p.cands);
+    let own = TriangleSoup::from_candidates(&p.cands);
     drop(p.cands);
-    stats.soup_triangles += soup.len();
+    stats.soup_triangles += own.len();
+    // Competitors: the triangles of later tiles at this tile's vertices take part in the
+    // selection (as in a selection over the whole cloud) but are not kept: their tiles decide
+    // them. Their votes may still be incomplete.
+    let mut own_verts: Vec<u32> = own.triangles.iter().flat_map(|t| t.key).collect();
+    own_verts.sort_unstable();
+    own_verts.dedup();
+    let mut comp_cands = Vec::new();
+    let mut comp_coords: FxMap<u32, [f64; 3]> = fx_map_with_capacity(1024);
+    for (o, q) in pending.iter().enumerate() {
+        if o == tf {
+            continue;
+        }
+        for c in &q.cands {
+            if c.tri.iter().any(|v| own_verts.binary_search(v).is_ok()) {
+                comp_cands.push(*c);
+                for v in c.tri {
+                    comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
+                }
+            }
+        }
+    }
+    let comp = TriangleSoup::from_candidates(&comp_cands);
+    drop(comp_cands);
+    let tentative: std::collections::HashSet<[u32; 3]> =
+        comp.triangles.iter().map(|t| t.key).collect();
+    let mut soup = TriangleSoup {
+        triangles: own.triangles,
+        dropped: 0,
+    };
+    soup.triangles.extend_from_slice(&comp.triangles);
+    soup.triangles.sort_unstable_by_key(|t| t.key);
     // local vertices: the soup's, the fixed faces at them and at their fixed neighbours
     let mut soup_verts: Vec<u32> = soup.triangles.iter().flat_map(|t| t.key).collect();
     soup_verts.sort_unstable();
@@ -464,6 +495,7 @@ fn finalise_tile(
     let coord = |v: u32| -> [f64; 3] {
         p.coords
             .get(&v)
+            .or_else(|| comp_coords.get(&v))
             .copied()
             .or_else(|| fixed.coords.get(&v).map(|c| c.0))
             .unwrap_or([f64::NAN; 3])
@@ -482,18 +514,28 @@ fn finalise_tile(
         repair_pinches: a.repair_pinches,
         ..Default::default()
     };
-    let (new_faces, ms) = select_manifold_with_fixed(&lv, &soup_local, &fixed_local, &mopts);
+    // vertices whose fixed faces are all here (soup vertices and their fixed neighbours)
+    let complete: Vec<bool> = verts
+        .iter()
+        .map(|v| soup_verts.binary_search(v).is_ok() || ring1.binary_search(v).is_ok())
+        .collect();
+    let frozen: Vec<bool> = complete.iter().map(|&c| !c).collect();
+    let (mut new_faces, ms) =
+        select_manifold_with_fixed(&lv, &soup_local, &fixed_local, &frozen, &mopts);
     drop(soup_local);
+    if !tentative.is_empty() {
+        new_faces.retain(|f| {
+            let mut k = f.map(|l| verts[l as usize]);
+            k.sort_unstable();
+            !tentative.contains(&k)
+        });
+    }
     stats.fixed_refused += ms.fixed_refused;
     // hole filling over fixed + new faces, loops of settled vertices with complete stars
     let n_fixed = fixed_local.len();
     let mut all = fixed_local;
     all.extend_from_slice(&new_faces);
     let n_sel = all.len();
-    let complete: Vec<bool> = verts
-        .iter()
-        .map(|v| soup_verts.binary_search(v).is_ok() || ring1.binary_search(v).is_ok())
-        .collect();
     let settled = |lp: &[u32]| {
         lp.iter().all(|&l| {
             let g = verts[l as usize];

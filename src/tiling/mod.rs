@@ -140,7 +140,7 @@ pub fn mesh_tiled(
         s.finish().map_err(|e| stream_err(d, e))?;
     }
     let report = times.time("check", || check_faces(cloud.points.len(), &faces));
-    progress.detail(&format!("tiling: {stats:?}"));
+    progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
     let summary = TiledSummary {
         mesh: MeshSummary {
             points: cloud.points.len(),

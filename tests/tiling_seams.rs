@@ -1,0 +1,249 @@
+//! Tiled meshing: tile plan and ownership, exact KNN in halos, seams (tiled vs in memory),
+//! streamed tiles, selection around fixed faces.
+//!
+//! The model tests use the shipped model; `CIRCMESH_TILING_TEST_MODEL=file.onnx` overrides it
+//! (development with another checkpoint).
+
+use circmesh::cloud::{PointCloud, ValidateOptions};
+use circmesh::detect::CpuDetector;
+use circmesh::knn::{KnnIndex, PatchParams};
+use circmesh::mesh::{
+    check_faces, select_manifold, select_manifold_with_fixed, ManifoldOptions, SoupTriangle,
+    TriangleSoup,
+};
+use circmesh::model::Model;
+use circmesh::progress::Progress;
+use circmesh::tiling::{engine::plan_halo, target_cells, Grid, MemorySource, TilePlan};
+use circmesh::{mesh_cloud, mesh_tiled, MeshOptions, TileOptions};
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+fn model() -> Model {
+    match std::env::var_os("CIRCMESH_TILING_TEST_MODEL") {
+        Some(p) => Model::load(Path::new(&p)).expect("test model"),
+        None => circmesh::shipped::shipped_model().expect("shipped model"),
+    }
+}
+
+fn kitten() -> PointCloud {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
+    circmesh::io::read_points(&p).expect("kitten")
+}
+
+fn keys(faces: &[[u32; 3]]) -> HashSet<[u32; 3]> {
+    faces
+        .iter()
+        .map(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            k
+        })
+        .collect()
+}
+
+fn plan_for(cloud: &PointCloud, tile_points: usize) -> (TilePlan, Vec<bool>) {
+    let v = cloud.validate(&ValidateOptions::default()).unwrap();
+    let grid = Grid::new(&v.bbox, target_cells(cloud.len()));
+    let src = MemorySource::new(&grid, &cloud.points, &v.usable);
+    (TilePlan::new(grid, &src.counts(), tile_points), v.usable)
+}
+
+#[test]
+fn tiles_partition_the_points() {
+    let cloud = kitten();
+    for tp in [500, 2000, 100_000] {
+        let (plan, _) = plan_for(&cloud, tp);
+        let mut owned = vec![0usize; plan.tiles.len()];
+        for p in &cloud.points {
+            let t = plan.tile_of(p);
+            assert_ne!(t, u32::MAX);
+            owned[t as usize] += 1;
+        }
+        for (t, tb) in plan.tiles.iter().enumerate() {
+            assert_eq!(owned[t], tb.points);
+            assert!(tb.points <= tp || tb.cells.cells() == 1, "{tb:?}");
+        }
+        // boxes are disjoint
+        for a in 0..plan.tiles.len() {
+            for b in a + 1..plan.tiles.len() {
+                assert!(!plan.tiles[a].cells.intersects(&plan.tiles[b].cells));
+            }
+        }
+        if tp >= cloud.len() {
+            assert_eq!(plan.tiles.len(), 1);
+        }
+    }
+}
+
+#[test]
+fn halo_knn_is_exact() {
+    let cloud = kitten();
+    let (plan, usable) = plan_for(&cloud, 600);
+    assert!(plan.tiles.len() >= 6);
+    let params = PatchParams { k: 50, eta0: 0.01 };
+    let full = KnnIndex::new(&cloud.points, Some(&usable), params).unwrap();
+    let mut src = MemorySource::new(&plan.grid, &cloud.points, &usable);
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for ti in 0..plan.tiles.len() {
+        let (m, _) = plan_halo(&plan, &mut src, ti, params, 1).unwrap();
+        let region = plan.tiles[ti].cells.grown(m, plan.grid.dims);
+        use circmesh::tiling::TileSource;
+        let halo = src.gather(&plan.grid, &region).unwrap();
+        let idx = KnnIndex::new(&halo.pts, Some(&halo.usable), params).unwrap();
+        for i in 0..halo.len() {
+            if plan.tile_of(&halo.pts[i]) as usize != ti {
+                continue;
+            }
+            idx.neighbours_into(i as u32, &mut a);
+            full.neighbours_into(halo.idx[i], &mut b);
+            let ga: Vec<u32> = a.iter().map(|x| halo.idx[x.1 as usize]).collect();
+            let gb: Vec<u32> = b.iter().map(|x| x.1).collect();
+            assert_eq!(ga, gb, "tile {ti} point {}", halo.idx[i]);
+        }
+    }
+}
+
+/// A square grid of points with both diagonals of every square in the soup (two conflicting
+/// triangulations); the fixed faces triangulate the left half one way.
+#[test]
+fn selection_respects_fixed_faces() {
+    let n = 12u32;
+    let mut verts = Vec::new();
+    for y in 0..n {
+        for x in 0..n {
+            verts.push([x as f64, y as f64, 0.0]);
+        }
+    }
+    let id = |x: u32, y: u32| y * n + x;
+    let mut tris = Vec::new();
+    let mut fixed = Vec::new();
+    for y in 0..n - 1 {
+        for x in 0..n - 1 {
+            let (a, b, c, d) = (id(x, y), id(x + 1, y), id(x + 1, y + 1), id(x, y + 1));
+            for t in [[a, b, c], [a, c, d], [a, b, d], [b, c, d]] {
+                let mut k = t;
+                k.sort_unstable();
+                tris.push(SoupTriangle {
+                    key: k,
+                    votes: 1 + (x + y) as u8 % 3,
+                    confidence: 0.9,
+                });
+            }
+            if x < n / 2 {
+                // the other diagonal than the high-vote choice, wound one way
+                fixed.push([a, b, d]);
+                fixed.push([b, c, d]);
+            }
+        }
+    }
+    tris.sort_by_key(|t| t.key);
+    tris.dedup_by_key(|t| t.key);
+    let soup = TriangleSoup {
+        triangles: tris,
+        dropped: 0,
+    };
+    let opts = ManifoldOptions::default();
+    let (free, _) = select_manifold(&verts, &soup, &opts);
+    assert_eq!(free.len(), 2 * ((n - 1) * (n - 1)) as usize);
+    let (new, st) = select_manifold_with_fixed(&verts, &soup, &fixed, &[], &opts);
+    assert_eq!(st.fixed_refused, 0);
+    let fk = keys(&fixed);
+    assert!(new
+        .iter()
+        .all(|f| !fk.contains(&keys(&[*f]).into_iter().next().unwrap())));
+    let mut all = fixed.clone();
+    all.extend_from_slice(&new);
+    let rep = check_faces(verts.len(), &all);
+    assert!(rep.is_manifold(), "{rep:?}");
+    assert_eq!(rep.duplicate_faces, 0);
+    assert_eq!(rep.inconsistent_edges, 0, "{rep:?}");
+    assert_eq!(all.len(), free.len(), "the square is covered");
+    assert_eq!(rep.boundary_edges, 4 * (n - 1) as usize);
+    // the fixed faces keep their winding: their directed edges are all in the result as given
+    let mut dir = HashSet::new();
+    for f in &all {
+        for i in 0..3 {
+            assert!(dir.insert((f[i], f[(i + 1) % 3])));
+        }
+    }
+}
+
+#[test]
+fn tiled_matches_in_memory_on_kitten() {
+    let cloud = kitten();
+    let det = CpuDetector::new(model());
+    let opts = MeshOptions::default();
+    let hidden = Progress::hidden();
+    let (whole, ws) = mesh_cloud(&cloud, &det, &opts, &hidden).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let topts = TileOptions {
+        tile_points: 1500,
+        stream_dir: Some(dir.path().join("tiles")),
+    };
+    let (tiled, ts) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
+    assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
+    assert_eq!(tiled.vertices, cloud.points);
+    let (a, b) = (keys(&whole.faces), keys(&tiled.faces));
+    let common = a.intersection(&b).count();
+    let union = a.union(&b).count().max(1);
+    let identical = common as f64 / union as f64;
+    eprintln!(
+        "kitten: {} vs {} faces, {:.3}% identical; boundary {} vs {}",
+        whole.faces.len(),
+        tiled.faces.len(),
+        100.0 * identical,
+        ws.report.boundary_edges,
+        ts.mesh.report.boundary_edges
+    );
+    let rep = check_faces(tiled.vertices.len(), &tiled.faces);
+    assert_eq!(rep.non_manifold_edges, 0);
+    assert_eq!(rep.non_manifold_vertices, 0);
+    assert_eq!(rep.duplicate_faces, 0);
+    assert_eq!(rep.degenerate_faces, 0);
+    assert_eq!(rep.inconsistent_edges, 0);
+    assert!(rep.boundary_edges <= ws.report.boundary_edges, "{rep:?}");
+    if !whole.faces.is_empty() {
+        assert!(identical >= 0.995, "{:.4}", identical);
+    }
+    // streamed tiles, merged, are the output mesh (same faces, same windings)
+    check_stream(&dir.path().join("tiles"), &tiled);
+}
+
+fn check_stream(dir: &Path, mesh: &circmesh::mesh::Mesh) {
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["done"], true);
+    let tiles = manifest["tiles"].as_array().unwrap();
+    assert_eq!(
+        manifest["total_tiles"].as_u64().unwrap() as usize,
+        tiles.len()
+    );
+    // map written (f32) coordinates to vertex ids; duplicates are never face vertices
+    let key = |p: &[f64; 3]| p.map(|c| (c as f32).to_bits());
+    let mut by_pos: HashMap<[u32; 3], u32> = HashMap::new();
+    for (i, p) in mesh.vertices.iter().enumerate() {
+        by_pos.entry(key(p)).or_insert(i as u32);
+    }
+    let mut merged = Vec::new();
+    for t in tiles {
+        assert_eq!(t["state"], "final");
+        let file = dir.join(t["file"].as_str().unwrap());
+        let m = circmesh::io::read_mesh(&file).unwrap();
+        assert_eq!(m.faces.len() as u64, t["faces"].as_u64().unwrap());
+        assert_eq!(m.vertices.len() as u64, t["vertices"].as_u64().unwrap());
+        for f in &m.faces {
+            merged.push(f.map(|l| by_pos[&key(&m.vertices[l as usize])]));
+        }
+    }
+    assert_eq!(merged.len(), mesh.faces.len());
+    let directed = |fs: &[[u32; 3]]| -> HashSet<(u32, u32, u32)> {
+        fs.iter()
+            .map(|f| {
+                // rotate so that the smallest index comes first (winding kept)
+                let r = (0..3).min_by_key(|&i| f[i]).unwrap();
+                (f[r], f[(r + 1) % 3], f[(r + 2) % 3])
+            })
+            .collect()
+    };
+    assert_eq!(directed(&merged), directed(&mesh.faces));
+}
