@@ -74,7 +74,8 @@ def load(rows_path: Path, shipped: Path) -> tuple[dict, bool, dict]:
     model_rows = [r for r in latest.values() if r["method"] == "circmesh"]
     info = {"shipped_sha": shipped_sha, "model": model_rows[-1].get("model") if model_rows else None,
             "model_sha": model_rows[-1].get("model_sha") if model_rows else None,
-            "circmesh_args": model_rows[-1].get("circmesh_args") if model_rows else None}
+            "circmesh_args": model_rows[-1].get("circmesh_args") if model_rows else None,
+            "binaries": sorted({r.get("circmesh_sha") for r in model_rows if r.get("circmesh_sha")})}
     return latest, dev, info
 
 
@@ -211,6 +212,12 @@ def bars(latest: dict) -> list[str]:
     return lines + [""]
 
 
+def git_head() -> str:
+    res = subprocess.run(["git", "log", "-1", "--format=%h %ci"], cwd=ROOT, check=False, capture_output=True,
+                         text=True)
+    return res.stdout.strip() or "?"
+
+
 def machine() -> str:
     model = next((ln.split(":", 1)[1].strip() for ln in subprocess.run(
         ["lscpu"], check=False, capture_output=True, text=True).stdout.splitlines() if ln.startswith("Model name")), "?")
@@ -337,7 +344,8 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     else:
         out += [(f"circmesh model: `models/circmesh-v1.onnx` (sha256 {info['shipped_sha']}…), "
                 f"extra arguments: `{info['circmesh_args'] or 'none'}`, CPU backend (no GPU here), "
-                "all cores."), ""]
+                f"all cores; circmesh binary sha256 {', '.join(info['binaries'])} (main at "
+                f"{git_head()})."), ""]
     out += [
         ("Method settings: circmesh defaults (threshold from the model, --max-hole 20); CGAL AFSR "
         "`advancing_front_surface_reconstruction` defaults (bench/peers/afsr.cpp, CGAL 5.5, single "

@@ -180,6 +180,13 @@ def run(args) -> None:
     model_path = Path(model) if model else SHIPPED_MODEL
     model_sha = file_sha(model_path)
     batch = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    # snapshot the binary: target/ is shared and may be rebuilt by others during a long run
+    global CIRCMESH
+    snap = WORK / "bin" / f"circmesh-{file_sha(CIRCMESH)}"
+    if not snap.exists():
+        snap.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(CIRCMESH, snap)
+    CIRCMESH = snap
     methods = args.methods.split(",")
     for m in methods:
         if m not in METHODS:
@@ -212,7 +219,7 @@ def run(args) -> None:
                     timed_out_alpha3 = row["status"] == "timeout"
                 if method == "circmesh":
                     row.update(model=str(model_path), model_sha=model_sha,
-                               circmesh_sha=file_sha(CIRCMESH), circmesh_args=args.circmesh_args)
+                               circmesh_sha=CIRCMESH.name.removeprefix("circmesh-"), circmesh_args=args.circmesh_args)
                 if row["status"] == "ok" and not out.exists():
                     row.update(status="failed", error="no output mesh written")
                 if row["status"] == "ok":
