@@ -14,6 +14,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 fn main() -> ExitCode {
+    // The Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (containers, CI);
+    // set it before any adapter probe, while the process is still single-threaded.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Mesh(args) => run_mesh(args),
@@ -104,8 +109,6 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     let backend = make_backend(args.backend, model, &progress)?;
     // Fail on an unwritable destination before the (long) meshing, not after it.
     circmesh::check_output_path(&args.output)?;
-    let cloud = io::read_points(&args.input)?;
-    let read_s = start.elapsed().as_secs_f64();
     let mut opts = MeshOptions {
         threshold: args.threshold,
         drop_invalid: args.drop_invalid,
@@ -113,12 +116,29 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     };
     opts.assemble.max_hole = args.max_hole;
     let default_tile = circmesh::TileOptions::DEFAULT_TILE_POINTS;
-    let tiled = args.tile_points.is_some() || args.stream.is_some() || cloud.len() > default_tile;
-    if tiled {
-        let topts = circmesh::TileOptions {
-            tile_points: args.tile_points.map_or(default_tile, |n| n as usize),
-            stream_dir: args.stream.clone(),
-        };
+    let topts = circmesh::TileOptions {
+        tile_points: args.tile_points.map_or(default_tile, |n| n as usize),
+        stream_dir: args.stream.clone(),
+        ..Default::default()
+    };
+    if args.tile_points.is_some() || args.stream.is_some() {
+        // out of core: two-pass ingestion, spill files for large inputs, streamed output
+        let summary = circmesh::mesh_file_tiled(
+            &args.input,
+            &args.output,
+            backend.detector(),
+            &opts,
+            &topts,
+            &progress,
+        )?;
+        if verbosity != Verbosity::Quiet {
+            eprintln!("circmesh: {summary}");
+        }
+        return Ok(());
+    }
+    let cloud = io::read_points(&args.input)?;
+    let read_s = start.elapsed().as_secs_f64();
+    if cloud.len() > default_tile {
         let (mesh, mut summary) =
             circmesh::mesh_tiled(&cloud, backend.detector(), &opts, &topts, &progress)?;
         let t = Instant::now();
