@@ -20,7 +20,7 @@ pub mod shipped;
 pub mod tiling;
 
 pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
-pub use tiling::{mesh_tiled, TileOptions, TiledSummary};
+pub use tiling::{mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
 
 /// A few lines describing a model file (`circmesh info model.onnx`).
 pub fn model_summary(model: &model::Model) -> String {

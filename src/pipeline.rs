@@ -56,6 +56,8 @@ pub enum MeshError {
     Detect(#[from] DetectError),
     #[error("tiling: {0}")]
     Tiling(String),
+    #[error("{0}")]
+    Output(#[from] crate::io::OutputError),
 }
 
 /// What a run produced, for the end-of-run summary line.

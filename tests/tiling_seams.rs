@@ -179,6 +179,7 @@ fn tiled_matches_in_memory_on_kitten() {
     let topts = TileOptions {
         tile_points: 1500,
         stream_dir: Some(dir.path().join("tiles")),
+        ..Default::default()
     };
     let (tiled, ts) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
     assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
@@ -246,4 +247,44 @@ fn check_stream(dir: &Path, mesh: &circmesh::mesh::Mesh) {
             .collect()
     };
     assert_eq!(directed(&merged), directed(&mesh.faces));
+}
+
+#[test]
+fn out_of_core_file_equals_in_memory_tiling() {
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
+    let cloud = kitten();
+    let det = CpuDetector::new(model());
+    let opts = MeshOptions::default();
+    let hidden = Progress::hidden();
+    let dir = tempfile::tempdir().unwrap();
+    let topts = TileOptions {
+        tile_points: 1500,
+        spill_above: 0,
+        spill_dir: Some(dir.path().to_path_buf()),
+        stream_dir: Some(dir.path().join("tiles")),
+    };
+    let (mem, _) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
+    let out = dir.path().join("out.ply");
+    let s = circmesh::mesh_file_tiled(&input, &out, &det, &opts, &topts, &hidden).unwrap();
+    assert_eq!(s.mesh.points, cloud.len());
+    let m = circmesh::io::read_mesh(&out).unwrap();
+    assert_eq!(m.vertices.len(), cloud.len());
+    for (a, b) in m.vertices.iter().zip(&cloud.points) {
+        assert_eq!(a.map(|c| c as f32), b.map(|c| c as f32));
+    }
+    assert_eq!(m.faces, mem.faces);
+    assert_eq!(s.mesh.report.faces, m.faces.len());
+    check_stream(&dir.path().join("tiles"), &m);
+    // the spill directory is gone; only the output, the tiles and nothing else remain
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let mut left = left;
+    left.sort();
+    assert_eq!(left, vec!["out.ply".to_string(), "tiles".to_string()]);
+    // OBJ output too
+    let obj = dir.path().join("out.obj");
+    circmesh::mesh_file_tiled(&input, &obj, &det, &opts, &topts, &hidden).unwrap();
+    assert_eq!(circmesh::io::read_mesh(&obj).unwrap().faces, mem.faces);
 }

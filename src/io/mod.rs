@@ -90,6 +90,35 @@ pub fn read_points(path: &Path) -> Result<PointCloud, InputError> {
     })
 }
 
+/// Streams the points of an input file to `f` in chunks of a few thousand, in file order,
+/// without holding the cloud in memory (PLY and XYZ; OFF and OBJ are read whole, then
+/// chunked). Returns the number of points. Errors as [`read_points`].
+pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, InputError> {
+    let file = File::open(path).map_err(|err| InputError::Io {
+        path: path.to_path_buf(),
+        err,
+    })?;
+    let mut r = BufReader::with_capacity(READ_BUFFER, file);
+    let format = detect(&mut r, path).map_err(|e| e.at(path))?;
+    let n = match format {
+        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f),
+        InputFormat::Xyz => text::stream_xyz(&mut r, f),
+        InputFormat::Off | InputFormat::Obj => {
+            drop(r);
+            let cloud = read_points(path)?;
+            for c in cloud.points.chunks(8192) {
+                f(c);
+            }
+            Ok(cloud.points.len() as u64)
+        }
+    }
+    .map_err(|e| e.at(path))?;
+    if n == 0 {
+        return Err(FormatError::NoPoints.at(path));
+    }
+    Ok(n)
+}
+
 /// Reads vertices and triangles (polygons fan-triangulated) of a PLY, OFF or OBJ mesh.
 /// A file without faces gives a mesh with no faces; XYZ files are refused.
 pub fn read_mesh(path: &Path) -> Result<Mesh, InputError> {

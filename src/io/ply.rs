@@ -240,11 +240,22 @@ impl<R: BufRead> Body<R> {
     }
 
     fn read_vertices(&mut self, element: &Element) -> Result<Vec<[f64; 3]>, Fail> {
-        let slots = coord_slots(element)?;
         let mut points = Vec::with_capacity(element.count.min(MAX_RESERVE) as usize);
+        self.stream_vertices(element, &mut points, &mut |_| {})?;
+        Ok(points)
+    }
+
+    /// Reads the vertex element into `points`, calling `flush` whenever a chunk of records
+    /// has been added (a streaming consumer drains `points` there).
+    fn stream_vertices(
+        &mut self,
+        element: &Element,
+        points: &mut Vec<[f64; 3]>,
+        flush: &mut dyn FnMut(&mut Vec<[f64; 3]>),
+    ) -> Result<(), Fail> {
+        let slots = coord_slots(element)?;
         if let (Body::Binary { r, big_endian }, Some(size)) = (&mut *self, element.fixed_size()) {
-            read_fixed_vertices(r, *big_endian, element, size, &mut points)?;
-            return Ok(points);
+            return read_fixed_vertices(r, *big_endian, element, size, points, flush);
         }
         let mut scratch = Vec::new();
         for i in 0..element.count {
@@ -264,8 +275,11 @@ impl<R: BufRead> Body<R> {
                 return Err(truncated(element, i));
             }
             points.push(p);
+            if points.len() >= CHUNK_RECORDS {
+                flush(points);
+            }
         }
-        Ok(points)
+        Ok(())
     }
 
     fn read_faces(&mut self, element: &Element) -> Result<Vec<[u32; 3]>, Fail> {
@@ -325,6 +339,7 @@ fn read_fixed_vertices<R: Read>(
     element: &Element,
     size: usize,
     points: &mut Vec<[f64; 3]>,
+    flush: &mut dyn FnMut(&mut Vec<[f64; 3]>),
 ) -> Result<(), Fail> {
     let mut fields = [(0usize, Scalar::F32); 3];
     let mut offset = 0;
@@ -355,6 +370,36 @@ fn read_fixed_vertices<R: Read>(
         if got < want {
             return Err(truncated(element, done));
         }
+        flush(points);
     }
     Ok(())
+}
+
+/// Streams the vertices of a PLY file in chunks to `f` (faces and other elements are not
+/// read); returns the vertex count.
+pub fn stream_ply_points<R: BufRead>(
+    mut r: R,
+    f: &mut dyn FnMut(&[[f64; 3]]),
+) -> Result<u64, Fail> {
+    let header = parse_header(&mut r)?;
+    let (vertex_idx, _) = header
+        .element("vertex")
+        .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
+    let mut body = Body::new(r, &header);
+    let mut points = Vec::with_capacity(CHUNK_RECORDS);
+    let mut count = 0u64;
+    for (i, element) in header.elements.iter().enumerate().take(vertex_idx + 1) {
+        if i == vertex_idx {
+            body.stream_vertices(element, &mut points, &mut |p| {
+                count += p.len() as u64;
+                f(p);
+                p.clear();
+            })?;
+            count += points.len() as u64;
+            f(&points);
+        } else {
+            body.skip_element(element)?;
+        }
+    }
+    Ok(count)
 }

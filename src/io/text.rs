@@ -64,6 +64,27 @@ pub fn read_xyz<R: BufRead>(r: R) -> Result<Vec<[f64; 3]>, Fail> {
     Ok(points)
 }
 
+/// Streams the points of an XYZ file in chunks to `f`; returns the point count.
+pub fn stream_xyz<R: BufRead>(r: R, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail> {
+    let mut points = Vec::with_capacity(8192);
+    let mut count = 0u64;
+    for_each_line(r, |line, content| {
+        let toks = content
+            .split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|t| !t.is_empty());
+        points.push(first_three(toks, line)?);
+        if points.len() >= 8192 {
+            count += points.len() as u64;
+            f(&points);
+            points.clear();
+        }
+        Ok(true)
+    })?;
+    count += points.len() as u64;
+    f(&points);
+    Ok(count)
+}
+
 /// OFF header keyword: `[ST][C][N]OFF`; 4D and n-dimensional variants are refused.
 fn is_off_keyword(word: &str) -> bool {
     let Some(prefix) = word.strip_suffix("OFF") else {

@@ -5,11 +5,14 @@
 //! See `engine` for the rules and `stream` for `--stream DIR`.
 
 pub mod engine;
+pub mod file;
 pub mod grid;
 pub mod source;
+pub mod spill;
 pub mod stream;
 
 pub use engine::{TilePlan, TileResult, TileState, TilingStats};
+pub use file::mesh_file_tiled;
 pub use grid::{plan_tiles, CellBox, Grid, TileBox};
 pub use source::{HaloPoints, MemorySource, TileSource};
 pub use stream::{Manifest, TileStreamer};
@@ -29,12 +32,19 @@ pub struct TileOptions {
     pub tile_points: usize,
     /// Write each finalised tile and a manifest into this directory.
     pub stream_dir: Option<PathBuf>,
+    /// [`mesh_file_tiled`] spills clouds of more points than this to per-tile temporary
+    /// files; smaller ones are read into memory.
+    pub spill_above: usize,
+    /// Directory for the spill files (default: the system temporary directory).
+    pub spill_dir: Option<PathBuf>,
 }
 
 impl TileOptions {
     /// Default tile size: see bench/tiling_bench.py (memory per tile ~ 1 KB per point for the
     /// KNN index, patches and candidates; larger tiles give fewer seams and halo points).
     pub const DEFAULT_TILE_POINTS: usize = 200_000;
+    /// Clouds up to this size are held in memory (~100 bytes per point in all).
+    pub const DEFAULT_SPILL_ABOVE: usize = 1_000_000;
 }
 
 impl Default for TileOptions {
@@ -42,6 +52,8 @@ impl Default for TileOptions {
         TileOptions {
             tile_points: Self::DEFAULT_TILE_POINTS,
             stream_dir: None,
+            spill_above: Self::DEFAULT_SPILL_ABOVE,
+            spill_dir: None,
         }
     }
 }
@@ -163,6 +175,6 @@ pub fn mesh_tiled(
     ))
 }
 
-fn stream_err(dir: &std::path::Path, e: std::io::Error) -> MeshError {
+pub(crate) fn stream_err(dir: &std::path::Path, e: std::io::Error) -> MeshError {
     MeshError::Tiling(format!("--stream {}: {e}", dir.display()))
 }

@@ -21,7 +21,6 @@ impl HaloPoints {
     }
 
     /// Sorts by global index (so that KNN ties break as in the whole cloud).
-    #[allow(dead_code)]
     pub(crate) fn sort(&mut self) {
         if self.idx.windows(2).all(|w| w[0] < w[1]) {
             return;
@@ -35,7 +34,6 @@ impl HaloPoints {
 
     /// Marks exact duplicates of a point with a smaller index unusable (the whole-cloud rule;
     /// equal points share a cell, so a halo sees all copies of its points).
-    #[allow(dead_code)]
     pub(crate) fn mark_duplicates(&mut self) {
         let key = |p: &[f64; 3]| p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() });
         let mut order: Vec<u32> = (0..self.idx.len() as u32).collect();

@@ -1,0 +1,316 @@
+//! Out-of-core meshing of a file: two-pass ingestion (pass 1 streams the file for the bounding
+//! box and the per-cell counts, pass 2 spills each tile's points to a temporary file), tiled
+//! meshing from the spill files, and a streaming writer (faces go to a temporary file as tiles
+//! are finalised; the output is then written from a third pass over the input plus that file).
+//! Clouds of at most `TileOptions::spill_above` points are read into memory instead.
+
+use super::engine::{self, TilePlan};
+use super::grid::Grid;
+use super::spill::SpillWriter;
+use super::stream::TileStreamer;
+use super::{stream_err, target_cells, TileOptions, TiledSummary};
+use crate::cloud::Bbox;
+use crate::detect::Detector;
+use crate::io::{self, InputError, OutputError};
+use crate::mesh::check_faces;
+use crate::pipeline::{MeshError, MeshOptions, MeshSummary};
+use crate::progress::{Progress, StageTimes};
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::Path;
+use std::time::Instant;
+
+/// Meshes `input` into `output` tile by tile with bounded memory (see the module docs).
+pub fn mesh_file_tiled(
+    input: &Path,
+    output: &Path,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
+    topts: &TileOptions,
+    progress: &Progress,
+) -> Result<TiledSummary, MeshError> {
+    let mut times = StageTimes::default();
+    // pass 1a: count, bounding box, non-finite points
+    let t = Instant::now();
+    let mut n = 0u64;
+    let mut bbox: Option<Bbox> = None;
+    let mut non_finite = 0usize;
+    let mut first_non_finite = None;
+    let mut fits_f32 = true;
+    io::stream_points(input, &mut |chunk| {
+        for p in chunk {
+            if p.iter().all(|c| c.is_finite()) {
+                let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
+                b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
+                b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
+                fits_f32 &= p.iter().all(|c| c.abs() <= f32::MAX as f64);
+            } else {
+                non_finite += 1;
+                first_non_finite.get_or_insert(n as usize);
+            }
+            n += 1;
+        }
+    })?;
+    let k = detector.model().config.k;
+    if let (false, Some(first)) = (opts.drop_invalid, first_non_finite) {
+        return Err(InputError::NonFinite {
+            count: non_finite,
+            first,
+        }
+        .into());
+    }
+    let usable_max = n as usize - non_finite;
+    let Some(bbox) = bbox.filter(|_| usable_max > k) else {
+        return Err(InputError::TooFewPoints {
+            needed: k + 1,
+            got: usable_max,
+        }
+        .into());
+    };
+    if n > u32::MAX as u64 {
+        return Err(MeshError::Tiling(format!(
+            "{n} points exceed the u32 index range"
+        )));
+    }
+    if (n as usize) <= topts.spill_above {
+        // small: in memory
+        times.add("read", t.elapsed().as_secs_f64());
+        let cloud = io::read_points(input)?;
+        let (mesh, mut summary) = super::mesh_tiled(&cloud, detector, opts, topts, progress)?;
+        let t = Instant::now();
+        io::write_mesh(output, &mesh)?;
+        summary.mesh.times.add("write", t.elapsed().as_secs_f64());
+        summary.mesh.times.add("read", times.total());
+        return Ok(summary);
+    }
+    // pass 1b: per-cell counts
+    let grid = Grid::new(&bbox, target_cells(n as usize));
+    let mut counts = vec![0u32; grid.n_cells()];
+    io::stream_points(input, &mut |chunk| {
+        for p in chunk.iter().filter(|p| p.iter().all(|c| c.is_finite())) {
+            counts[grid.cell_index(p)] += 1;
+        }
+    })?;
+    let plan = TilePlan::new(grid, &counts, topts.tile_points.max(1));
+    drop(counts);
+    times.add("read", t.elapsed().as_secs_f64());
+    // pass 2: spill
+    let t = Instant::now();
+    let mut spill = SpillWriter::new(&plan, topts.spill_dir.as_deref())
+        .map_err(|e| MeshError::Tiling(format!("creating spill files: {e}")))?;
+    let mut gid = 0u32;
+    let mut spill_err = None;
+    io::stream_points(input, &mut |chunk| {
+        for p in chunk {
+            if spill_err.is_none() {
+                if let Err(e) = spill.push(&plan.grid, gid, p) {
+                    spill_err = Some(e);
+                }
+            }
+            gid += 1;
+        }
+    })?;
+    if let Some(e) = spill_err {
+        return Err(MeshError::Tiling(format!("writing spill files: {e}")));
+    }
+    let mut source = spill
+        .finish()
+        .map_err(|e| MeshError::Tiling(format!("writing spill files: {e}")))?;
+    times.add("spill", t.elapsed().as_secs_f64());
+    // faces to a temporary file next to the output
+    let out_dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let out_err = |err| {
+        MeshError::Output(OutputError::Io {
+            path: output.to_path_buf(),
+            err,
+        })
+    };
+    let faces_tmp = tempfile::Builder::new()
+        .prefix(".circmesh-faces-")
+        .tempfile_in(out_dir)
+        .map_err(out_err)?;
+    let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
+    let mut n_faces = 0u64;
+    let streamer = std::cell::RefCell::new(match &topts.stream_dir {
+        Some(d) => Some(TileStreamer::new(d, &plan).map_err(|e| stream_err(d, e))?),
+        None => None,
+    });
+    let eo = engine::EngineOptions {
+        detector,
+        threshold: opts.threshold.unwrap_or(detector.model().threshold()),
+        batch_points: opts.batch_points,
+        assemble: opts.assemble.clone(),
+    };
+    let bar = progress.tile_bar(usable_max as u64, plan.tiles.len());
+    let n_tiles = plan.tiles.len();
+    let mut done_tiles = 0usize;
+    let mut usable = 0usize;
+    let mut stream_error = None;
+    let stats = engine::run(
+        &plan,
+        &mut source,
+        &eo,
+        &mut times,
+        &mut |tile, owned| {
+            done_tiles += 1;
+            usable += owned;
+            bar.inc(owned as u64);
+            bar.set_message(format!("tile {done_tiles}/{n_tiles}"));
+            if let Some(s) = streamer.borrow_mut().as_mut() {
+                if let Err(e) = s.detected(tile) {
+                    stream_error.get_or_insert(e);
+                }
+            }
+        },
+        &mut |r, _states, halo| {
+            for f in r.faces {
+                for &v in f {
+                    faces_w.write_all(&v.to_le_bytes())?;
+                }
+            }
+            n_faces += r.faces.len() as u64;
+            if let Some(s) = streamer.borrow_mut().as_mut() {
+                s.finalised(r, halo)?;
+            }
+            Ok(())
+        },
+    )?;
+    bar.finish_and_clear();
+    drop(source);
+    faces_w.flush().map_err(out_err)?;
+    drop(faces_w);
+    if let (Some(e), Some(d)) = (stream_error, &topts.stream_dir) {
+        return Err(stream_err(d, e));
+    }
+    if let (Some(s), Some(d)) = (streamer.borrow_mut().as_mut(), &topts.stream_dir) {
+        s.finish().map_err(|e| stream_err(d, e))?;
+    }
+    // the output: header, vertices (pass 3 over the input), faces (from the temporary file)
+    let t = Instant::now();
+    write_streamed(input, output, n, fits_f32, faces_tmp.path(), n_faces)?;
+    times.add("write", t.elapsed().as_secs_f64());
+    // mesh checks over the faces (4 bytes per index; the points are not needed)
+    let t = Instant::now();
+    let faces = read_faces(faces_tmp.path(), n_faces).map_err(out_err)?;
+    let report = check_faces(n as usize, &faces);
+    drop(faces);
+    times.add("check", t.elapsed().as_secs_f64());
+    progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
+    Ok(TiledSummary {
+        mesh: MeshSummary {
+            points: n as usize,
+            usable_points: usable,
+            candidates: stats.candidates,
+            report,
+            filled_holes: stats.holes.filled,
+            backend: detector.name().to_string(),
+            times,
+        },
+        tiling: stats,
+        peak_rss: crate::progress::peak_rss_bytes(),
+    })
+}
+
+fn read_faces(path: &Path, n: u64) -> std::io::Result<Vec<[u32; 3]>> {
+    let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path)?);
+    let mut out = Vec::with_capacity(n as usize);
+    let mut rec = [0u8; 12];
+    for _ in 0..n {
+        r.read_exact(&mut rec)?;
+        out.push(std::array::from_fn(|k| {
+            u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4 bytes"))
+        }));
+    }
+    Ok(out)
+}
+
+/// Writes the final mesh (binary PLY, or OBJ by extension) through a temporary file renamed
+/// into place: vertices streamed from `input`, faces copied from `faces` (u32 triples).
+fn write_streamed(
+    input: &Path,
+    output: &Path,
+    n_vertices: u64,
+    fits_f32: bool,
+    faces: &Path,
+    n_faces: u64,
+) -> Result<(), MeshError> {
+    let out_err = |err| {
+        MeshError::Output(OutputError::Io {
+            path: output.to_path_buf(),
+            err,
+        })
+    };
+    if n_vertices > i32::MAX as u64 || n_faces > i32::MAX as u64 {
+        return Err(OutputError::TooLarge {
+            vertices: n_vertices as usize,
+            faces: n_faces as usize,
+        }
+        .into());
+    }
+    let is_obj = output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    let mut write_err = None;
+    let mut input_result = Ok(0);
+    super::stream::atomic_write(output, |w| {
+        if is_obj {
+            writeln!(w, "# written by circmesh")?;
+        } else {
+            let ty = if fits_f32 { "float" } else { "double" };
+            write!(
+                w,
+                "ply\nformat binary_little_endian 1.0\ncomment written by circmesh\n\
+                 element vertex {n_vertices}\nproperty {ty} x\nproperty {ty} y\n\
+                 property {ty} z\nelement face {n_faces}\n\
+                 property list uchar int vertex_indices\nend_header\n"
+            )?;
+        }
+        input_result = io::stream_points(input, &mut |chunk| {
+            if write_err.is_some() {
+                return;
+            }
+            let r = chunk.iter().try_for_each(|p| {
+                if is_obj {
+                    writeln!(w, "v {} {} {}", p[0], p[1], p[2])
+                } else if fits_f32 {
+                    p.iter()
+                        .try_for_each(|&c| w.write_all(&(c as f32).to_le_bytes()))
+                } else {
+                    p.iter().try_for_each(|&c| w.write_all(&c.to_le_bytes()))
+                }
+            });
+            if let Err(e) = r {
+                write_err = Some(e);
+            }
+        });
+        if let Some(e) = write_err.take() {
+            return Err(e);
+        }
+        if input_result.is_err() {
+            return Err(std::io::Error::other("input changed while meshing"));
+        }
+        let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces)?);
+        let mut rec = [0u8; 12];
+        let mut out = [0u8; 13];
+        out[0] = 3;
+        for _ in 0..n_faces {
+            r.read_exact(&mut rec)?;
+            if is_obj {
+                let f: [u32; 3] = std::array::from_fn(|k| {
+                    u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4 bytes"))
+                });
+                writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+            } else {
+                // u32 indices below i32::MAX have the same little-endian bytes as i32
+                out[1..].copy_from_slice(&rec);
+                w.write_all(&out)?;
+            }
+        }
+        Ok(())
+    })
+    .map_err(out_err)?;
+    input_result?;
+    Ok(())
+}

@@ -1,0 +1,132 @@
+//! Per-tile spill files: pass 2 of ingestion writes each point `(global index, x, y, z)` into
+//! the file of its tile, in a temporary directory removed when the source is dropped (also on
+//! error). A halo region is gathered by reading the files of the tiles it overlaps.
+
+use super::engine::TilePlan;
+use super::grid::{CellBox, Grid};
+use super::source::{HaloPoints, TileSource};
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Write};
+
+const RECORD: usize = 4 + 3 * 8;
+
+/// Spill files of the tiles of a plan.
+pub struct SpillSource {
+    dir: tempfile::TempDir,
+    tile_cells: Vec<CellBox>,
+    cell_tile: Vec<u32>,
+    /// Spilled bytes in all.
+    pub bytes: u64,
+}
+
+/// Writes the spill files while the input streams past.
+pub struct SpillWriter {
+    source: SpillSource,
+    writers: Vec<BufWriter<File>>,
+}
+
+impl SpillWriter {
+    /// A temporary directory (in `std::env::temp_dir()` unless `in_dir` is given) with one
+    /// file per tile.
+    pub fn new(plan: &TilePlan, in_dir: Option<&std::path::Path>) -> io::Result<SpillWriter> {
+        let mut b = tempfile::Builder::new();
+        b.prefix("circmesh-spill-");
+        let dir = match in_dir {
+            Some(d) => b.tempdir_in(d)?,
+            None => b.tempdir()?,
+        };
+        let writers = (0..plan.tiles.len())
+            .map(|t| {
+                File::create(dir.path().join(format!("{t}.bin")))
+                    .map(|f| BufWriter::with_capacity(1 << 16, f))
+            })
+            .collect::<io::Result<Vec<_>>>()?;
+        Ok(SpillWriter {
+            source: SpillSource {
+                dir,
+                tile_cells: plan.tiles.iter().map(|t| t.cells).collect(),
+                cell_tile: plan.cell_tile.clone(),
+                bytes: 0,
+            },
+            writers,
+        })
+    }
+
+    /// Spills a finite point with global index `gid` (non-finite points are skipped).
+    pub fn push(&mut self, grid: &Grid, gid: u32, p: &[f64; 3]) -> io::Result<()> {
+        if !p.iter().all(|c| c.is_finite()) {
+            return Ok(());
+        }
+        let t = self.source.cell_tile[grid.cell_index(p)];
+        if t == u32::MAX {
+            return Ok(());
+        }
+        let mut rec = [0u8; RECORD];
+        rec[..4].copy_from_slice(&gid.to_le_bytes());
+        for k in 0..3 {
+            rec[4 + 8 * k..12 + 8 * k].copy_from_slice(&p[k].to_le_bytes());
+        }
+        self.source.bytes += RECORD as u64;
+        self.writers[t as usize].write_all(&rec)
+    }
+
+    pub fn finish(mut self) -> io::Result<SpillSource> {
+        for w in &mut self.writers {
+            w.flush()?;
+        }
+        drop(self.writers);
+        Ok(self.source)
+    }
+}
+
+impl TileSource for SpillSource {
+    fn gather(&mut self, grid: &Grid, b: &CellBox) -> io::Result<HaloPoints> {
+        let mut out = HaloPoints::default();
+        let mut buf = vec![0u8; RECORD * 4096];
+        for (t, cells) in self.tile_cells.iter().enumerate() {
+            if !cells.intersects(b) {
+                continue;
+            }
+            let inside = cells.lo.iter().zip(&b.lo).all(|(a, b)| a >= b)
+                && cells.hi.iter().zip(&b.hi).all(|(a, b)| a <= b);
+            let mut r = BufReader::new(File::open(self.dir.path().join(format!("{t}.bin")))?);
+            loop {
+                let n = read_full(&mut r, &mut buf)?;
+                for rec in buf[..n - n % RECORD].chunks_exact(RECORD) {
+                    let gid = u32::from_le_bytes(rec[..4].try_into().expect("4 bytes"));
+                    let p: [f64; 3] = std::array::from_fn(|k| {
+                        f64::from_le_bytes(rec[4 + 8 * k..12 + 8 * k].try_into().expect("8"))
+                    });
+                    if !inside {
+                        let c = grid.cell_of(&p);
+                        if !(0..3).all(|k| b.lo[k] <= c[k] && c[k] < b.hi[k]) {
+                            continue;
+                        }
+                    }
+                    out.idx.push(gid);
+                    out.pts.push(p);
+                    out.usable.push(true);
+                }
+                if n < buf.len() {
+                    break;
+                }
+            }
+        }
+        out.sort();
+        out.mark_duplicates();
+        Ok(out)
+    }
+}
+
+fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match r.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(filled)
+}
