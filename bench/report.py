@@ -150,6 +150,17 @@ def per_mesh_table(latest: dict, kind: str) -> list[str]:
     return lines + [""]
 
 
+def paired_values(latest: dict, kind: str, a: str, b: str, key: str) -> list[tuple[str, float, float]]:
+    out = []
+    for (k, mesh, m), r in sorted(latest.items()):
+        if k != kind or m != a or r["status"] != "ok":
+            continue
+        o = latest.get((kind, mesh, b))
+        if o and o["status"] == "ok" and r.get(key) is not None and o.get(key) is not None:
+            out.append((mesh, r[key], o[key]))
+    return out
+
+
 def paired(latest: dict, kind: str, a: str, b: str, key: str) -> tuple[float, float, int] | None:
     """Means of key over the meshes where both methods have a value."""
     va, vb = [], []
@@ -172,8 +183,18 @@ def bar(latest: dict, kind: str, key: str, peer: str, higher_better: bool) -> st
     rel = (ours - theirs) / abs(theirs) * 100 if theirs else float("inf")
     verdict = "**met**" if met else "**missed**"
     sign = "≥" if higher_better else "≤"
+    pv = paired_values(latest, kind, "circmesh", peer, key)
+    wins = sum((o >= t) if higher_better else (o <= t) for _m, o, t in pv)
+    robust = ""
+    if len(pv) > 2:
+        worst = max(pv, key=lambda x: abs(x[1] - x[2]))
+        rest = [x for x in pv if x is not worst]
+        mo, mt = np.mean([x[1] for x in rest]), np.mean([x[2] for x in rest])
+        robust = (f"; without {worst[0]} (largest difference): {mo:.4f} vs {mt:.4f}, "
+                  f"{(mo - mt) / abs(mt) * 100:+.1f}%")
     return (f"- {kind}: {key.upper()} circmesh {ours:.4f} {sign} {LABEL[peer]} {theirs:.4f}? {verdict} "
-            f"({rel:+.1f}% relative, {ours - theirs:+.4f} absolute, {n} meshes)")
+            f"({rel:+.1f}% relative, {ours - theirs:+.4f} absolute, {n} meshes; circmesh at least as good on "
+            f"{wins}/{len(pv)} meshes{robust})")
 
 
 def bars(latest: dict) -> list[str]:
