@@ -182,6 +182,8 @@ def run(args) -> None:
     batch = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     # snapshot the binary: target/ is shared and may be rebuilt by others during a long run
     global CIRCMESH
+    if args.binary:
+        CIRCMESH = args.binary.resolve()
     snap = WORK / "bin" / f"circmesh-{file_sha(CIRCMESH)}"
     if not snap.exists():
         snap.parent.mkdir(parents=True, exist_ok=True)
@@ -246,6 +248,8 @@ def main() -> None:
     ap.add_argument("--timeout-1m", type=float, default=300.0, help="seconds per method at 1M points")
     ap.add_argument("--quick", action="store_true", help="clean + noise0.2 on fandisk and anchor")
     ap.add_argument("--build", action="store_true", help="cargo build --release first")
+    ap.add_argument("--binary", type=Path, default=None,
+                    help="circmesh binary to use (default target/release/circmesh, snapshotted per batch)")
     ap.add_argument("--tag", default=None,
                     help="write rows to rows-TAG.jsonl (sweeps; not used by RESULTS.md), implies --no-report")
     ap.add_argument("--report-only", action="store_true")
