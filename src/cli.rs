@@ -53,9 +53,10 @@ pub struct MeshArgs {
     /// Fill boundary loops of at most this many edges.
     #[arg(long, default_value_t = circmesh::MeshOptions::DEFAULT_MAX_HOLE)]
     pub max_hole: usize,
-    /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched).
-    /// Default: tiled with 200000-point tiles when the cloud is larger, in memory otherwise.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched;
+    /// clouds over 1M points are spilled to temporary files). 0: all in memory. Default: tiled
+    /// with 200000-point tiles when the cloud is larger, in memory otherwise.
+    #[arg(long, value_name = "N")]
     pub tile_points: Option<u64>,
     /// Write each finalised tile as a PLY plus manifest.json into DIR while the run goes on
     /// (implies tiled meshing).

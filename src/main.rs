@@ -117,11 +117,15 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     opts.assemble.max_hole = args.max_hole;
     let default_tile = circmesh::TileOptions::DEFAULT_TILE_POINTS;
     let topts = circmesh::TileOptions {
-        tile_points: args.tile_points.map_or(default_tile, |n| n as usize),
+        tile_points: match args.tile_points {
+            Some(n) if n > 0 => n as usize,
+            _ => default_tile,
+        },
         stream_dir: args.stream.clone(),
         ..Default::default()
     };
-    if args.tile_points.is_some() || args.stream.is_some() {
+    let no_tiles = args.tile_points == Some(0);
+    if (args.tile_points.is_some() && !no_tiles) || args.stream.is_some() {
         // out of core: two-pass ingestion, spill files for large inputs, streamed output
         let summary = circmesh::mesh_file_tiled(
             &args.input,
@@ -138,7 +142,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     }
     let cloud = io::read_points(&args.input)?;
     let read_s = start.elapsed().as_secs_f64();
-    if cloud.len() > default_tile {
+    if cloud.len() > default_tile && !no_tiles {
         let (mesh, mut summary) =
             circmesh::mesh_tiled(&cloud, backend.detector(), &opts, &topts, &progress)?;
         let t = Instant::now();

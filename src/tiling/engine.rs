@@ -156,6 +156,12 @@ impl Fixed {
     }
 }
 
+/// Called after each finalisation with the tile, every tile's state and the halo widths.
+pub type OnFinal<'a> = dyn FnMut(&TileResult, &[TileState], &[u32]) -> std::io::Result<()> + 'a;
+
+/// A finalised tile's faces and their vertices (see [`TileResult`]).
+type Finalised = (Vec<[u32; 3]>, Vec<(u32, [f64; 3])>);
+
 /// Settings of the engine.
 pub struct EngineOptions<'a> {
     pub detector: &'a dyn Detector,
@@ -172,7 +178,7 @@ pub fn run(
     eo: &EngineOptions,
     times: &mut StageTimes,
     on_detect: &mut dyn FnMut(usize, usize),
-    on_final: &mut dyn FnMut(&TileResult, &[TileState], &[u32]) -> std::io::Result<()>,
+    on_final: &mut OnFinal,
 ) -> Result<TilingStats, MeshError> {
     let params = PatchParams::from_config(&eo.detector.model().config);
     let nt = plan.tiles.len();
@@ -418,7 +424,7 @@ fn finalise_tile(
     fixed: &Fixed,
     undetected_pred: &[u32],
     stats: &mut TilingStats,
-) -> (Vec<[u32; 3]>, Vec<(u32, [f64; 3])>) {
+) -> Finalised {
     let p = std::mem::take(&mut pending[tf]);
     for c in &p.cands {
         for v in c.tri {

@@ -1,0 +1,198 @@
+#!/usr/bin/env python3
+"""Tiled out-of-core meshing benchmark (issue 6): peak RSS and time per point.
+
+Generates a synthetic indoor scene (pure Python, no dependencies): a row of rooms (floor and
+four walls, with a door gap) each holding a few evaluation meshes (CGAL sample data), scaled and
+rotated, the whole surface sampled uniformly by area with a fixed seed. Then runs
+`circmesh mesh --tile-points N` on it under /usr/bin/time -v and prints points, tiles, seconds,
+microseconds per point and peak RSS.
+
+    python3 bench/tiling_bench.py --points 2000000            # ~2M points
+    python3 bench/tiling_bench.py --points 20000000           # 20M (about 45 min on 2 cores)
+    python3 bench/tiling_bench.py --points 200000 --compare   # also in memory: face identity
+
+Options: --bin (default target/release/circmesh), --model, --tile-points (default 200000),
+--work DIR (default bench/work/tiling), --meshes DIR (default /tmp/cgal/data/meshes).
+"""
+
+import argparse
+import math
+import os
+import random
+import re
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MESHES = ["bunny00.off", "armadillo.off", "elephant.off", "fandisk.off", "rotor.off", "anchor.off",
+          "man.off", "blade.off"]
+
+
+def read_off(path):
+    toks = []
+    with open(path) as f:
+        for line in f:
+            line = line.split("#")[0].strip()
+            if line:
+                toks.extend(line.split())
+    assert toks[0].endswith("OFF"), path
+    nv, nf = int(toks[1]), int(toks[2])
+    i = 4
+    verts = []
+    for _ in range(nv):
+        verts.append((float(toks[i]), float(toks[i + 1]), float(toks[i + 2])))
+        i += 3
+    tris = []
+    for _ in range(nf):
+        n = int(toks[i])
+        idx = [int(t) for t in toks[i + 1:i + 1 + n]]
+        i += 1 + n
+        for k in range(1, n - 1):
+            tris.append((idx[0], idx[k], idx[k + 1]))
+    return verts, tris
+
+
+def normalise(verts, size):
+    lo = [min(v[k] for v in verts) for k in range(3)]
+    hi = [max(v[k] for v in verts) for k in range(3)]
+    s = size / max(hi[k] - lo[k] for k in range(3))
+    c = [(lo[k] + hi[k]) / 2 for k in range(3)]
+    return [tuple((v[k] - c[k]) * s for k in range(3)) for v in verts], [(hi[k] - lo[k]) * s for k in range(3)]
+
+
+def area(a, b, c):
+    u = [b[k] - a[k] for k in range(3)]
+    v = [c[k] - a[k] for k in range(3)]
+    x = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+    return 0.5 * math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+
+
+def scene(meshes_dir, rooms):
+    """Triangles (world coordinates) of `rooms` rooms in a row, 6 x 6 x 3 m each."""
+    objs = []
+    for name in MESHES:
+        p = Path(meshes_dir) / name
+        if p.exists():
+            objs.append(read_off(p))
+    if not objs:
+        sys.exit(f"no evaluation meshes in {meshes_dir} (extract /usr/share/doc/libcgal-dev/data.tar.gz)")
+    rng = random.Random(1)
+    tris = []
+    W, H = 6.0, 3.0
+    for r in range(rooms):
+        x0 = r * W
+        quads = [
+            ((x0, 0, 0), (x0 + W, 0, 0), (x0 + W, W, 0), (x0, W, 0)),  # floor
+            ((x0, 0, 0), (x0 + W, 0, 0), (x0 + W, 0, H), (x0, 0, H)),  # walls
+            ((x0, W, 0), (x0 + W, W, 0), (x0 + W, W, H), (x0, W, H)),
+            ((x0, 0, 0), (x0, W, 0), (x0, W, H), (x0, 0, H)),
+        ]
+        for q in quads:
+            tris.append((q[0], q[1], q[2]))
+            tris.append((q[0], q[2], q[3]))
+        for j in range(4):
+            verts, ft = objs[(r * 4 + j) % len(objs)]
+            size = rng.uniform(0.8, 1.6)
+            v, ext = normalise(verts, size)
+            th = rng.uniform(0, 2 * math.pi)
+            cx, cy = x0 + 1.5 + 3.0 * (j % 2), 1.5 + 3.0 * (j // 2)
+            cz = ext[2] / 2 + 0.05
+            ct, st = math.cos(th), math.sin(th)
+            w = [(cx + ct * p[0] - st * p[1], cy + st * p[0] + ct * p[1], cz + p[2]) for p in v]
+            for a, b, c in ft:
+                tris.append((w[a], w[b], w[c]))
+    return tris
+
+
+def sample(tris, n, path):
+    areas = [area(*t) for t in tris]
+    total = sum(areas)
+    rng = random.Random(7)
+    with open(path, "wb") as f:
+        f.write(f"ply\nformat binary_little_endian 1.0\nelement vertex {n}\n"
+                "property float x\nproperty float y\nproperty float z\nend_header\n".encode())
+        # stratified by triangle: expected count area/total*n, remainder by chance
+        written = 0
+        buf = bytearray()
+        for t, a in zip(tris, areas):
+            m = a / total * n
+            k = int(m) + (1 if rng.random() < m - int(m) else 0)
+            k = min(k, n - written)
+            for _ in range(k):
+                u, v = rng.random(), rng.random()
+                if u + v > 1:
+                    u, v = 1 - u, 1 - v
+                p = [t[0][i] + u * (t[1][i] - t[0][i]) + v * (t[2][i] - t[0][i]) for i in range(3)]
+                buf += struct.pack("<fff", *p)
+            written += k
+            if len(buf) > 1 << 20:
+                f.write(buf)
+                buf.clear()
+        while written < n:  # top up on the floor
+            buf += struct.pack("<fff", rng.uniform(0, 6), rng.uniform(0, 6), 0.0)
+            written += 1
+        f.write(buf)
+
+
+def run(cmd):
+    t = time.time()
+    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True)
+    dt = time.time() - t
+    if p.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) * 1024
+    summary = [l for l in p.stderr.splitlines() if l.startswith("circmesh:")]
+    return dt, rss, summary[-1] if summary else ""
+
+
+def faces_of(path):
+    d = open(path, "rb").read()
+    h = d.index(b"end_header\n") + 11
+    hdr = d[:h].decode()
+    nv = int(hdr.split("element vertex ")[1].split()[0])
+    nf = int(hdr.split("element face ")[1].split()[0])
+    off = h + nv * (12 if "float x" in hdr else 24)
+    return {tuple(sorted(struct.unpack_from("<iii", d, off + 13 * i + 1))) for i in range(nf)}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=2_000_000)
+    ap.add_argument("--tile-points", type=int, default=200_000)
+    ap.add_argument("--bin", default=str(ROOT / "target/release/circmesh"))
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--work", default=str(ROOT / "bench/work/tiling"))
+    ap.add_argument("--meshes", default="/tmp/cgal/data/meshes")
+    ap.add_argument("--compare", action="store_true", help="also mesh in memory; face identity")
+    a = ap.parse_args()
+    work = Path(a.work)
+    work.mkdir(parents=True, exist_ok=True)
+    rooms = max(1, round(a.points / 500_000))
+    cloud = work / f"scene-{a.points}.ply"
+    if not cloud.exists():
+        t = time.time()
+        sample(scene(a.meshes, rooms), a.points, cloud)
+        print(f"scene: {rooms} rooms, {a.points} points -> {cloud} ({time.time() - t:.1f}s)")
+    model = ["--model", a.model] if a.model else []
+    out = work / f"scene-{a.points}-tiled.ply"
+    dt, rss, summary = run([a.bin, "mesh", str(cloud), "-o", str(out), "--tile-points",
+                            str(a.tile_points), "--backend", "cpu"] + model)
+    tiles = re.search(r"(\d+) tiles", summary)
+    print(f"tiled: {a.points} points, {tiles.group(1) if tiles else '?'} tiles of <= {a.tile_points}, "
+          f"{dt:.1f} s, {1e6 * dt / a.points:.1f} us/point, peak RSS {rss / 1e6:.0f} MB")
+    print(f"  {summary}")
+    if a.compare:
+        mem = work / f"scene-{a.points}-memory.ply"
+        dt2, rss2, s2 = run([a.bin, "mesh", str(cloud), "-o", str(mem), "--backend", "cpu"] + model)
+        A, B = faces_of(mem), faces_of(out)
+        common = len(A & B)
+        print(f"in memory: {dt2:.1f} s, peak RSS {rss2 / 1e6:.0f} MB; faces {len(A)} vs tiled {len(B)}, "
+              f"identical {100 * common / max(1, len(A | B)):.3f}%")
+        print(f"  {s2}")
+
+
+if __name__ == "__main__":
+    main()
