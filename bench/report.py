@@ -395,7 +395,8 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     big = plot_scaling(latest, plots / "scaling.png")
     if big:
         out += [(f"![wall time vs points](results/scaling.png) — {big} at 10k (Poisson disk), "
-                "100k (Poisson disk) and 1M (uniform) points."), ""]
+                "100k (Poisson disk) and 1M (uniform) points; each method's newest run, so peers and circmesh come "
+                 "from different batches (absolute seconds depend on the load; see ×AFSR in the tables)."), ""]
     if plot_renders(plots / "renders.png"):
         out += [("![fandisk meshes](results/renders.png) — fandisk, clean 10k cloud; boundary edges "
                 "in red."), ""]
