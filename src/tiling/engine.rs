@@ -21,12 +21,16 @@ use crate::detect::{candidates, Detector};
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    fill_holes_where, select_manifold_with_fixed, AssembleOptions, Candidate, HoleOptions,
-    HoleStats, ManifoldOptions, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_with_fixed, AssembleOptions,
+    Candidate, HoleOptions, HoleStats, ManifoldOptions, TriangleSoup,
 };
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
 use std::time::Instant;
+
+/// Rings of later tiles' pending triangles that compete in a tile's selection (1: those at
+/// the tile's soup vertices; 2: also those at the first ring's vertices).
+const COMPETITOR_RINGS: usize = 1;
 
 /// The grid, the tiles (in sweep order) and the cell-to-tile map.
 #[derive(Debug, Clone)]
@@ -84,6 +88,8 @@ pub struct TilingStats {
     pub faces: usize,
     /// Most fixed faces held in memory at once.
     pub max_fixed_faces: usize,
+    /// New faces removed to keep vertices single-fanned at seams.
+    pub seam_removed: usize,
 }
 
 /// One finalised tile: its faces (global vertex indices) and the coordinates of their vertices.
@@ -447,18 +453,29 @@ fn finalise_tile(
     own_verts.dedup();
     let mut comp_cands = Vec::new();
     let mut comp_coords: FxMap<u32, [f64; 3]> = fx_map_with_capacity(1024);
-    for (o, q) in pending.iter().enumerate() {
-        if o == tf {
-            continue;
-        }
-        for c in &q.cands {
-            if c.tri.iter().any(|v| own_verts.binary_search(v).is_ok()) {
-                comp_cands.push(*c);
-                for v in c.tri {
-                    comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
+    // COMPETITOR_RINGS rings: the triangles at the tile's vertices, then those at theirs
+    let mut reach = own_verts.clone();
+    let mut taken: Vec<Vec<bool>> = pending.iter().map(|q| vec![false; q.cands.len()]).collect();
+    for _ in 0..COMPETITOR_RINGS {
+        let mut next: Vec<u32> = Vec::new();
+        for (o, q) in pending.iter().enumerate() {
+            if o == tf {
+                continue;
+            }
+            for (i, c) in q.cands.iter().enumerate() {
+                if !taken[o][i] && c.tri.iter().any(|v| reach.binary_search(v).is_ok()) {
+                    taken[o][i] = true;
+                    comp_cands.push(*c);
+                    for v in c.tri {
+                        comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
+                        next.push(v);
+                    }
                 }
             }
         }
+        reach.extend(next);
+        reach.sort_unstable();
+        reach.dedup();
     }
     let comp = TriangleSoup::from_candidates(&comp_cands);
     drop(comp_cands);
@@ -559,6 +576,21 @@ fn finalise_tile(
     let hs = fill_holes_where(&lv, &mut all, &hopts, settled);
     add_holes(&mut stats.holes, &hs);
     orient_added(&mut all, n_sel);
+    // Dropping the competitors can split a vertex's fan (the face joining two fans belongs to a
+    // later tile): keep the fan with the fixed faces (else the largest), so that the final
+    // faces stay vertex-manifold whatever later tiles do.
+    let keep: Vec<bool> = (0..all.len()).map(|f| f < n_fixed).collect();
+    let rank: Vec<u32> = (0..all.len() as u32).collect();
+    let mut alive = vec![true; all.len()];
+    let removed = enforce_manifold_keep(lv.len(), &all, &rank, &mut alive, &keep);
+    if removed > 0 {
+        stats.seam_removed += removed;
+        let mut f = 0;
+        all.retain(|_| {
+            f += 1;
+            alive[f - 1]
+        });
+    }
     let out: Vec<[u32; 3]> = all[n_fixed..]
         .iter()
         .map(|f| f.map(|l| verts[l as usize]))
