@@ -1,4 +1,5 @@
-// Stage `dense` (CPU twin: detect::cpu::dense): y = act(x @ W + b) for the point and global MLPs.
+// Stage `dense` (CPU twin: detect::cpu::dense): y = act(x @ W + b) for the point and global MLPs;
+// also stage `cell_logits` (CPU twin: detect::cpu::cell_logits): logits = z @ W_l + b_l (relu = 0).
 //
 // Register-blocked matmul without workgroup memory (barriers are slow on software adapters,
 // and the blocks are small enough to live in registers on real GPUs): each invocation

@@ -12,7 +12,19 @@ fn shaders_parse_and_validate() {
         if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
             continue;
         }
-        let src = std::fs::read_to_string(&path).unwrap();
+        let name = path.file_stem().unwrap().to_str().unwrap();
+        // Validate what the backend compiles: the file with its prepended helpers.
+        let src = circmesh::gpu::SHADERS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, s)| s.to_string())
+            .unwrap_or_else(|| panic!("{} is not embedded in gpu::SHADERS", path.display()));
+        let own = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            src.ends_with(&own),
+            "{}: embedded source is stale",
+            path.display()
+        );
         let module = naga::front::wgsl::parse_str(&src)
             .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
         let mut v = naga::valid::Validator::new(
@@ -38,11 +50,11 @@ fn shaders_parse_and_validate() {
         .collect();
     embedded.sort();
     assert_eq!(names, embedded, "shaders/ and gpu::SHADERS disagree");
+    // cell_logits runs the dense kernel (relu = 0), so it has no file of its own.
     for stage in [
         "encode",
         "dense",
         "star_conv",
-        "cell_logits",
         "select",
         "offsets",
         "decode",

@@ -314,7 +314,8 @@ impl GpuDetector {
             encode: ctx.pipeline("encode")?,
             dense: ctx.pipeline("dense")?,
             star: ctx.pipeline("star_conv")?,
-            logits: ctx.pipeline("cell_logits")?,
+            // cell_logits is the dense kernel with relu = 0 (same maths as the CPU twin).
+            logits: ctx.pipeline("dense")?,
             select: ctx.pipeline("select")?,
             offsets: ctx.pipeline("offsets")?,
             decode: ctx.pipeline("decode")?,

@@ -11,18 +11,31 @@ use wgpu::util::DeviceExt;
 /// Invocations per workgroup of every kernel in `shaders/`.
 pub const WORKGROUP: u32 = 64;
 
-/// The WGSL sources, one per stage (`shaders/<name>.wgsl`).
+/// Helpers prepended to the kernels that need them (WGSL has no include).
+pub const TRIG_WGSL: &str = include_str!("../../shaders/lib/trig.wgsl");
+
+/// The WGSL sources, one per kernel (`shaders/<name>.wgsl`, with `shaders/lib/trig.wgsl` in
+/// front of encode and decode). The `cell_logits` stage is the
+/// `dense` kernel without ReLU, so it has no file of its own.
 pub const SHADERS: &[(&str, &str)] = &[
-    ("encode", include_str!("../../shaders/encode.wgsl")),
+    (
+        "encode",
+        concat!(
+            include_str!("../../shaders/lib/trig.wgsl"),
+            include_str!("../../shaders/encode.wgsl")
+        ),
+    ),
     ("dense", include_str!("../../shaders/dense.wgsl")),
     ("star_conv", include_str!("../../shaders/star_conv.wgsl")),
-    (
-        "cell_logits",
-        include_str!("../../shaders/cell_logits.wgsl"),
-    ),
     ("select", include_str!("../../shaders/select.wgsl")),
     ("offsets", include_str!("../../shaders/offsets.wgsl")),
-    ("decode", include_str!("../../shaders/decode.wgsl")),
+    (
+        "decode",
+        concat!(
+            include_str!("../../shaders/lib/trig.wgsl"),
+            include_str!("../../shaders/decode.wgsl")
+        ),
+    ),
 ];
 
 /// Errors of the GPU backend.
@@ -241,7 +254,14 @@ impl GpuContext {
         let src: Cow<str> = match std::env::var_os("CIRCMESH_SHADER_DIR") {
             Some(dir) => {
                 std::fs::read_to_string(std::path::Path::new(&dir).join(format!("{name}.wgsl")))
-                    .map(Cow::Owned)
+                    .map(|own| {
+                        let lib = if embedded.starts_with(TRIG_WGSL) {
+                            TRIG_WGSL
+                        } else {
+                            ""
+                        };
+                        Cow::Owned(format!("{lib}{own}"))
+                    })
                     .unwrap_or(Cow::Borrowed(embedded))
             }
             None => Cow::Borrowed(embedded),
