@@ -17,7 +17,6 @@ Options: --bin (default target/release/circmesh), --model, --tile-points (defaul
 
 import argparse
 import math
-import os
 import random
 import re
 import struct
@@ -139,7 +138,7 @@ def sample(tris, n, path):
 
 def run(cmd):
     t = time.time()
-    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True)
+    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True, check=False)
     dt = time.time() - t
     if p.returncode != 0:
         sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
@@ -149,7 +148,8 @@ def run(cmd):
 
 
 def faces_of(path):
-    d = open(path, "rb").read()
+    with open(path, "rb") as fh:
+        d = fh.read()
     h = d.index(b"end_header\n") + 11
     hdr = d[:h].decode()
     nv = int(hdr.split("element vertex ")[1].split()[0])
