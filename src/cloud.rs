@@ -4,6 +4,7 @@
 //! produces a `usable` mask of the points that take part in meshing instead.
 
 use crate::io::InputError;
+use crate::vec3::{cross, sub};
 use std::collections::HashSet;
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -281,18 +282,6 @@ impl PointCloud {
 struct Flatness {
     collinear: bool,
     coplanar: bool,
-}
-
-fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 fn norm(a: &[f64; 3]) -> f64 {

@@ -18,6 +18,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod shipped;
 pub mod tiling;
+pub mod vec3;
 
 pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
 pub use tiling::{mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};

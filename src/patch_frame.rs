@@ -2,6 +2,16 @@
 //! the smallest principal axis of the rows, x points towards the nearest neighbour's in-plane
 //! direction. Rotating patches into it spares the network from learning rotation equivariance.
 
+use crate::vec3;
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    vec3::dot(&a, &b)
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    vec3::cross(&a, &b)
+}
+
 /// Rotation `R` with rows `(e1, e2, nrm)` for the normalised rows of one patch.
 pub fn canonical_frame(rows: &[[f64; 3]]) -> [[f64; 3]; 3] {
     let nrm = smallest_axis(&covariance(rows));
@@ -117,20 +127,6 @@ fn any_perpendicular(n: [f64; 3]) -> [f64; 3] {
         [0.0, 1.0, 0.0]
     };
     cross(n, a)
-}
-
-#[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 #[cfg(test)]

@@ -123,6 +123,24 @@ pub fn detect_candidates(
     Ok(all)
 }
 
+/// Validates `cloud` for `detector`'s model (at least K + 1 distinct usable points), timed as
+/// stage "validate".
+pub fn validate_for(
+    cloud: &PointCloud,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
+    times: &mut StageTimes,
+) -> Result<crate::cloud::ValidationReport, MeshError> {
+    let k = detector.model().config.k;
+    let report = times.time("validate", || {
+        cloud.validate(&ValidateOptions {
+            drop_invalid: opts.drop_invalid,
+            min_points: k + 1,
+        })
+    })?;
+    Ok(report)
+}
+
 /// Meshes a cloud held in memory. The output's vertices are the input points, in input order.
 pub fn mesh_cloud(
     cloud: &PointCloud,
@@ -131,13 +149,7 @@ pub fn mesh_cloud(
     progress: &Progress,
 ) -> Result<(Mesh, MeshSummary), MeshError> {
     let mut times = StageTimes::default();
-    let k = detector.model().config.k;
-    let validated = times.time("validate", || {
-        cloud.validate(&ValidateOptions {
-            drop_invalid: opts.drop_invalid,
-            min_points: k + 1,
-        })
-    })?;
+    let validated = validate_for(cloud, detector, opts, &mut times)?;
     let threshold = opts.threshold.unwrap_or(detector.model().threshold());
     let found = detect_candidates(
         &cloud.points,

@@ -4,6 +4,7 @@
 use super::MetricsError;
 use crate::cloud::{Bbox, Frame};
 use crate::mesh::Mesh;
+use crate::vec3::{cross, sub};
 use rand::{Rng, SeedableRng};
 use std::io::Write;
 use std::path::Path;
@@ -59,18 +60,6 @@ pub fn reference_frame(reference: &Mesh) -> Result<Frame, MetricsError> {
         centre: bbox.centre(),
         scale: diagonal,
     })
-}
-
-fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 /// Draws `n` area-uniform samples of `mesh` in `frame`, deterministically from `seed`.

@@ -17,7 +17,7 @@ pub use grid::{plan_tiles, CellBox, Grid, TileBox};
 pub use source::{HaloPoints, MemorySource, TileSource};
 pub use stream::{Manifest, TileStreamer};
 
-use crate::cloud::{PointCloud, ValidateOptions};
+use crate::cloud::PointCloud;
 use crate::detect::Detector;
 use crate::mesh::{check_faces, Mesh};
 use crate::pipeline::{MeshError, MeshOptions, MeshSummary};
@@ -94,13 +94,7 @@ pub fn mesh_tiled(
     progress: &Progress,
 ) -> Result<(Mesh, TiledSummary), MeshError> {
     let mut times = StageTimes::default();
-    let k = detector.model().config.k;
-    let validated = times.time("validate", || {
-        cloud.validate(&ValidateOptions {
-            drop_invalid: opts.drop_invalid,
-            min_points: k + 1,
-        })
-    })?;
+    let validated = crate::pipeline::validate_for(cloud, detector, opts, &mut times)?;
     let t = std::time::Instant::now();
     let grid = Grid::new(&validated.bbox, target_cells(cloud.points.len()));
     let mut source = MemorySource::new(&grid, &cloud.points, &validated.usable);
