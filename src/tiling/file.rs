@@ -7,8 +7,7 @@
 use super::engine::{self, TilePlan};
 use super::grid::Grid;
 use super::spill::SpillWriter;
-use super::stream::TileStreamer;
-use super::{stream_err, target_cells, TileOptions, TiledSummary};
+use super::{engine_options, open_streamer, stream_err, target_cells, TileOptions, TiledSummary};
 use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
@@ -133,16 +132,8 @@ pub fn mesh_file_tiled(
         .map_err(out_err)?;
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
-    let streamer = std::cell::RefCell::new(match &topts.stream_dir {
-        Some(d) => Some(TileStreamer::new(d, &plan).map_err(|e| stream_err(d, e))?),
-        None => None,
-    });
-    let eo = engine::EngineOptions {
-        detector,
-        threshold: opts.threshold.unwrap_or(detector.model().threshold()),
-        batch_points: opts.batch_points,
-        assemble: opts.assemble.clone(),
-    };
+    let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
+    let eo = engine_options(detector, opts);
     let bar = progress.tile_bar(usable_max as u64, plan.tiles.len());
     let n_tiles = plan.tiles.len();
     let mut done_tiles = 0usize;

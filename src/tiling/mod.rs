@@ -100,16 +100,8 @@ pub fn mesh_tiled(
     let mut source = MemorySource::new(&grid, &cloud.points, &validated.usable);
     let plan = TilePlan::new(grid, &source.counts(), topts.tile_points.max(1));
     times.add("plan", t.elapsed().as_secs_f64());
-    let streamer = std::cell::RefCell::new(match &topts.stream_dir {
-        Some(d) => Some(TileStreamer::new(d, &plan).map_err(|e| stream_err(d, e))?),
-        None => None,
-    });
-    let eo = engine::EngineOptions {
-        detector,
-        threshold: opts.threshold.unwrap_or(detector.model().threshold()),
-        batch_points: opts.batch_points,
-        assemble: opts.assemble.clone(),
-    };
+    let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
+    let eo = engine_options(detector, opts);
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let bar = progress.tile_bar(validated.usable_count as u64, plan.tiles.len());
     let mut stream_error: Option<std::io::Error> = None;
@@ -167,6 +159,32 @@ pub fn mesh_tiled(
         },
         summary,
     ))
+}
+
+/// The `--stream` writer of a run, when one was asked for.
+pub(crate) fn open_streamer(
+    topts: &TileOptions,
+    plan: &engine::TilePlan,
+) -> Result<Option<stream::TileStreamer>, MeshError> {
+    match &topts.stream_dir {
+        Some(d) => Ok(Some(
+            stream::TileStreamer::new(d, plan).map_err(|e| stream_err(d, e))?,
+        )),
+        None => Ok(None),
+    }
+}
+
+/// Detection and assembly options of the tile engine, from the run's options.
+pub(crate) fn engine_options<'a>(
+    detector: &'a dyn Detector,
+    opts: &MeshOptions,
+) -> engine::EngineOptions<'a> {
+    engine::EngineOptions {
+        detector,
+        threshold: opts.threshold.unwrap_or(detector.model().threshold()),
+        batch_points: opts.batch_points,
+        assemble: opts.assemble.clone(),
+    }
 }
 
 pub(crate) fn stream_err(dir: &std::path::Path, e: std::io::Error) -> MeshError {
