@@ -114,68 +114,12 @@ fn main() -> anyhow::Result<()> {
 
 /// The random test model with the v1 widths (point 32x3, beta 8, global 256x2), random weights.
 fn synthetic_v1(base: &Model) -> Model {
-    use circmesh::model::Dense;
-    let mut m = base.clone();
-    let (c, beta, g) = (32usize, 8usize, 256usize);
-    m.config.widths.point = vec![c, c, c];
-    m.config.widths.star_beta = beta;
-    m.config.widths.global = vec![g, g];
-    let mut x: u64 = 0x9e3779b97f4a7c15;
-    let mut rnd = move || {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let mut dense = |n_in: usize, n_out: usize, bias: f32| Dense {
-        n_in,
-        n_out,
-        w: (0..n_in * n_out)
-            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
-            .collect(),
-        b: (0..n_out).map(|_| bias + 0.1 * rnd() as f32).collect(),
-    };
-    let pw = m.config.pe_width();
-    let t = m.config.n_cells();
-    let s3 = m.config.s * 3;
-    m.weights.point = vec![dense(pw, c, 0.0), dense(c, c, 0.0), dense(c, c, 0.0)];
-    m.weights.star = dense(c, c * beta, 0.0);
-    m.weights.global = vec![dense(c * beta, g, 0.0), dense(g, g, 0.0)];
-    m.weights.logit = dense(g, t, -4.0);
-    m.weights.offset = dense(g, t * s3, 0.0);
-    m
+    circmesh::model::synthetic::random_model(base, 32, 8, 256, 0x9e3779b97f4a7c15, -4.0)
 }
 
-/// The reference CircNet widths (point 32x3, beta 16, global 1024x2).
+/// The reference CircNet widths (point 32x3, beta 16, global 1024x2), random weights.
 fn synthetic_big(base: &Model) -> Model {
-    let mut m = synthetic_v1(base);
-    let (c, beta, g) = (32usize, 16usize, 1024usize);
-    let v1 = synthetic_v1(base);
-    m.config.widths.star_beta = beta;
-    m.config.widths.global = vec![g, g];
-    let mut x: u64 = 7;
-    let mut rnd = move || {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let mut dense = |n_in: usize, n_out: usize| circmesh::model::Dense {
-        n_in,
-        n_out,
-        w: (0..n_in * n_out)
-            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
-            .collect(),
-        b: (0..n_out).map(|_| 0.1 * rnd() as f32).collect(),
-    };
-    let t = m.config.n_cells();
-    let s3 = m.config.s * 3;
-    m.weights.point = v1.weights.point;
-    m.weights.star = dense(c, c * beta);
-    m.weights.global = vec![dense(c * beta, g), dense(g, g)];
-    m.weights.logit = dense(g, t);
-    m.weights.offset = dense(g, t * s3);
-    m
+    circmesh::model::synthetic::random_model(base, 32, 16, 1024, 7, 0.0)
 }
 
 /// Shifts the logit biases of a synthetic model so that about `per_patch` cells per patch pass

@@ -440,36 +440,7 @@ fn gpu_end_to_end_shipped_model_kitten() {
 /// The random test model re-widthed to the v1 training config (point 32x3, beta 8, global
 /// 256x2) with random weights: exercises the real widths before a trained model exists.
 fn synthetic_v1(base: &Model) -> Model {
-    use circmesh::model::Dense;
-    let mut m = base.clone();
-    let (c, beta, g) = (32usize, 8usize, 256usize);
-    m.config.widths.point = vec![c, c, c];
-    m.config.widths.star_beta = beta;
-    m.config.widths.global = vec![g, g];
-    let mut x: u64 = 0x9e3779b97f4a7c15;
-    let mut rnd = move || {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let mut dense = |n_in: usize, n_out: usize, bias: f32| Dense {
-        n_in,
-        n_out,
-        w: (0..n_in * n_out)
-            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
-            .collect(),
-        b: (0..n_out).map(|_| bias + 0.1 * rnd() as f32).collect(),
-    };
-    let pw = m.config.pe_width();
-    let t = m.config.n_cells();
-    let s3 = m.config.s * 3;
-    m.weights.point = vec![dense(pw, c, 0.0), dense(c, c, 0.0), dense(c, c, 0.0)];
-    m.weights.star = dense(c, c * beta, 0.0);
-    m.weights.global = vec![dense(c * beta, g, 0.0), dense(g, g, 0.0)];
-    m.weights.logit = dense(g, t, -4.0);
-    m.weights.offset = dense(g, t * s3, 0.0);
-    m
+    circmesh::model::synthetic::random_model(base, 32, 8, 256, 0x9e3779b97f4a7c15, -4.0)
 }
 
 #[test]
