@@ -95,6 +95,53 @@ impl Frame {
     }
 }
 
+/// Largest extents, as powers of two, that meshing handles in world units: squared distances
+/// and squared areas (fourth powers of the point spacing) stay inside f64's normal range.
+/// Tiled meshing refuses clouds outside it ([`check_tiled_scale`]); in-memory meshing rescales.
+pub const WORLD_EXTENT_EXP: i32 = 150;
+
+/// In-memory meshing rescales clouds whose largest extent is outside 2^±this.
+const RESCALE_EXP: i32 = 64;
+
+/// `e` with `2^e <= x < 2^(e+1)` (about; only used to pick a scale), for finite `x > 0`.
+fn exponent(x: f64) -> i32 {
+    x.log2().floor() as i32
+}
+
+/// `points` scaled by an exact power of two (only exponents change, so every comparison and
+/// ratio of distances is as before) that brings `bbox`'s largest extent to about 1, when that
+/// extent is outside 2^±64; `None` when it is inside (or zero, or not finite). Meshing the
+/// result gives the faces the same cloud gets at unit scale.
+pub fn rescaled_pow2(points: &[[f64; 3]], bbox: &Bbox) -> Option<Vec<[f64; 3]>> {
+    let extent = bbox.max_extent();
+    if !(extent > 0.0 && extent.is_finite()) {
+        return None;
+    }
+    let e = exponent(extent);
+    if e.abs() <= RESCALE_EXP {
+        return None;
+    }
+    // Two factors, each a normal power of two, so that 2^-e is reachable for any f64 extent
+    // (e from -1074 to 1023) and the intermediate stays near 2^(e/2).
+    let half = -e / 2;
+    let (f1, f2) = (2f64.powi(half), 2f64.powi(-e - half));
+    Some(points.iter().map(|p| p.map(|c| c * f1 * f2)).collect())
+}
+
+/// Fails with [`InputError::ScaleUnsupported`] when `bbox`'s largest extent is outside
+/// 2^±[`WORLD_EXTENT_EXP`] (tiled meshing does not rescale).
+pub fn check_tiled_scale(bbox: &Bbox) -> Result<(), InputError> {
+    let extent = bbox.max_extent();
+    if extent > 0.0 && extent.is_finite() && exponent(extent).abs() > WORLD_EXTENT_EXP {
+        return Err(InputError::ScaleUnsupported {
+            extent,
+            min: 2f64.powi(-WORLD_EXTENT_EXP),
+            max: 2f64.powi(WORLD_EXTENT_EXP),
+        });
+    }
+    Ok(())
+}
+
 /// Options for [`PointCloud::validate`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ValidateOptions {

@@ -4,6 +4,7 @@
 //! Data flow: io → cloud validation → knn patches → detect (cpu | gpu) → decode →
 //! mesh soup → manifold selection → hole filling → orientation → writer.
 
+pub mod cleanup;
 pub mod cloud;
 pub mod decode;
 pub mod detect;

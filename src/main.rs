@@ -99,6 +99,10 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         Verbosity::Normal
     };
     let progress = Progress::new(verbosity);
+    // Ctrl-C / SIGTERM: remove registered temporaries, print one line, exit 130.
+    if let Err(e) = circmesh::cleanup::install_signal_handler() {
+        progress.detail(&e);
+    }
     if let Some(t) = args.threshold {
         if !(t > 0.0 && t < 1.0) {
             return Err(format!("--threshold {t}: must be in (0, 1)").into());
@@ -109,6 +113,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     let backend = make_backend(args.backend, model, &progress)?;
     // Fail on an unwritable destination before the (long) meshing, not after it.
     circmesh::check_output_path(&args.output)?;
+    circmesh::pipeline::check_output_is_not_input(&args.input, &args.output)?;
     let mut opts = MeshOptions {
         threshold: args.threshold,
         drop_invalid: args.drop_invalid,

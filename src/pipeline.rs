@@ -151,8 +151,12 @@ pub fn mesh_cloud(
     let mut times = StageTimes::default();
     let validated = validate_for(cloud, detector, opts, &mut times)?;
     let threshold = opts.threshold.unwrap_or(detector.model().threshold());
+    // 1e-200 or 1e200 scales would under/overflow squared distances: mesh an exactly rescaled
+    // copy (same faces as at unit scale) and write the input points.
+    let rescaled = crate::cloud::rescaled_pow2(&cloud.points, &validated.bbox);
+    let points = rescaled.as_deref().unwrap_or(&cloud.points);
     let found = detect_candidates(
-        &cloud.points,
+        points,
         &validated.usable,
         detector,
         threshold,
@@ -160,9 +164,10 @@ pub fn mesh_cloud(
         progress,
         &mut times,
     )?;
-    let (mesh, stats) = times.time("assemble", || {
-        assemble(&cloud.points, &found, &opts.assemble)
-    });
+    let (mut mesh, stats) = times.time("assemble", || assemble(points, &found, &opts.assemble));
+    if rescaled.is_some() {
+        mesh.vertices.clone_from(&cloud.points);
+    }
     progress.detail(&format!(
         "assembly: {} candidates, {} soup triangles\n  selection: {:?}\n  holes: {:?}\n  seconds: {:?}",
         stats.candidates, stats.soup_triangles, stats.manifold, stats.holes, stats.seconds
@@ -193,12 +198,40 @@ pub fn check_output_path(output: &std::path::Path) -> Result<(), crate::io::Outp
         _ => std::path::PathBuf::from("."),
     };
     if !dir.is_dir() {
-        return Err(OutputError::MissingDir { dir });
+        return Err(if dir.exists() {
+            OutputError::NotADirectory { dir }
+        } else {
+            OutputError::MissingDir { dir }
+        });
     }
-    tempfile::NamedTempFile::new_in(&dir)
+    crate::cleanup::track(|| tempfile::NamedTempFile::new_in(&dir))
         .map(drop)
         .map_err(|err| OutputError::Io {
             path: output.to_path_buf(),
             err,
         })
+}
+
+/// Fails when `output` names the file `input` (also through another path or a hard link):
+/// the run would replace its own input.
+pub fn check_output_is_not_input(
+    input: &std::path::Path,
+    output: &std::path::Path,
+) -> Result<(), crate::io::OutputError> {
+    let same = match (std::fs::metadata(input), std::fs::metadata(output)) {
+        #[cfg(unix)]
+        (Ok(a), Ok(b)) => {
+            use std::os::unix::fs::MetadataExt;
+            a.dev() == b.dev() && a.ino() == b.ino()
+        }
+        #[cfg(not(unix))]
+        (Ok(_), Ok(_)) => std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok(),
+        _ => false,
+    };
+    if same {
+        return Err(crate::io::OutputError::SameAsInput {
+            path: output.to_path_buf(),
+        });
+    }
+    Ok(())
 }

@@ -31,6 +31,13 @@ pub enum InputError {
     /// The coordinate range does not fit in f64 arithmetic (extents overflow to infinity).
     #[error("coordinate range overflows f64 (extent {extent:e}); rescale the input")]
     ScaleOverflow { extent: f64 },
+    /// Tiled meshing works in world units and supports a narrower range of scales than the
+    /// in-memory path (which rescales exactly by a power of two).
+    #[error(
+        "coordinate extent {extent:.3e} is outside the range tiled meshing supports \
+         ({min:.0e} to {max:.0e}); mesh in memory (--tile-points 0) or rescale the input"
+    )]
+    ScaleUnsupported { extent: f64, min: f64, max: f64 },
 }
 
 /// What is wrong inside a file whose bytes could be read.
@@ -104,6 +111,10 @@ pub enum OutputError {
     MissingDir { dir: PathBuf },
     #[error("output path {} is a directory", path.display())]
     IsDirectory { path: PathBuf },
+    #[error("output directory {} is not a directory", dir.display())]
+    NotADirectory { dir: PathBuf },
+    #[error("output {} is the input file; choose another output path", path.display())]
+    SameAsInput { path: PathBuf },
     #[error("cannot write to {}: {err}", path.display())]
     Io { path: PathBuf, err: std::io::Error },
     #[error("face {face} refers to vertex {index}, but the mesh has {vertices} vertices")]

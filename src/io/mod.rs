@@ -12,7 +12,7 @@ mod write;
 pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
 pub use ply_header::Encoding as PlyEncoding;
-pub use write::write_mesh;
+pub use write::{fits_f32, write_mesh};
 
 use crate::cloud::PointCloud;
 use crate::mesh::Mesh;

@@ -8,8 +8,9 @@ use std::path::Path;
 
 /// Writes `mesh` to `path` (OBJ when the extension is `.obj`, binary PLY otherwise).
 ///
-/// PLY vertices are `float`, unless a finite coordinate does not fit f32, in which case the
-/// whole vertex element is written as `double` rather than turning it into infinity.
+/// PLY vertices are `float`, unless a finite coordinate does not fit f32 ([`fits_f32`]), in
+/// which case the whole vertex element is written as `double` rather than turning it into
+/// infinity or zero.
 pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
     check_indices(mesh)?;
     let io_err = |err| OutputError::Io {
@@ -26,8 +27,11 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
         _ => Path::new("."),
     };
     if !dir.is_dir() {
-        return Err(OutputError::MissingDir {
-            dir: dir.to_path_buf(),
+        let dir = dir.to_path_buf();
+        return Err(if dir.exists() {
+            OutputError::NotADirectory { dir }
+        } else {
+            OutputError::MissingDir { dir }
         });
     }
     let mut builder = tempfile::Builder::new();
@@ -38,7 +42,8 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
         // NamedTempFile defaults to 0600; a finished mesh should be readable like any output.
         builder.permissions(std::fs::Permissions::from_mode(0o644));
     }
-    let tmp = builder.tempfile_in(dir).map_err(io_err)?;
+    // Registered so that Ctrl-C removes it too (see crate::cleanup).
+    let (tmp, guard) = crate::cleanup::track(|| builder.tempfile_in(dir)).map_err(io_err)?;
     let is_obj = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
@@ -55,6 +60,7 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
     tmp.as_file().sync_all().map_err(io_err)?;
     // On error the temporary file is dropped, which deletes it.
     tmp.persist(path).map_err(|e| io_err(e.error))?;
+    guard.disarm();
     Ok(())
 }
 
@@ -78,8 +84,10 @@ fn check_indices(mesh: &Mesh) -> Result<(), OutputError> {
     Ok(())
 }
 
-fn fits_f32(v: f64) -> bool {
-    !v.is_finite() || v.abs() <= f32::MAX as f64
+/// Whether `v` survives storage as f32 to f32 precision: not beyond f32's range, and not so
+/// small (1e-200) that it would become zero or lose precision as an f32 subnormal.
+pub fn fits_f32(v: f64) -> bool {
+    !v.is_finite() || v == 0.0 || (f32::MIN_POSITIVE as f64..=f32::MAX as f64).contains(&v.abs())
 }
 
 fn write_ply<W: Write>(w: &mut W, mesh: &Mesh) -> std::io::Result<()> {

@@ -95,6 +95,7 @@ pub fn mesh_tiled(
 ) -> Result<(Mesh, TiledSummary), MeshError> {
     let mut times = StageTimes::default();
     let validated = crate::pipeline::validate_for(cloud, detector, opts, &mut times)?;
+    crate::cloud::check_tiled_scale(&validated.bbox)?;
     let t = std::time::Instant::now();
     let grid = Grid::new(&validated.bbox, target_cells(cloud.points.len()));
     let mut source = MemorySource::new(&grid, &cloud.points, &validated.usable);

@@ -1,6 +1,6 @@
 //! Per-tile spill files: pass 2 of ingestion writes each point `(global index, x, y, z)` into
 //! the file of its tile, in a temporary directory removed when the source is dropped (also on
-//! error). A halo region is gathered by reading the files of the tiles it overlaps.
+//! error, and on Ctrl-C through crate::cleanup). A halo region is gathered by reading the files of the tiles it overlaps.
 
 use super::engine::TilePlan;
 use super::grid::{CellBox, Grid};
@@ -13,6 +13,8 @@ const RECORD: usize = 4 + 3 * 8;
 /// Spill files of the tiles of a plan.
 pub struct SpillSource {
     dir: tempfile::TempDir,
+    /// Registers `dir` for removal on Ctrl-C (crate::cleanup); dropped after it.
+    _guard: crate::cleanup::TempGuard,
     tile_cells: Vec<CellBox>,
     cell_tile: Vec<u32>,
     /// Spilled bytes in all.
@@ -31,10 +33,10 @@ impl SpillWriter {
     pub fn new(plan: &TilePlan, in_dir: Option<&std::path::Path>) -> io::Result<SpillWriter> {
         let mut b = tempfile::Builder::new();
         b.prefix("circmesh-spill-");
-        let dir = match in_dir {
-            Some(d) => b.tempdir_in(d)?,
-            None => b.tempdir()?,
-        };
+        let (dir, guard) = crate::cleanup::track(|| match in_dir {
+            Some(d) => b.tempdir_in(d),
+            None => b.tempdir(),
+        })?;
         let writers = (0..plan.tiles.len())
             .map(|t| {
                 File::create(dir.path().join(format!("{t}.bin")))
@@ -44,6 +46,7 @@ impl SpillWriter {
         Ok(SpillWriter {
             source: SpillSource {
                 dir,
+                _guard: guard,
                 tile_cells: plan.tiles.iter().map(|t| t.cells).collect(),
                 cell_tile: plan.cell_tile.clone(),
                 bytes: 0,
