@@ -570,7 +570,7 @@ fn corrupted_model_file() {
     for (i, x) in b.iter_mut().take(256).enumerate() {
         *x = (i as u8).wrapping_mul(37) ^ 0xa5;
     }
-    model_error(&b, &[]);
+    model_error(&b, &["corrupted/truncated ONNX"]);
 }
 
 #[test]
