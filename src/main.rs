@@ -46,7 +46,10 @@ fn load_model(path: Option<&Path>) -> Result<Model, circmesh::model::ModelError>
 /// The detector a run uses, kept concrete so that `-v` can print backend statistics.
 enum Backend {
     Cpu(CpuDetector),
+    /// `--backend gpu`: a device fault fails the run.
     Gpu(Box<GpuDetector>),
+    /// `--backend auto` on a GPU: a device fault moves the rest of the run to the CPU.
+    AutoGpu(Box<circmesh::detect::FallbackDetector>),
 }
 
 impl Backend {
@@ -54,13 +57,24 @@ impl Backend {
         match self {
             Backend::Cpu(d) => d,
             Backend::Gpu(d) => d.as_ref(),
+            Backend::AutoGpu(d) => d.as_ref(),
+        }
+    }
+
+    fn gpu(&self) -> Option<&GpuDetector> {
+        match self {
+            Backend::Cpu(_) => None,
+            Backend::Gpu(d) => Some(d),
+            Backend::AutoGpu(d) => Some(d.primary()),
         }
     }
 }
 
 /// `auto`: a real GPU when wgpu finds one (falling back to the CPU with a warning if it cannot
-/// be set up), else the CPU backend; `gpu`: wgpu on any adapter, software ones included, or a
-/// clear error; `cpu`: the rayon backend.
+/// be set up, or if the device is lost or runs out of memory during the run), else the CPU
+/// backend; `gpu`: wgpu on any adapter, software ones included, or a clear error (also on a
+/// device fault during the run); `cpu`: the rayon backend. Testing hook:
+/// `CIRCMESH_GPU_ALLOW_SOFTWARE=1` lets `auto` use a software adapter such as lavapipe.
 fn make_backend(choice: BackendArg, model: Model, progress: &Progress) -> Result<Backend, String> {
     match choice {
         BackendArg::Cpu => Ok(Backend::Cpu(CpuDetector::new(model))),
@@ -68,10 +82,17 @@ fn make_backend(choice: BackendArg, model: Model, progress: &Progress) -> Result
             .map(|d| Backend::Gpu(Box::new(d)))
             .map_err(|e| format!("--backend gpu: {e}")),
         BackendArg::Auto => {
-            let hardware = circmesh::gpu::probe().filter(|a| a.is_hardware());
+            let software_ok =
+                std::env::var_os("CIRCMESH_GPU_ALLOW_SOFTWARE").is_some_and(|v| v == "1");
+            let hardware = circmesh::gpu::probe().filter(|a| a.is_hardware() || software_ok);
             if let Some(adapter) = hardware {
                 match GpuDetector::new(model.clone(), GpuOptions::default()) {
-                    Ok(d) => return Ok(Backend::Gpu(Box::new(d))),
+                    Ok(d) => {
+                        let d = circmesh::detect::FallbackDetector::new(d, |w: &str| {
+                            eprintln!("circmesh: warning: {w}")
+                        });
+                        return Ok(Backend::AutoGpu(Box::new(d)));
+                    }
                     Err(e) => eprintln!(
                         "circmesh: warning: GPU {} unusable ({e}); using the CPU backend",
                         adapter.name
@@ -160,7 +181,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         return Ok(());
     }
     let (mesh, mut summary) = mesh_cloud(&cloud, backend.detector(), &opts, &progress)?;
-    if let Backend::Gpu(gpu) = &backend {
+    if let Some(gpu) = backend.gpu() {
         progress.detail(&format!(
             "gpu adapter: {:?}\n{}",
             gpu.adapter(),

@@ -10,6 +10,15 @@
 //! centre whose f32 decision is within a margin of a tie, of `fit_tol` or of the degeneracy
 //! bound is redone on the host in f64 with the CPU twin (`decode::decode_patch`), so decoding a
 //! given set of offsets gives exactly the CPU twin's triangles.
+//!
+//! Errors: a lost device or a failed allocation comes back as a [`GpuError`] whose
+//! [`GpuError::is_device_fault`] is true (`detect::fallback` then finishes the run on the CPU).
+//!
+//! Testing hook: [`GpuOptions::fault_after_chunks`], or the environment variable
+//! `CIRCMESH_GPU_FAULT_AFTER=N` read once in [`GpuDetector::new`] when the option is unset,
+//! runs the first `N` chunks normally and then loses the device on purpose (`wgpu`'s
+//! `Device::destroy`) just before the next chunk's submission, so that it and every later call
+//! fail with a device-lost error as after a real loss. Unset, it costs one branch per chunk.
 
 use std::ops::Range;
 
@@ -74,6 +83,9 @@ pub struct GpuOptions {
     /// Lowers the workgroups-per-dimension limit past which dispatches go 2D (0: the
     /// adapter's limit, normally 65,535); tests set it small to exercise the 2D path.
     pub max_workgroups_per_dim: u32,
+    /// Testing hook: lose the device after this many chunks (see the module docs); `None`
+    /// reads `CIRCMESH_GPU_FAULT_AFTER`.
+    pub fault_after_chunks: Option<u64>,
 }
 
 impl Default for GpuOptions {
@@ -83,6 +95,7 @@ impl Default for GpuOptions {
             timestamps: true,
             decode_margin: 3e-5,
             max_workgroups_per_dim: 0,
+            fault_after_chunks: None,
         }
     }
 }
@@ -209,6 +222,8 @@ struct State {
     queries: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
     stats: GpuStats,
     stage_ns: [f64; 7],
+    /// Chunks submitted so far (for the fault-injection hook).
+    submitted: u64,
 }
 
 /// What one chunk returns, in (patch, cell) order.
@@ -237,6 +252,8 @@ pub struct GpuDetector {
     w: Weights,
     opts: GpuOptions,
     chunk: usize,
+    /// Testing hook: lose the device after this many chunks.
+    fault_after: Option<u64>,
     state: Mutex<State>,
 }
 
@@ -419,8 +436,14 @@ impl GpuDetector {
             queries,
             stats: GpuStats::default(),
             stage_ns: [0.0; 7],
+            submitted: 0,
         };
         ctx.wait()?;
+        let fault_after = opts.fault_after_chunks.or_else(|| {
+            std::env::var("CIRCMESH_GPU_FAULT_AFTER")
+                .ok()
+                .and_then(|v| v.trim().parse().ok())
+        });
         Ok(GpuDetector {
             model,
             ctx,
@@ -428,6 +451,7 @@ impl GpuDetector {
             w: wb,
             opts,
             chunk,
+            fault_after,
             state: Mutex::new(state),
         })
     }
@@ -690,6 +714,20 @@ impl GpuDetector {
         enc.copy_buffer_to_buffer(&st.count, 0, &st.small, 0, 16);
     }
 
+    /// The fault-injection hook (module docs): loses the device once `fault_after` chunks
+    /// went through.
+    fn inject_fault(&self, st: &mut State) {
+        if let Some(n) = self.fault_after {
+            if st.submitted == n {
+                self.ctx.lose_device(&format!(
+                    "injected fault before chunk {} (CIRCMESH_GPU_FAULT_AFTER={n} testing hook)",
+                    n + 1
+                ));
+            }
+        }
+        st.submitted += 1;
+    }
+
     fn read_count(&self, st: &State) -> Result<usize, GpuError> {
         Ok(self.ctx.read(&st.small, 16, read_u32)?[0] as usize)
     }
@@ -815,6 +853,7 @@ impl GpuDetector {
         // select
         self.run_select(&mut enc, st, np, lt);
         self.resolve_times(&mut enc, st, 0..SLOT_SELECT + 1);
+        self.inject_fault(st);
         self.ctx.queue.submit([enc.finish()]);
         let mut count = self.read_count(st)?;
         self.collect_times(st, 0..SLOT_SELECT + 1)?;
@@ -1028,7 +1067,7 @@ impl GpuDetector {
 }
 
 fn be(e: GpuError) -> DetectError {
-    DetectError::Backend(e.to_string())
+    DetectError::Gpu(e)
 }
 
 impl Detector for GpuDetector {

@@ -8,9 +8,11 @@
 //! → `star_conv` → `dense` (global MLP) → `cell_logits` → `select` → `offsets` → `decode`.
 
 pub mod cpu;
+pub mod fallback;
 pub mod gpu;
 
 pub use cpu::CpuDetector;
+pub use fallback::FallbackDetector;
 pub use gpu::{GpuDetector, GpuOptions};
 
 use crate::knn::Patches;
@@ -78,6 +80,16 @@ pub enum DetectError {
     BadThreshold(f32),
     #[error("detector backend failed: {0}")]
     Backend(String),
+    #[error("GPU backend failed: {0}")]
+    Gpu(#[from] crate::gpu::GpuError),
+}
+
+impl DetectError {
+    /// A lost GPU device or a failed GPU allocation ([`crate::gpu::GpuError::is_device_fault`]):
+    /// the batch may be redone on another backend.
+    pub fn is_device_fault(&self) -> bool {
+        matches!(self, DetectError::Gpu(e) if e.is_device_fault())
+    }
 }
 
 /// A detector backend (CPU now; GPU/wgpu later with the same stages).

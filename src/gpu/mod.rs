@@ -53,10 +53,21 @@ pub enum GpuError {
     Device(String),
     #[error("GPU device lost: {0}")]
     Lost(String),
+    #[error("GPU out of memory: {0}")]
+    OutOfMemory(String),
     #[error("GPU buffer mapping failed: {0}")]
     Map(String),
     #[error("model not supported by the GPU backend: {0}")]
     Unsupported(String),
+}
+
+impl GpuError {
+    /// A fault of the device rather than of the request: the device was lost or an allocation
+    /// failed. The run can go on on another backend (`detect::fallback`); validation errors,
+    /// unsupported models and missing adapters are not device faults.
+    pub fn is_device_fault(&self) -> bool {
+        matches!(self, GpuError::Lost(_) | GpuError::OutOfMemory(_))
+    }
 }
 
 /// What kind of adapter the backend would run on.
@@ -153,7 +164,9 @@ pub struct GpuContext {
     pub limits: wgpu::Limits,
     /// Timestamp queries available (and requested).
     pub timestamps: bool,
-    errors: Arc<Mutex<Vec<String>>>,
+    /// Uncaptured errors since the last [`GpuContext::check`]: (out of memory, message).
+    errors: Arc<Mutex<Vec<(bool, String)>>>,
+    /// Why the device was lost (the first reason), once it was.
     lost: Arc<Mutex<Option<String>>>,
 }
 
@@ -198,7 +211,8 @@ impl GpuContext {
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             if let Ok(mut v) = e2.lock() {
                 if v.len() < 8 {
-                    v.push(e.to_string());
+                    let oom = matches!(e, wgpu::Error::OutOfMemory { .. });
+                    v.push((oom, e.to_string()));
                 }
             }
         }));
@@ -206,7 +220,7 @@ impl GpuContext {
         let l2 = lost.clone();
         device.set_device_lost_callback(move |reason, msg| {
             if let Ok(mut l) = l2.lock() {
-                *l = Some(format!("{reason:?}: {msg}"));
+                l.get_or_insert_with(|| format!("{reason:?}: {msg}"));
             }
         });
         Ok(GpuContext {
@@ -220,7 +234,9 @@ impl GpuContext {
         })
     }
 
-    /// The first error recorded since the last call (device lost, validation, out of memory).
+    /// The error recorded since the last call: device lost first (it stays lost), then an
+    /// out-of-memory error (the validation errors that follow a failed allocation are its
+    /// consequences), then the first validation or internal error.
     pub fn check(&self) -> Result<(), GpuError> {
         if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
             return Err(GpuError::Lost(l));
@@ -229,11 +245,24 @@ impl GpuContext {
             .errors
             .lock()
             .map_err(|_| GpuError::Device("poisoned".into()))?;
-        if let Some(e) = errs.first().cloned() {
-            errs.clear();
-            return Err(GpuError::Device(e));
+        let oom = errs.iter().find(|e| e.0).map(|e| e.1.clone());
+        let first = errs.first().map(|e| e.1.clone());
+        errs.clear();
+        match (oom, first) {
+            (Some(e), _) => Err(GpuError::OutOfMemory(e)),
+            (None, Some(e)) => Err(GpuError::Device(e)),
+            (None, None) => Ok(()),
         }
-        Ok(())
+    }
+
+    /// Loses the device on purpose (fault injection for tests: `detect::gpu`'s
+    /// `fault_after_chunks`): records `why` as the loss reason and destroys the device, so
+    /// that every later operation fails as after a real loss.
+    pub fn lose_device(&self, why: &str) {
+        if let Ok(mut l) = self.lost.lock() {
+            l.get_or_insert_with(|| why.to_string());
+        }
+        self.device.destroy();
     }
 
     /// Largest bytes one storage binding may hold on this device.
