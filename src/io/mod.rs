@@ -227,3 +227,29 @@ pub fn read_input_from_bytes(
     }
     Ok(data)
 }
+
+/// [`stream_points`] over bytes held in memory; `name` picks the format by extension and
+/// appears in errors (an entry point for fuzzing).
+pub fn stream_points_from_bytes(
+    bytes: &[u8],
+    name: &Path,
+    f: &mut dyn FnMut(&[[f64; 3]]),
+) -> Result<u64, InputError> {
+    let mut r = bytes;
+    let format = detect(&mut r, name).map_err(|e| e.at(name))?;
+    let n = match format {
+        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f),
+        InputFormat::Xyz => text::stream_xyz(&mut r, f),
+        InputFormat::Off | InputFormat::Obj => read_from(&mut r, name, false).map(|data| {
+            for c in data.points.chunks(8192) {
+                f(c);
+            }
+            data.points.len() as u64
+        }),
+    }
+    .map_err(|e| e.at(name))?;
+    if n == 0 {
+        return Err(FormatError::NoPoints.at(name));
+    }
+    Ok(n)
+}
