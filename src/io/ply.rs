@@ -9,6 +9,8 @@ use std::io::{BufRead, Read};
 
 /// Records decoded per read in the binary fast path.
 const CHUNK_RECORDS: usize = 8192;
+/// Cap on that read's buffer: a header of many properties makes records up to ~0.5 MB wide.
+const CHUNK_BYTES: usize = 1 << 20;
 /// Upper bound on capacity reserved from header counts, which untrusted files can inflate.
 const MAX_RESERVE: u64 = 1 << 20;
 
@@ -300,7 +302,7 @@ impl<R: BufRead> Body<R> {
             }
             polygon.clear();
             for &v in &items {
-                if !(0.0..=u32::MAX as f64).contains(&v) {
+                if !(0.0..=u32::MAX as f64).contains(&v) || v.fract() != 0.0 {
                     return Err(Fail::Format(FormatError::bad_value(
                         self.location(element, i),
                         format!("bad vertex index {v}"),
@@ -314,6 +316,9 @@ impl<R: BufRead> Body<R> {
     }
 
     fn skip_element(&mut self, element: &Element) -> Result<(), Fail> {
+        if element.props.is_empty() {
+            return Ok(()); // empty records: any count takes no bytes (and no time)
+        }
         if let (Body::Binary { r, .. }, Some(size)) = (&mut *self, element.fixed_size()) {
             let bytes = element.count.saturating_mul(size as u64);
             let copied = std::io::copy(&mut r.take(bytes), &mut std::io::sink())?;
@@ -357,10 +362,11 @@ fn read_fixed_vertices<R: Read>(
             "empty vertex record",
         )));
     }
-    let mut buf = vec![0u8; size * CHUNK_RECORDS];
+    let chunk = (CHUNK_BYTES / size).clamp(1, CHUNK_RECORDS);
+    let mut buf = vec![0u8; size * chunk.min(element.count.min(MAX_RESERVE) as usize)];
     let mut done = 0u64;
     while done < element.count {
-        let records = (element.count - done).min(CHUNK_RECORDS as u64) as usize;
+        let records = (element.count - done).min(chunk as u64) as usize;
         let want = records * size;
         let got = read_full(r, &mut buf[..want])?;
         for rec in buf[..got - got % size].chunks_exact(size) {

@@ -10,6 +10,8 @@ pub const FORMAT_VERSION: u32 = 2;
 pub const ARCHITECTURE: &str = "circnet-star-v1";
 /// The only canonical patch frame implemented (`crate::patch_frame`).
 pub const FRAME: &str = "pca-nn-v1";
+/// Largest neighbourhood accepted (the contract uses 50); bounds per-patch buffers.
+pub const MAX_K: usize = 1 << 16;
 /// The cell ordering string of the contract.
 pub const CELL_ORDER: &str = "t = (i_rho * n_theta + i_theta) * n_phi + i_phi";
 
@@ -103,6 +105,9 @@ impl ModelConfig {
         if self.k < 2 {
             return Err(format!("k = {} (need at least 2)", self.k));
         }
+        if self.k > MAX_K {
+            return Err(format!("k = {} too large (at most {MAX_K})", self.k));
+        }
         if !(self.eta0.is_finite() && self.eta0 > 0.0) {
             return Err(format!("eta0 = {} is not positive", self.eta0));
         }
@@ -146,6 +151,16 @@ impl ModelConfig {
         }
         if w.point.iter().chain(&w.global).any(|&x| x == 0) || w.star_beta == 0 {
             return Err("a layer width is 0".into());
+        }
+        // Sizes are multiplied later (cells, C * beta, T * S * 3): they must not overflow.
+        let cells = a
+            .n_rho
+            .checked_mul(a.n_theta)
+            .and_then(|x| x.checked_mul(a.n_phi));
+        let offsets = cells.and_then(|t| t.checked_mul(self.s)?.checked_mul(3));
+        let star = w.point[2].checked_mul(w.star_beta);
+        if offsets.is_none() || star.is_none() {
+            return Err("anchor grid or layer widths too large (sizes overflow)".into());
         }
         if !(self.threshold > 0.0 && self.threshold < 1.0) {
             return Err(format!("threshold = {} not in (0, 1)", self.threshold));

@@ -57,7 +57,7 @@ impl Model {
     pub fn from_bytes(bytes: &[u8], label: &str) -> Result<Model, ModelError> {
         let proto = ModelProto::decode(bytes).map_err(|e| ModelError::Corrupt {
             path: label.to_string(),
-            reason: e.to_string(),
+            reason: one_line(e.to_string()),
         })?;
         Model::from_proto(&proto, label)
     }
@@ -66,11 +66,11 @@ impl Model {
     pub fn from_proto(proto: &ModelProto, label: &str) -> Result<Model, ModelError> {
         let not_circmesh = |reason: String| ModelError::NotCircmesh {
             path: label.to_string(),
-            reason,
+            reason: one_line(reason),
         };
         let invalid = |reason: String| ModelError::Invalid {
             path: label.to_string(),
-            reason,
+            reason: one_line(reason),
         };
 
         let meta = proto
@@ -115,6 +115,24 @@ impl Model {
     pub fn k(&self) -> usize {
         self.config.k
     }
+}
+
+/// Reasons quote names and strings from the file: escape control characters so the message
+/// stays one line.
+fn one_line(reason: String) -> String {
+    if !reason.contains(char::is_control) {
+        return reason;
+    }
+    reason
+        .chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }
 
 fn parse_config(json: &str) -> Result<ModelConfig, String> {
