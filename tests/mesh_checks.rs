@@ -1,6 +1,8 @@
 //! MeshReport counts on hand-built cases, soup merging, and manifold selection basics.
 
-use circmesh::mesh::{check_faces, select_manifold, Candidate, ManifoldOptions, TriangleSoup};
+use circmesh::mesh::{
+    check_faces, check_faces_streamed, select_manifold, Candidate, ManifoldOptions, TriangleSoup,
+};
 
 #[test]
 fn bowtie_vertex() {
@@ -272,4 +274,37 @@ fn out_of_range_and_degenerate_candidates_are_ignored() {
     let (faces, st) = select_manifold(&v, &soup, &ManifoldOptions::default());
     assert_eq!(st.invalid, 3);
     assert_eq!(faces.len(), 1);
+}
+
+/// The streamed check (vertex ranges, several passes over the faces) reports exactly what the
+/// in-memory check reports, defects included, whatever the pass size.
+#[test]
+fn streamed_check_equals_in_memory_check() {
+    let n = 9u32;
+    let id = |x: u32, y: u32| y * n + x;
+    let mut faces = Vec::new();
+    for y in 0..n - 1 {
+        for x in 0..n - 1 {
+            let (a, b, c, d) = (id(x, y), id(x + 1, y), id(x + 1, y + 1), id(x, y + 1));
+            faces.push([a, b, c]);
+            faces.push([a, c, d]);
+        }
+    }
+    let nv = (n * n + 5) as usize; // 5 unused vertices
+    faces.push(faces[3]); // duplicate
+    faces.push([id(0, 0), id(1, 0), n * n]); // third face on a boundary edge: non-manifold
+    faces.push([id(4, 4), id(4, 4), id(5, 5)]); // degenerate
+    faces.push([0, 1, nv as u32 + 7]); // out of range
+    faces.push([id(2, 3), id(3, 2), id(2, 2)]); // inconsistent / crowded edges
+    faces.push([n * n + 1, n * n + 2, n * n + 3]); // separate component
+    let want = check_faces(nv, &faces);
+    assert!(want.non_manifold_edges > 0 && want.duplicate_faces == 1 && want.degenerate_faces == 2);
+    for per_pass in [1, 7, 50, 1000, 1 << 20] {
+        let got = check_faces_streamed(nv, faces.len(), per_pass, |sink| {
+            faces.iter().for_each(|&f| sink(f));
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+        assert_eq!(got, want, "faces per pass {per_pass}");
+    }
 }

@@ -8,8 +8,8 @@ use circmesh::cloud::{PointCloud, ValidateOptions};
 use circmesh::detect::CpuDetector;
 use circmesh::knn::{KnnIndex, PatchParams};
 use circmesh::mesh::{
-    check_faces, select_manifold, select_manifold_with_fixed, ManifoldOptions, SoupTriangle,
-    TriangleSoup,
+    check_faces, select_manifold, select_manifold_free_winding, select_manifold_with_fixed,
+    ManifoldOptions, SoupTriangle, TriangleSoup,
 };
 use circmesh::model::Model;
 use circmesh::progress::Progress;
@@ -287,4 +287,75 @@ fn out_of_core_file_equals_in_memory_tiling() {
     let obj = dir.path().join("out.obj");
     circmesh::mesh_file_tiled(&input, &obj, &det, &opts, &topts, &hidden).unwrap();
     assert_eq!(circmesh::io::read_mesh(&obj).unwrap().faces, mem.faces);
+}
+
+/// Two fixed strips (left and right columns of a grid) wound in opposite directions, as two
+/// tiles' fragments that were wound independently; the soup fills the middle. Binding windings
+/// must leave a crack; free windings (different groups) cover the square, and the labels and
+/// flips say how to make it consistent. Within one group the windings bind again.
+#[test]
+fn free_winding_joins_fragments_wound_apart() {
+    let n = 10u32;
+    let verts: Vec<[f64; 3]> = (0..n * n)
+        .map(|i| [(i % n) as f64, (i / n) as f64, 0.0])
+        .collect();
+    let id = |x: u32, y: u32| y * n + x;
+    let (mut tris, mut fixed, mut group) = (Vec::new(), Vec::new(), Vec::new());
+    for y in 0..n - 1 {
+        for x in 0..n - 1 {
+            let (a, b, c, d) = (id(x, y), id(x + 1, y), id(x + 1, y + 1), id(x, y + 1));
+            if x < 2 {
+                fixed.extend([[a, b, c], [a, c, d]]); // counter-clockwise
+                group.extend([0, 0]);
+            } else if x >= n - 3 {
+                fixed.extend([[a, c, b], [a, d, c]]); // clockwise
+                group.extend([1, 1]);
+            } else {
+                for k in [[a, b, c], [a, c, d]] {
+                    let mut k = k;
+                    k.sort_unstable();
+                    tris.push(SoupTriangle {
+                        key: k,
+                        votes: 2,
+                        confidence: 0.9,
+                    });
+                }
+            }
+        }
+    }
+    tris.sort_by_key(|t| t.key);
+    let soup = TriangleSoup {
+        triangles: tris,
+        dropped: 0,
+    };
+    let opts = ManifoldOptions::default();
+    let total = 2 * ((n - 1) * (n - 1)) as usize;
+    let (bound, _) = select_manifold_with_fixed(&verts, &soup, &fixed, &[], &opts);
+    assert!(
+        fixed.len() + bound.len() < total,
+        "binding windings leave a crack"
+    );
+    let (sel, st) = select_manifold_free_winding(&verts, &soup, &fixed, &group, &[], &opts);
+    assert_eq!(st.fixed_refused, 0);
+    assert_eq!(sel.faces.len(), total, "the square is covered");
+    let label = sel.faces[0].label;
+    assert!(sel.faces.iter().all(|f| f.label == label), "one component");
+    let all: Vec<[u32; 3]> = sel.faces.iter().map(|f| f.tri).collect();
+    let rep = check_faces(verts.len(), &all);
+    assert!(rep.is_manifold() && rep.inconsistent_edges == 0, "{rep:?}");
+    // exactly one of the two strips comes back flipped, all of its faces
+    let flipped: HashSet<u32> = sel
+        .faces
+        .iter()
+        .filter(|f| f.flipped)
+        .map(|f| group[f.fixed.unwrap() as usize])
+        .collect();
+    assert_eq!(flipped.len(), 1);
+    let g = *flipped.iter().next().unwrap();
+    let n_flipped = sel.faces.iter().filter(|f| f.flipped).count();
+    assert_eq!(n_flipped, group.iter().filter(|&&x| x == g).count());
+    // one group for both strips: the windings bind, the crack comes back
+    let same = vec![0u32; fixed.len()];
+    let (sel1, _) = select_manifold_free_winding(&verts, &soup, &fixed, &same, &[], &opts);
+    assert!(sel1.faces.len() < total);
 }

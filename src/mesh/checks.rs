@@ -56,15 +56,123 @@ fn valid(t: &[u32; 3], nv: usize) -> bool {
 
 /// Checks faces over `n_vertices` vertices.
 pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
-    let nv = n_vertices;
+    let mut part = check_range(n_vertices, faces, 0..n_vertices as u32, true);
+    part.report.components = count_components(n_vertices, faces.iter().copied());
+    part.report.non_manifold_vertices = part.bad_vertices.len();
+    part.report
+}
+
+/// [`check_faces`] over faces read from a stream, holding about `faces_per_pass` faces in
+/// memory at once: the vertices are split into ranges, and each pass re-reads the faces and
+/// keeps those touching its range. `read(sink)` must feed every face to `sink`, the same way
+/// each time. Used for meshes too large to check in memory (tiled runs).
+pub fn check_faces_streamed<E>(
+    n_vertices: usize,
+    n_faces: usize,
+    faces_per_pass: usize,
+    mut read: impl FnMut(&mut dyn FnMut([u32; 3])) -> Result<(), E>,
+) -> Result<MeshReport, E> {
+    let passes = (3 * n_faces).div_ceil(faces_per_pass.max(1)).max(1);
+    let step = n_vertices.div_ceil(passes).max(1);
+    let mut total = MeshReport {
+        vertices: n_vertices,
+        ..Default::default()
+    };
+    let mut bad: Vec<u32> = Vec::new();
+    let mut lo = 0usize;
+    let mut first = true;
+    while lo < n_vertices || first {
+        let hi = (lo + step).min(n_vertices);
+        let range = lo as u32..hi as u32;
+        let mut sub: Vec<[u32; 3]> = Vec::new();
+        read(&mut |t| {
+            if t.iter().any(|v| range.contains(v)) || (first && !valid(&t, n_vertices)) {
+                sub.push(t);
+            }
+        })?;
+        let part = check_range(n_vertices, &sub, range, first);
+        let r = part.report;
+        total.degenerate_faces += r.degenerate_faces;
+        total.duplicate_faces += r.duplicate_faces;
+        total.edges += r.edges;
+        total.boundary_edges += r.boundary_edges;
+        total.non_manifold_edges += r.non_manifold_edges;
+        total.inconsistent_edges += r.inconsistent_edges;
+        total.unused_vertices += r.unused_vertices;
+        bad.extend(part.bad_vertices);
+        first = false;
+        lo = hi;
+    }
+    bad.sort_unstable();
+    bad.dedup();
+    total.non_manifold_vertices = bad.len();
+    let mut uf = UnionFind::new(n_vertices);
+    let mut nf = 0usize;
+    let mut used = vec![false; n_vertices];
+    read(&mut |t| {
+        nf += 1;
+        if valid(&t, n_vertices) {
+            uf.union(t[0], t[1]);
+            uf.union(t[1], t[2]);
+            used[t[0] as usize] = true;
+        }
+    })?;
+    total.faces = nf;
+    let mut roots: Vec<u32> = (0..n_vertices as u32)
+        .filter(|&v| used[v as usize])
+        .map(|v| uf.find(v))
+        .collect();
+    roots.sort_unstable();
+    roots.dedup();
+    total.components = roots.len();
+    Ok(total)
+}
+
+/// Components of the valid faces (connected through shared vertices).
+fn count_components(nv: usize, faces: impl Iterator<Item = [u32; 3]>) -> usize {
+    let mut uf = UnionFind::new(nv);
+    let mut used = vec![false; nv];
+    for t in faces.filter(|t| valid(t, nv)) {
+        uf.union(t[0], t[1]);
+        uf.union(t[1], t[2]);
+        used[t[0] as usize] = true;
+    }
+    let mut roots: Vec<u32> = (0..nv as u32)
+        .filter(|&v| used[v as usize])
+        .map(|v| uf.find(v))
+        .collect();
+    roots.sort_unstable();
+    roots.dedup();
+    roots.len()
+}
+
+/// The checks of the vertices in `range` (edges and duplicates counted at their smallest
+/// vertex), given every face that touches the range; `count_invalid`: also count the invalid
+/// faces in `faces`. Non-manifold vertices come back as a list (a non-manifold edge marks
+/// vertices outside the range too); `components` is not computed here.
+struct RangeCheck {
+    report: MeshReport,
+    bad_vertices: Vec<u32>,
+}
+
+fn check_range(
+    nv: usize,
+    faces: &[[u32; 3]],
+    range: std::ops::Range<u32>,
+    count_invalid: bool,
+) -> RangeCheck {
     let good: Vec<[u32; 3]> = faces.iter().copied().filter(|t| valid(t, nv)).collect();
     let mut rep = MeshReport {
         vertices: nv,
         faces: faces.len(),
-        degenerate_faces: faces.len() - good.len(),
+        degenerate_faces: if count_invalid {
+            faces.len() - good.len()
+        } else {
+            0
+        },
         ..Default::default()
     };
-    // duplicates
+    // duplicates (at the smallest vertex)
     let mut keys: Vec<[u32; 3]> = good
         .iter()
         .map(|t| {
@@ -72,14 +180,16 @@ pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
             k.sort_unstable();
             k
         })
+        .filter(|k| range.contains(&k[0]))
         .collect();
     keys.par_sort_unstable();
     rep.duplicate_faces = keys.windows(2).filter(|w| w[0] == w[1]).count();
     drop(keys);
-    // edges: (key, forward?)
+    // edges (at the smaller vertex): (key, forward?)
     let mut er: Vec<(u64, bool)> = good
         .par_iter()
         .flat_map_iter(|t| (0..3).map(move |i| (ekey(t[i], t[(i + 1) % 3]), t[i] < t[(i + 1) % 3])))
+        .filter(|e| range.contains(&((e.0 >> 32) as u32)))
         .collect();
     er.par_sort_unstable();
     let mut nm_edge_verts: Vec<u32> = Vec::new();
@@ -116,6 +226,7 @@ pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
                 (t[2], [t[0], t[1]]),
             ]
         })
+        .filter(|s| range.contains(&s.0))
         .collect();
     star.par_sort_unstable_by_key(|s| s.0);
     // split into per-vertex ranges
@@ -129,7 +240,7 @@ pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
         ranges.push((star[i].0, i, j));
         i = j;
     }
-    rep.unused_vertices = nv - ranges.len();
+    rep.unused_vertices = range.len() - ranges.len();
     let mut bad: Vec<u32> = ranges
         .par_iter()
         .map_init(
@@ -146,16 +257,8 @@ pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
     bad.extend(nm_edge_verts);
     bad.par_sort_unstable();
     bad.dedup();
-    rep.non_manifold_vertices = bad.len();
-    // components
-    let mut uf = UnionFind::new(nv);
-    for t in &good {
-        uf.union(t[0], t[1]);
-        uf.union(t[1], t[2]);
+    RangeCheck {
+        report: rep,
+        bad_vertices: bad,
     }
-    let mut roots: Vec<u32> = ranges.iter().map(|r| uf.find(r.0)).collect();
-    roots.sort_unstable();
-    roots.dedup();
-    rep.components = roots.len();
-    rep
 }

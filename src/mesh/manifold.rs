@@ -155,6 +155,9 @@ struct Builder<'a> {
     is_fixed: Vec<bool>,
     /// Vertices that take no new face (their star is not fully known); empty: none.
     frozen: &'a [bool],
+    /// Fixed faces keep their stored winding but impose none: components holding fixed faces
+    /// of contradictory windings may still join (see [`select_manifold_free_winding`]).
+    free_fixed: bool,
 }
 
 impl<'a> Builder<'a> {
@@ -211,6 +214,7 @@ impl<'a> Builder<'a> {
             uf_fixed: Vec::with_capacity(cap),
             is_fixed: Vec::with_capacity(cap),
             frozen: &[],
+            free_fixed: false,
         }
     }
 
@@ -377,7 +381,7 @@ impl<'a> Builder<'a> {
             let d = has_directed(tri, x, y);
             let q = d ^ !s_fwd;
             if let Some(&(_, q0)) = joins[..nj].iter().find(|j| j.0 == root) {
-                if q0 != q {
+                if q0 != q && !(fixed && self.free_fixed) {
                     return Err(Refusal::Orientation);
                 }
                 continue;
@@ -388,7 +392,7 @@ impl<'a> Builder<'a> {
         // fixed faces: the parity of every fixed face of the merged component to its root
         // must agree (their windings cannot change)
         let q1 = if nj == 0 { false } else { joins[0].1 };
-        let mut fb: Option<bool> = fixed.then_some(q1);
+        let mut fb: Option<bool> = (fixed && !self.free_fixed).then_some(q1);
         for &(r, q) in &joins[..nj] {
             let x = self.uf_fixed[r as usize];
             if x != 0 {
@@ -442,6 +446,23 @@ impl<'a> Builder<'a> {
             s.n += 1;
         }
         Ok(())
+    }
+
+    /// Unites the orientation components of the fixed faces of each group (the first faces of
+    /// the builder, `fixed_of[i]` being the fixed index of face i): their stored windings are
+    /// consistent within a group. A contradiction (none expected) is left unjoined.
+    fn join_groups(&mut self, fixed_of: &[u32], group: &[u32]) {
+        let mut first: FxMap<u32, u32> = fx_map_with_capacity(16);
+        for (f, &i) in fixed_of.iter().enumerate() {
+            let g = group.get(i as usize).copied().unwrap_or(u32::MAX);
+            let h = *first.entry(g).or_insert(f as u32);
+            let (rf, pf) = self.find(f as u32);
+            let (rh, ph) = self.find(h);
+            if rf != rh {
+                self.uf_parent[rf as usize] = rh;
+                self.uf_par[rf as usize] = pf ^ ph;
+            }
+        }
     }
 
     /// Joins the fans of pinched vertices with small triangles. Returns faces added.
@@ -673,6 +694,64 @@ pub fn select_manifold_with_fixed(
     frozen: &[bool],
     opts: &ManifoldOptions,
 ) -> (Vec<[u32; 3]>, ManifoldStats) {
+    let (sel, stats) = select_core(vertices, soup, fixed, None, frozen, opts);
+    let faces = sel
+        .faces
+        .into_iter()
+        .filter(|f| f.fixed.is_none())
+        .map(|f| f.tri)
+        .collect();
+    (faces, stats)
+}
+
+/// One face of a [`FreeWinding`] selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LabelledFace {
+    /// Wound consistently with its component (for fixed faces: the stored winding, possibly
+    /// flipped; see `flipped`).
+    pub tri: [u32; 3],
+    /// Orientation component (faces with equal labels are wound consistently together).
+    pub label: u32,
+    /// Index into the `fixed` slice, for fixed faces.
+    pub fixed: Option<u32>,
+    /// For fixed faces: `tri` is the stored winding reversed.
+    pub flipped: bool,
+}
+
+/// Result of [`select_manifold_free_winding`]: fixed faces first, then the new ones.
+#[derive(Debug, Clone, Default)]
+pub struct FreeWinding {
+    pub faces: Vec<LabelledFace>,
+}
+
+/// [`select_manifold_with_fixed`] where the fixed faces' windings bind only within a group: a
+/// new face may join fixed faces of different `fixed_group`s whose stored windings disagree
+/// (e.g. two fragments a neighbouring tile wound independently, which this selection
+/// connects), while the fixed faces of one group count as one consistently wound component. Every face comes back wound
+/// consistently within its orientation component, with the component's label; a fixed face
+/// says whether that is its stored winding reversed, so the caller can flip whole fragments
+/// later. Topology (which faces are selected) is unaffected by windings.
+pub fn select_manifold_free_winding(
+    vertices: &[[f64; 3]],
+    soup: &TriangleSoup,
+    fixed: &[[u32; 3]],
+    fixed_group: &[u32],
+    frozen: &[bool],
+    opts: &ManifoldOptions,
+) -> (FreeWinding, ManifoldStats) {
+    select_core(vertices, soup, fixed, Some(fixed_group), frozen, opts)
+}
+
+/// `groups`: `None` keeps every fixed face's winding; `Some(g)` frees them across groups.
+fn select_core(
+    vertices: &[[f64; 3]],
+    soup: &TriangleSoup,
+    fixed: &[[u32; 3]],
+    groups: Option<&[u32]>,
+    frozen: &[bool],
+    opts: &ManifoldOptions,
+) -> (FreeWinding, ManifoldStats) {
+    let free_fixed = groups.is_some();
     let nv = vertices.len();
     let tris = &soup.triangles;
     let mut stats = ManifoldStats {
@@ -735,12 +814,20 @@ pub fn select_manifold_with_fixed(
         cos_fold,
     );
     b.frozen = frozen;
-    for t in fixed {
+    b.free_fixed = free_fixed;
+    // fixed index of each face of `b` (u32::MAX: a new face)
+    let mut fixed_of: Vec<u32> = Vec::with_capacity(fixed.len());
+    for (i, t) in fixed.iter().enumerate() {
         let ok = t.iter().all(|&v| (v as usize) < nv)
             && b.try_add_fixed(*t, u32::MAX, 3, Mode::Force, true).is_ok();
-        if !ok {
+        if ok {
+            fixed_of.push(i as u32);
+        } else {
             stats.fixed_refused += 1;
         }
+    }
+    if let Some(g) = groups {
+        b.join_groups(&fixed_of, g);
     }
     for (r, &i) in order.iter().enumerate() {
         let t = &tris[i as usize];
@@ -756,9 +843,10 @@ pub fn select_manifold_with_fixed(
         stats.pinch_faces = b.repair_pinches(opts.pinch_min_quality);
     }
     let pinched = b.vs.iter().any(|s| s.paths.len() > 1);
-    let mut faces = std::mem::take(&mut b.faces);
+    let faces = std::mem::take(&mut b.faces);
     let rank = std::mem::take(&mut b.rank);
     let is_fixed = std::mem::take(&mut b.is_fixed);
+    let mut out = FreeWinding::default();
     if pinched || opts.refill {
         let mut alive = vec![true; faces.len()];
         if pinched {
@@ -768,18 +856,24 @@ pub fn select_manifold_with_fixed(
         // rebuild from the surviving faces (fixed ones first: they come first in `faces`)
         let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
         b2.frozen = frozen;
+        b2.free_fixed = free_fixed;
         let mut used = vec![false; order.len()];
+        let mut fixed_of2: Vec<u32> = Vec::with_capacity(fixed_of.len());
         for (f, t) in faces.iter().enumerate() {
             if alive[f]
                 && b2
                     .try_add_fixed(*t, rank[f], 3, Mode::Force, is_fixed[f])
                     .is_ok()
-                && !is_fixed[f]
             {
-                if let Some(u) = used.get_mut(rank[f] as usize) {
+                if is_fixed[f] {
+                    fixed_of2.push(fixed_of[f]);
+                } else if let Some(u) = used.get_mut(rank[f] as usize) {
                     *u = true;
                 }
             }
+        }
+        if let Some(g) = groups {
+            b2.join_groups(&fixed_of2, g);
         }
         if opts.refill {
             for (r, &i) in order.iter().enumerate() {
@@ -789,19 +883,34 @@ pub fn select_manifold_with_fixed(
                 }
             }
         }
-        let fixed2 = std::mem::take(&mut b2.is_fixed);
-        faces = (0..b2.faces.len() as u32)
-            .filter(|&f| !fixed2[f as usize])
-            .map(|f| b2.oriented(f))
-            .collect();
+        labelled_faces(&mut b2, &fixed_of2, &mut out);
     } else {
         let mut b = b;
         b.faces = faces;
-        faces = (0..b.faces.len() as u32)
-            .filter(|&f| !is_fixed[f as usize])
-            .map(|f| b.oriented(f))
-            .collect();
+        b.is_fixed = is_fixed;
+        labelled_faces(&mut b, &fixed_of, &mut out);
     }
-    stats.faces = faces.len();
-    (faces, stats)
+    stats.faces = out.faces.iter().filter(|f| f.fixed.is_none()).count();
+    (out, stats)
+}
+
+/// The faces of `b` with their orientation components; `fixed_of[i]` is the fixed index of
+/// the i-th fixed face of `b`.
+fn labelled_faces(b: &mut Builder, fixed_of: &[u32], out: &mut FreeWinding) {
+    let mut next_fixed = 0;
+    out.faces.reserve(b.faces.len());
+    for f in 0..b.faces.len() as u32 {
+        let tri = b.oriented(f);
+        let (label, _) = b.find(f);
+        let fixed = b.is_fixed[f as usize].then(|| {
+            next_fixed += 1;
+            fixed_of[next_fixed - 1]
+        });
+        out.faces.push(LabelledFace {
+            tri,
+            label,
+            fixed,
+            flipped: fixed.is_some() && tri != b.faces[f as usize],
+        });
+    }
 }

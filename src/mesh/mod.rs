@@ -26,11 +26,11 @@ pub mod soup;
 pub(crate) mod topo;
 
 pub use assemble::{assemble, AssembleOptions, AssembleStats, StageSeconds};
-pub use checks::{check_faces, check_mesh, MeshReport};
+pub use checks::{check_faces, check_faces_streamed, check_mesh, MeshReport};
 pub use holes::{boundary_loops, fill_holes, fill_holes_where, HoleOptions, HoleStats};
 pub use manifold::{
-    enforce_manifold, enforce_manifold_keep, select_manifold, select_manifold_with_fixed,
-    ManifoldOptions, ManifoldStats,
+    enforce_manifold, enforce_manifold_keep, select_manifold, select_manifold_free_winding,
+    select_manifold_with_fixed, FreeWinding, LabelledFace, ManifoldOptions, ManifoldStats,
 };
 pub use orient::{orient_faces, OrientStats};
 pub use soup::{SoupTriangle, TriangleSoup};

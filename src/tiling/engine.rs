@@ -15,14 +15,15 @@
 //!   Hole filling sees them too and closes only loops whose vertices are *settled*: no pending
 //!   triangle of a later tile touches them, and all candidates that could are known.
 
+use super::fragments::Fragments;
 use super::grid::{CellBox, Grid, TileBox};
 use super::source::{HaloPoints, TileSource};
 use crate::detect::{candidates, Detector};
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    enforce_manifold_keep, fill_holes_where, select_manifold_with_fixed, AssembleOptions,
-    Candidate, HoleOptions, HoleStats, ManifoldOptions, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, AssembleOptions,
+    Candidate, HoleOptions, HoleStats, ManifoldOptions, SoupTriangle, TriangleSoup,
 };
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
@@ -90,12 +91,18 @@ pub struct TilingStats {
     pub max_fixed_faces: usize,
     /// New faces removed to keep vertices single-fanned at seams.
     pub seam_removed: usize,
+    /// Triangles a tile lost to a later tile's competitor and handed on to that tile.
+    pub carried: usize,
+    /// Joins whose windings contradicted earlier ones (a non-orientable surface; expected 0).
+    pub winding_conflicts: usize,
 }
 
 /// One finalised tile: its faces (global vertex indices) and the coordinates of their vertices.
 pub struct TileResult<'a> {
     pub tile: usize,
     pub faces: &'a [[u32; 3]],
+    /// Winding fragment of each face (see [`Fragments`]; flips come at the end of the run).
+    pub frags: &'a [u32],
     /// `(global index, coordinates)` of every vertex of `faces`, ascending.
     pub vertices: &'a [(u32, [f64; 3])],
 }
@@ -103,6 +110,8 @@ pub struct TileResult<'a> {
 #[derive(Default)]
 struct Pending {
     cands: Vec<Candidate>,
+    /// Triangles of finalised tiles handed on to this tile (see [`finalise_tile`]).
+    carried: Vec<SoupTriangle>,
     coords: FxMap<u32, [f64; 3]>,
 }
 
@@ -111,6 +120,8 @@ struct Pending {
 struct Fixed {
     /// Faces per finalising tile (released when no later tile can reach them).
     faces: Vec<Vec<[u32; 3]>>,
+    /// Winding fragment of each face, per tile.
+    frags: Vec<Vec<u32>>,
     /// Vertex -> (tile << 32 | face index in tile).
     vfaces: FxMap<u32, Vec<u64>>,
     /// Vertex coordinates with the number of fixed faces using them.
@@ -119,10 +130,18 @@ struct Fixed {
 }
 
 impl Fixed {
-    fn add(&mut self, tile: usize, faces: Vec<[u32; 3]>, coord: impl Fn(u32) -> [f64; 3]) {
+    fn add(
+        &mut self,
+        tile: usize,
+        faces: Vec<[u32; 3]>,
+        frags: Vec<u32>,
+        coord: impl Fn(u32) -> [f64; 3],
+    ) {
         if self.faces.len() <= tile {
             self.faces.resize_with(tile + 1, Vec::new);
+            self.frags.resize_with(tile + 1, Vec::new);
         }
+        self.frags[tile] = frags;
         for (i, f) in faces.iter().enumerate() {
             for &v in f {
                 self.vfaces
@@ -138,6 +157,7 @@ impl Fixed {
 
     fn release(&mut self, tile: usize) {
         let faces = std::mem::take(&mut self.faces[tile]);
+        self.frags[tile] = Vec::new();
         self.live -= faces.len();
         for f in &faces {
             for &v in f {
@@ -160,13 +180,17 @@ impl Fixed {
     fn face(&self, code: u64) -> [u32; 3] {
         self.faces[(code >> 32) as usize][(code & 0xffff_ffff) as usize]
     }
+
+    fn frag(&self, code: u64) -> u32 {
+        self.frags[(code >> 32) as usize][(code & 0xffff_ffff) as usize]
+    }
 }
 
 /// Called after each finalisation with the tile, every tile's state and the halo widths.
 pub type OnFinal<'a> = dyn FnMut(&TileResult, &[TileState], &[u32]) -> std::io::Result<()> + 'a;
 
-/// A finalised tile's faces and their vertices (see [`TileResult`]).
-type Finalised = (Vec<[u32; 3]>, Vec<(u32, [f64; 3])>);
+/// A finalised tile's faces, their winding fragments and their vertices (see [`TileResult`]).
+type Finalised = (Vec<[u32; 3]>, Vec<u32>, Vec<(u32, [f64; 3])>);
 
 /// Settings of the engine.
 pub struct EngineOptions<'a> {
@@ -185,7 +209,7 @@ pub fn run(
     times: &mut StageTimes,
     on_detect: &mut dyn FnMut(usize, usize),
     on_final: &mut OnFinal,
-) -> Result<TilingStats, MeshError> {
+) -> Result<(TilingStats, Vec<bool>), MeshError> {
     let params = PatchParams::from_config(&eo.detector.model().config);
     let nt = plan.tiles.len();
     let mut stats = TilingStats {
@@ -229,6 +253,7 @@ pub fn run(
         }
     }
     let mut state = vec![TileState::Pending; nt];
+    let mut frags = Fragments::default();
     let mut pending: Vec<Pending> = (0..nt).map(|_| Pending::default()).collect();
     let mut pend_count: FxMap<u32, u32> = fx_map_with_capacity(1024);
     let mut fixed = Fixed::default();
@@ -260,13 +285,14 @@ pub fn run(
             let tf = next_final;
             next_final += 1;
             let t = Instant::now();
-            let (faces, verts) = finalise_tile(
+            let (faces, face_frags, verts) = finalise_tile(
                 plan,
                 tf,
                 eo,
                 &mut pending,
                 &mut pend_count,
                 &fixed,
+                &mut frags,
                 &undetected_pred,
                 &mut stats,
             );
@@ -278,6 +304,7 @@ pub fn run(
                 &TileResult {
                     tile: tf,
                     faces: &faces,
+                    frags: &face_frags,
                     vertices: &verts,
                 },
                 &state,
@@ -286,7 +313,7 @@ pub fn run(
             .map_err(|e| MeshError::Tiling(format!("writing tile {tf}: {e}")))?;
             times.add("write", t.elapsed().as_secs_f64());
             let vmap: FxMap<u32, [f64; 3]> = verts.iter().copied().collect();
-            fixed.add(tf, faces, |v| vmap[&v]);
+            fixed.add(tf, faces, face_frags, |v| vmap[&v]);
             stats.max_fixed_faces = stats.max_fixed_faces.max(fixed.live);
             // release fixed faces no later tile can reach (all tiles two steps away are final)
             for &f in &near[tf] {
@@ -306,7 +333,8 @@ pub fn run(
             }
         }
     }
-    Ok(stats)
+    stats.winding_conflicts = frags.conflicts;
+    Ok((stats, frags.final_flips()))
 }
 
 /// Smallest halo (in cells, starting from `start`) in which every owned usable point of tile
@@ -428,12 +456,14 @@ fn finalise_tile(
     pending: &mut [Pending],
     pend_count: &mut FxMap<u32, u32>,
     fixed: &Fixed,
+    frags: &mut Fragments,
     undetected_pred: &[u32],
     stats: &mut TilingStats,
 ) -> Finalised {
-    let p = std::mem::take(&mut pending[tf]);
-    for c in &p.cands {
-        for v in c.tri {
+    let mut p = std::mem::take(&mut pending[tf]);
+    let carried_keys = p.carried.iter().map(|t| t.key);
+    for tri in p.cands.iter().map(|c| c.tri).chain(carried_keys) {
+        for v in tri {
             if let Some(n) = pend_count.get_mut(&v) {
                 *n -= 1;
                 if *n == 0 {
@@ -442,8 +472,11 @@ fn finalise_tile(
             }
         }
     }
-    let own = TriangleSoup::from_candidates(&p.cands);
-    drop(p.cands);
+    let mut own = TriangleSoup::from_candidates(&p.cands);
+    p.cands = Vec::new();
+    // carried triangles are owned by finalised tiles, so their keys are never in `own`
+    own.triangles.append(&mut p.carried);
+    own.triangles.sort_unstable_by_key(|t| t.key);
     stats.soup_triangles += own.len();
     // Competitors: the triangles of later tiles at this tile's vertices take part in the
     // selection (as in a selection over the whole cloud) but are not kept: their tiles decide
@@ -452,21 +485,34 @@ fn finalise_tile(
     own_verts.sort_unstable();
     own_verts.dedup();
     let mut comp_cands = Vec::new();
+    let mut comp_carried: Vec<SoupTriangle> = Vec::new();
+    // owner tile of each competitor (where a triangle lost to it is handed on)
+    let mut comp_owner: FxMap<[u32; 3], u32> = fx_map_with_capacity(1024);
     let mut comp_coords: FxMap<u32, [f64; 3]> = fx_map_with_capacity(1024);
     // COMPETITOR_RINGS rings: the triangles at the tile's vertices, then those at theirs
     let mut reach = own_verts.clone();
-    let mut taken: Vec<Vec<bool>> = pending.iter().map(|q| vec![false; q.cands.len()]).collect();
+    let mut taken: Vec<Vec<bool>> = pending
+        .iter()
+        .map(|q| vec![false; q.cands.len() + q.carried.len()])
+        .collect();
     for _ in 0..COMPETITOR_RINGS {
         let mut next: Vec<u32> = Vec::new();
         for (o, q) in pending.iter().enumerate() {
             if o == tf {
                 continue;
             }
-            for (i, c) in q.cands.iter().enumerate() {
-                if !taken[o][i] && c.tri.iter().any(|v| reach.binary_search(v).is_ok()) {
+            let carried = q.carried.iter().map(|t| t.key);
+            for (i, tri) in q.cands.iter().map(|c| c.tri).chain(carried).enumerate() {
+                if !taken[o][i] && tri.iter().any(|v| reach.binary_search(v).is_ok()) {
                     taken[o][i] = true;
-                    comp_cands.push(*c);
-                    for v in c.tri {
+                    match q.cands.get(i) {
+                        Some(c) => comp_cands.push(*c),
+                        None => comp_carried.push(q.carried[i - q.cands.len()]),
+                    }
+                    let mut k = tri;
+                    k.sort_unstable();
+                    comp_owner.entry(k).or_insert(o as u32);
+                    for v in tri {
                         comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
                         next.push(v);
                     }
@@ -477,10 +523,12 @@ fn finalise_tile(
         reach.sort_unstable();
         reach.dedup();
     }
-    let comp = TriangleSoup::from_candidates(&comp_cands);
+    let mut comp = TriangleSoup::from_candidates(&comp_cands);
     drop(comp_cands);
+    comp.triangles.append(&mut comp_carried);
     let tentative: std::collections::HashSet<[u32; 3]> =
         comp.triangles.iter().map(|t| t.key).collect();
+    let own_tris = own.triangles.clone();
     let mut soup = TriangleSoup {
         triangles: own.triangles,
         dropped: 0,
@@ -511,6 +559,7 @@ fn finalise_tile(
     face_codes.sort_unstable();
     face_codes.dedup();
     let fixed_global: Vec<[u32; 3]> = face_codes.iter().map(|&c| fixed.face(c)).collect();
+    let fixed_frag: Vec<u32> = face_codes.iter().map(|&c| fixed.frag(c)).collect();
     let mut verts: Vec<u32> = soup_verts.clone();
     verts.extend(fixed_global.iter().flatten());
     verts.sort_unstable();
@@ -543,21 +592,56 @@ fn finalise_tile(
         .map(|v| soup_verts.binary_search(v).is_ok() || ring1.binary_search(v).is_ok())
         .collect();
     let frozen: Vec<bool> = complete.iter().map(|&c| !c).collect();
-    let (mut new_faces, ms) =
-        select_manifold_with_fixed(&lv, &soup_local, &fixed_local, &frozen, &mopts);
-    drop(soup_local);
-    if !tentative.is_empty() {
-        new_faces.retain(|f| {
-            let mut k = f.map(|l| verts[l as usize]);
-            k.sort_unstable();
-            !tentative.contains(&k)
-        });
+    // fixed faces in their fragment root's winding, grouped by root: relations between
+    // fragments known from earlier tiles bind, unknown ones are free (see `fragments`)
+    let mut fixed_local = fixed_local;
+    let mut fixed_group: Vec<u32> = Vec::with_capacity(fixed_local.len());
+    let mut fixed_par: Vec<bool> = Vec::with_capacity(fixed_local.len());
+    for (t, &fr) in fixed_local.iter_mut().zip(&fixed_frag) {
+        let (root, p) = frags.find(fr);
+        if p {
+            t.swap(1, 2);
+        }
+        fixed_group.push(root);
+        fixed_par.push(p);
     }
+    let (sel, ms) = select_manifold_free_winding(
+        &lv,
+        &soup_local,
+        &fixed_local,
+        &fixed_group,
+        &frozen,
+        &mopts,
+    );
+    drop(soup_local);
     stats.fixed_refused += ms.fixed_refused;
+    // every face in its component's winding, with a fragment per component; the fixed faces
+    // tie their fragments to it (see `fragments`)
+    let mut label_frag: FxMap<u32, u32> = fx_map_with_capacity(64);
+    let mut all: Vec<[u32; 3]> = Vec::with_capacity(sel.faces.len());
+    let mut all_frag: Vec<u32> = Vec::with_capacity(sel.faces.len());
+    for f in sel.faces.iter().filter(|f| f.fixed.is_some()) {
+        let nf = *label_frag.entry(f.label).or_insert_with(|| frags.add());
+        let i = f.fixed.unwrap_or(0) as usize;
+        frags.union(nf, fixed_frag[i], f.flipped ^ fixed_par[i]);
+        all.push(f.tri);
+        all_frag.push(nf);
+    }
+    let n_fixed = all.len();
+    // competitors accepted here: their tiles decide them
+    let mut won: Vec<[u32; 3]> = Vec::new();
+    for f in sel.faces.iter().filter(|f| f.fixed.is_none()) {
+        let mut k = f.tri.map(|l| verts[l as usize]);
+        k.sort_unstable();
+        if tentative.contains(&k) {
+            won.push(k);
+            continue;
+        }
+        all.push(f.tri);
+        all_frag.push(*label_frag.entry(f.label).or_insert_with(|| frags.add()));
+    }
+    drop(sel);
     // hole filling over fixed + new faces, loops of settled vertices with complete stars
-    let n_fixed = fixed_local.len();
-    let mut all = fixed_local;
-    all.extend_from_slice(&new_faces);
     let n_sel = all.len();
     let settled = |lp: &[u32]| {
         lp.iter().all(|&l| {
@@ -576,6 +660,8 @@ fn finalise_tile(
     let hs = fill_holes_where(&lv, &mut all, &hopts, settled);
     add_holes(&mut stats.holes, &hs);
     orient_added(&mut all, n_sel);
+    all_frag.extend((n_sel..all.len()).map(|_| frags.add()));
+    join_fragments(&all, &all_frag, frags);
     // Dropping the competitors can split a vertex's fan (the face joining two fans belongs to a
     // later tile): keep the fan with the fixed faces (else the largest), so that the final
     // faces stay vertex-manifold whatever later tiles do.
@@ -583,18 +669,27 @@ fn finalise_tile(
     let rank: Vec<u32> = (0..all.len() as u32).collect();
     let mut alive = vec![true; all.len()];
     let removed = enforce_manifold_keep(lv.len(), &all, &rank, &mut alive, &keep);
-    if removed > 0 {
-        stats.seam_removed += removed;
-        let mut f = 0;
-        all.retain(|_| {
-            f += 1;
-            alive[f - 1]
-        });
+    stats.seam_removed += removed;
+    let mut out: Vec<[u32; 3]> = Vec::with_capacity(all.len() - n_fixed);
+    let mut out_frag: Vec<u32> = Vec::with_capacity(all.len() - n_fixed);
+    for f in n_fixed..all.len() {
+        if alive[f] {
+            frags.add_volume(all_frag[f], all[f].map(|l| lv[l as usize]));
+            out.push(all[f].map(|l| verts[l as usize]));
+            out_frag.push(all_frag[f]);
+        }
     }
-    let out: Vec<[u32; 3]> = all[n_fixed..]
-        .iter()
-        .map(|f| f.map(|l| verts[l as usize]))
-        .collect();
+    carry_lost(
+        &own_tris,
+        &out,
+        &won,
+        &comp_owner,
+        &lv,
+        &verts,
+        pending,
+        pend_count,
+        stats,
+    );
     let mut used: Vec<u32> = out.iter().flatten().copied().collect();
     used.sort_unstable();
     used.dedup();
@@ -602,7 +697,84 @@ fn finalise_tile(
         .iter()
         .map(|&g| (g, lv[verts.binary_search(&g).unwrap_or(0)]))
         .collect();
-    (out, vout)
+    (out, out_frag, vout)
+}
+
+/// Ties the fragments of faces that share an edge (hole fills join components): their
+/// windings agree when they traverse the edge in opposite directions.
+fn join_fragments(faces: &[[u32; 3]], frag: &[u32], frags: &mut Fragments) {
+    let mut first: FxMap<u64, (u32, bool)> = fx_map_with_capacity(faces.len() * 2);
+    for (f, t) in faces.iter().enumerate() {
+        for i in 0..3 {
+            let (x, y) = (t[i], t[(i + 1) % 3]);
+            match first.entry(ekey(x, y)) {
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert((f as u32, x < y));
+                }
+                std::collections::hash_map::Entry::Occupied(e) => {
+                    let (g, fwd) = *e.get();
+                    let (a, b) = (frag[f], frag[g as usize]);
+                    if a != b {
+                        frags.union(a, b, fwd == (x < y));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Hands on the tile's own triangles that are not in its output and touch a competitor it
+/// accepted, to that competitor's tile: if the competitor's own tile refuses it (a conflict this
+/// tile could not see), the lost triangle can still close the seam there instead of leaving a
+/// crack. Each triangle still ends in at most one tile's output.
+#[allow(clippy::too_many_arguments)]
+fn carry_lost(
+    own: &[SoupTriangle],
+    out: &[[u32; 3]],
+    won: &[[u32; 3]],
+    comp_owner: &FxMap<[u32; 3], u32>,
+    lv: &[[f64; 3]],
+    verts: &[u32],
+    pending: &mut [Pending],
+    pend_count: &mut FxMap<u32, u32>,
+    stats: &mut TilingStats,
+) {
+    if won.is_empty() {
+        return;
+    }
+    // vertex -> earliest tile among the accepted competitors at it
+    let mut dest: FxMap<u32, u32> = fx_map_with_capacity(won.len() * 3);
+    for k in won {
+        let o = comp_owner[k];
+        for &v in k {
+            let d = dest.entry(v).or_insert(o);
+            *d = (*d).min(o);
+        }
+    }
+    let kept: std::collections::HashSet<[u32; 3]> = out
+        .iter()
+        .map(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    for t in own {
+        if kept.contains(&t.key) {
+            continue;
+        }
+        let Some(o) = t.key.iter().filter_map(|v| dest.get(v)).min().copied() else {
+            continue;
+        };
+        let q = &mut pending[o as usize];
+        for v in t.key {
+            let c = verts.binary_search(&v).map_or([f64::NAN; 3], |i| lv[i]);
+            q.coords.entry(v).or_insert(c);
+            *pend_count.entry(v).or_insert(0) += 1;
+        }
+        q.carried.push(*t);
+        stats.carried += 1;
+    }
 }
 
 fn add_holes(acc: &mut HoleStats, h: &HoleStats) {

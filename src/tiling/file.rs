@@ -11,7 +11,10 @@ use super::{engine_options, open_streamer, stream_err, target_cells, TileOptions
 use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
-use crate::mesh::check_faces;
+use crate::mesh::check_faces_streamed;
+
+/// Faces the final mesh check holds at once (~100 bytes each), bounding its memory.
+const CHECK_FACES_PER_PASS: usize = 4_000_000;
 use crate::pipeline::{MeshError, MeshOptions, MeshSummary};
 use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -41,7 +44,7 @@ pub fn mesh_file_tiled(
                 let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
                 b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
                 b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
-                fits_f32 &= p.iter().all(|c| c.abs() <= f32::MAX as f64);
+                fits_f32 &= p.iter().all(|&c| io::fits_f32(c));
             } else {
                 non_finite += 1;
                 first_non_finite.get_or_insert(n as usize);
@@ -65,6 +68,7 @@ pub fn mesh_file_tiled(
         }
         .into());
     };
+    crate::cloud::check_tiled_scale(&bbox)?;
     if n > u32::MAX as u64 {
         return Err(MeshError::Tiling(format!(
             "{n} points exceed the u32 index range"
@@ -126,10 +130,12 @@ pub fn mesh_file_tiled(
             err,
         })
     };
-    let faces_tmp = tempfile::Builder::new()
-        .prefix(".circmesh-faces-")
-        .tempfile_in(out_dir)
-        .map_err(out_err)?;
+    let (faces_tmp, _faces_guard) = crate::cleanup::track(|| {
+        tempfile::Builder::new()
+            .prefix(".circmesh-faces-")
+            .tempfile_in(out_dir)
+    })
+    .map_err(out_err)?;
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
     let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
@@ -139,7 +145,7 @@ pub fn mesh_file_tiled(
     let mut done_tiles = 0usize;
     let mut usable = 0usize;
     let mut stream_error = None;
-    let stats = engine::run(
+    let (stats, flips) = engine::run(
         &plan,
         &mut source,
         &eo,
@@ -156,10 +162,12 @@ pub fn mesh_file_tiled(
             }
         },
         &mut |r, _states, halo| {
-            for f in r.faces {
+            // 16 bytes per face: 3 indices, then the winding fragment
+            for (f, fr) in r.faces.iter().zip(r.frags) {
                 for &v in f {
                     faces_w.write_all(&v.to_le_bytes())?;
                 }
+                faces_w.write_all(&fr.to_le_bytes())?;
             }
             n_faces += r.faces.len() as u64;
             if let Some(s) = streamer.borrow_mut().as_mut() {
@@ -176,17 +184,27 @@ pub fn mesh_file_tiled(
         return Err(stream_err(d, e));
     }
     if let (Some(s), Some(d)) = (streamer.borrow_mut().as_mut(), &topts.stream_dir) {
-        s.finish().map_err(|e| stream_err(d, e))?;
+        s.finish(&flips).map_err(|e| stream_err(d, e))?;
     }
     // the output: header, vertices (pass 3 over the input), faces (from the temporary file)
     let t = Instant::now();
-    write_streamed(input, output, n, fits_f32, faces_tmp.path(), n_faces)?;
+    write_streamed(
+        input,
+        output,
+        n,
+        fits_f32,
+        faces_tmp.path(),
+        n_faces,
+        &flips,
+    )?;
     times.add("write", t.elapsed().as_secs_f64());
     // mesh checks over the faces (4 bytes per index; the points are not needed)
     let t = Instant::now();
-    let faces = read_faces(faces_tmp.path(), n_faces).map_err(out_err)?;
-    let report = check_faces(n as usize, &faces);
-    drop(faces);
+    let report = check_faces_streamed(n as usize, n_faces as usize, CHECK_FACES_PER_PASS, |sink| {
+        let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces_tmp.path())?);
+        (0..n_faces).try_for_each(|_| read_face(&mut r, &flips).map(&mut *sink))
+    })
+    .map_err(out_err)?;
     times.add("check", t.elapsed().as_secs_f64());
     progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
     Ok(TiledSummary {
@@ -204,17 +222,17 @@ pub fn mesh_file_tiled(
     })
 }
 
-fn read_faces(path: &Path, n: u64) -> std::io::Result<Vec<[u32; 3]>> {
-    let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path)?);
-    let mut out = Vec::with_capacity(n as usize);
-    let mut rec = [0u8; 12];
-    for _ in 0..n {
-        r.read_exact(&mut rec)?;
-        out.push(std::array::from_fn(|k| {
-            u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4 bytes"))
-        }));
-    }
-    Ok(out)
+/// One record of the faces file, wound by its fragment's final flip.
+fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
+    let mut rec = [0u8; 16];
+    r.read_exact(&mut rec)?;
+    let w: [u32; 4] =
+        std::array::from_fn(|k| u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4")));
+    Ok(if flips.get(w[3] as usize).copied().unwrap_or(false) {
+        [w[0], w[2], w[1]]
+    } else {
+        [w[0], w[1], w[2]]
+    })
 }
 
 /// Writes the final mesh (binary PLY, or OBJ by extension) through a temporary file renamed
@@ -226,6 +244,7 @@ fn write_streamed(
     fits_f32: bool,
     faces: &Path,
     n_faces: u64,
+    flips: &[bool],
 ) -> Result<(), MeshError> {
     let out_err = |err| {
         MeshError::Output(OutputError::Io {
@@ -283,19 +302,17 @@ fn write_streamed(
             return Err(std::io::Error::other("input changed while meshing"));
         }
         let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces)?);
-        let mut rec = [0u8; 12];
         let mut out = [0u8; 13];
         out[0] = 3;
         for _ in 0..n_faces {
-            r.read_exact(&mut rec)?;
+            let f = read_face(&mut r, flips)?;
             if is_obj {
-                let f: [u32; 3] = std::array::from_fn(|k| {
-                    u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4 bytes"))
-                });
                 writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
             } else {
                 // u32 indices below i32::MAX have the same little-endian bytes as i32
-                out[1..].copy_from_slice(&rec);
+                for k in 0..3 {
+                    out[1 + 4 * k..5 + 4 * k].copy_from_slice(&f[k].to_le_bytes());
+                }
                 w.write_all(&out)?;
             }
         }

@@ -6,6 +6,7 @@
 
 pub mod engine;
 pub mod file;
+pub mod fragments;
 pub mod grid;
 pub mod source;
 pub mod spill;
@@ -84,8 +85,8 @@ impl fmt::Display for TiledSummary {
 }
 
 /// Meshes a cloud held in memory tile by tile. The result equals [`crate::mesh_cloud`]'s up to
-/// the faces near seams (see tests/tiling_*.rs), except that closed components are not turned
-/// outwards (their winding is consistent; its sign is not chosen globally).
+/// the faces near seams (see tests/tiling_*.rs). Windings are consistent and closed components
+/// face outwards (see [`fragments`]).
 pub fn mesh_tiled(
     cloud: &PointCloud,
     detector: &dyn Detector,
@@ -104,11 +105,12 @@ pub fn mesh_tiled(
     let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
     let eo = engine_options(detector, opts);
     let mut faces: Vec<[u32; 3]> = Vec::new();
+    let mut face_frags: Vec<u32> = Vec::new();
     let bar = progress.tile_bar(validated.usable_count as u64, plan.tiles.len());
     let mut stream_error: Option<std::io::Error> = None;
     let n_tiles = plan.tiles.len();
     let mut done_tiles = 0usize;
-    let stats = engine::run(
+    let (stats, flips) = engine::run(
         &plan,
         &mut source,
         &eo,
@@ -125,6 +127,7 @@ pub fn mesh_tiled(
         },
         &mut |r, _states, halo| {
             faces.extend_from_slice(r.faces);
+            face_frags.extend_from_slice(r.frags);
             if let Some(s) = streamer.borrow_mut().as_mut() {
                 s.finalised(r, halo)?;
             }
@@ -136,8 +139,14 @@ pub fn mesh_tiled(
         return Err(stream_err(d, e));
     }
     if let (Some(s), Some(d)) = (streamer.borrow_mut().as_mut(), &topts.stream_dir) {
-        s.finish().map_err(|e| stream_err(d, e))?;
+        s.finish(&flips).map_err(|e| stream_err(d, e))?;
     }
+    for (f, &fr) in faces.iter_mut().zip(&face_frags) {
+        if flips[fr as usize] {
+            f.swap(1, 2);
+        }
+    }
+    drop(face_frags);
     let report = times.time("check", || check_faces(cloud.points.len(), &faces));
     progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
     let summary = TiledSummary {

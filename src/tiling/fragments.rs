@@ -1,0 +1,140 @@
+//! Winding fragments of a tiled run. A tile winds each of its components on its own; when a
+//! later tile connects two fragments whose windings disagree, the disagreement is recorded
+//! here (a union-find with parity) instead of being refused, so the selection never leaves a
+//! crack for the sake of winding. The final mesh applies one flip per fragment: consistent
+//! windings everywhere, each closed component turned outwards (positive signed volume).
+
+/// Union-find over fragments with orientation parity and signed volume per fragment.
+#[derive(Debug, Clone, Default)]
+pub struct Fragments {
+    parent: Vec<u32>,
+    /// Parity to the parent: the fragment's stored windings are flipped relative to it.
+    par: Vec<bool>,
+    /// Signed volume (times 6) of the fragment's faces in their stored windings.
+    vol: Vec<f64>,
+    /// Windings that contradicted an earlier union (a non-orientable join; expected 0).
+    pub conflicts: usize,
+}
+
+impl Fragments {
+    pub fn len(&self) -> usize {
+        self.parent.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.parent.is_empty()
+    }
+
+    /// A new fragment.
+    pub fn add(&mut self) -> u32 {
+        let id = self.parent.len() as u32;
+        self.parent.push(id);
+        self.par.push(false);
+        self.vol.push(0.0);
+        id
+    }
+
+    /// Adds a face (stored winding) to fragment `f`'s signed volume.
+    pub fn add_volume(&mut self, f: u32, p: [[f64; 3]; 3]) {
+        let [a, b, c] = p;
+        let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+            + a[2] * (b[0] * c[1] - b[1] * c[0]);
+        if det.is_finite() {
+            self.vol[f as usize] += det;
+        }
+    }
+
+    /// Root and parity to the root (path halving keeps it near-constant).
+    pub fn find(&mut self, f: u32) -> (u32, bool) {
+        let mut x = f;
+        let mut p = false;
+        while self.parent[x as usize] != x {
+            let up = self.parent[x as usize];
+            let gp = self.parent[up as usize];
+            // point x at its grandparent, folding the parities
+            let pxu = self.par[x as usize];
+            let pug = self.par[up as usize];
+            self.parent[x as usize] = gp;
+            self.par[x as usize] = pxu ^ pug;
+            p ^= pxu ^ pug;
+            x = gp;
+            if self.parent[x as usize] == x {
+                break;
+            }
+        }
+        (x, p)
+    }
+
+    /// Records that fragment `a`'s stored windings equal `b`'s, flipped iff `flip`.
+    pub fn union(&mut self, a: u32, b: u32, flip: bool) {
+        let (ra, pa) = self.find(a);
+        let (rb, pb) = self.find(b);
+        if ra == rb {
+            if pa ^ pb != flip {
+                self.conflicts += 1;
+            }
+            return;
+        }
+        self.parent[ra as usize] = rb;
+        self.par[ra as usize] = pa ^ pb ^ flip;
+    }
+
+    /// Final flip of every fragment: the parity to its root, and the root turned so that its
+    /// component's signed volume is not negative.
+    pub fn final_flips(&mut self) -> Vec<bool> {
+        let n = self.parent.len();
+        let mut root_vol = vec![0.0f64; n];
+        let rp: Vec<(u32, bool)> = (0..n as u32).map(|f| self.find(f)).collect();
+        for (f, &(r, p)) in rp.iter().enumerate() {
+            root_vol[r as usize] += if p { -self.vol[f] } else { self.vol[f] };
+        }
+        rp.iter()
+            .map(|&(r, p)| p ^ (root_vol[r as usize] < 0.0))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parity_composes_through_unions() {
+        let mut fr = Fragments::default();
+        let (a, b, c) = (fr.add(), fr.add(), fr.add());
+        fr.union(a, b, true);
+        fr.union(b, c, true);
+        let (ra, pa) = fr.find(a);
+        let (rc, pc) = fr.find(c);
+        assert_eq!(ra, rc);
+        assert!(!(pa ^ pc), "a = b flipped, b = c flipped => a = c");
+        fr.union(a, c, true);
+        assert_eq!(fr.conflicts, 1);
+    }
+
+    #[test]
+    fn closed_component_turns_outwards() {
+        // a tetrahedron wound inwards, split over two fragments of opposite stored windings
+        let p = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let outward = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+        let mut fr = Fragments::default();
+        let (a, b) = (fr.add(), fr.add());
+        // fragment a holds faces 0, 1 wound inwards; b holds faces 2, 3 wound outwards
+        for (i, f) in outward.iter().enumerate() {
+            let (frag, t) = if i < 2 {
+                (a, [f[0], f[2], f[1]])
+            } else {
+                (b, *f)
+            };
+            fr.add_volume(frag, t.map(|v| p[v]));
+        }
+        fr.union(a, b, true);
+        let flips = fr.final_flips();
+        assert_eq!(flips, vec![true, false]);
+    }
+}
