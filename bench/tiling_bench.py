@@ -7,9 +7,11 @@ rotated, the whole surface sampled uniformly by area with a fixed seed. Then run
 `circmesh mesh --tile-points N` on it under /usr/bin/time -v and prints points, tiles, seconds,
 microseconds per point and peak RSS.
 
-    python3 bench/tiling_bench.py --points 2000000            # ~2M points
-    python3 bench/tiling_bench.py --points 20000000           # 20M (about 45 min on 2 cores)
+    python3 bench/tiling_bench.py --points 2000000 20000000   # the issue-6 table (~40 min)
     python3 bench/tiling_bench.py --points 200000 --compare   # also in memory: face identity
+
+With several sizes, a table compares time per point with the first size (same run, same
+machine load).
 
 Options: --bin (default target/release/circmesh), --model, --tile-points (default 200000),
 --work DIR (default bench/work/tiling), --meshes DIR (default /tmp/cgal/data/meshes).
@@ -160,7 +162,7 @@ def faces_of(path):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--points", type=int, default=2_000_000)
+    ap.add_argument("--points", type=int, nargs="+", default=[2_000_000])
     ap.add_argument("--tile-points", type=int, default=200_000)
     ap.add_argument("--bin", default=str(ROOT / "target/release/circmesh"))
     ap.add_argument("--model", default=None)
@@ -170,28 +172,40 @@ def main():
     a = ap.parse_args()
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
-    rooms = max(1, round(a.points / 500_000))
-    cloud = work / f"scene-{a.points}.ply"
+    rows = [bench_size(a, work, n) for n in a.points]
+    print("\n| points | tiles | seconds | us/point | ratio to first | peak RSS MB |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for n, tiles, dt, rss in rows:
+        per = 1e6 * dt / n
+        first = 1e6 * rows[0][2] / rows[0][0]
+        print(f"| {n} | {tiles} | {dt:.1f} | {per:.1f} | {per / first:.2f} | {rss / 1e6:.0f} |")
+
+
+def bench_size(a, work, points):
+    rooms = max(1, round(points / 500_000))
+    cloud = work / f"scene-{points}.ply"
     if not cloud.exists():
         t = time.time()
-        sample(scene(a.meshes, rooms), a.points, cloud)
-        print(f"scene: {rooms} rooms, {a.points} points -> {cloud} ({time.time() - t:.1f}s)")
+        sample(scene(a.meshes, rooms), points, cloud)
+        print(f"scene: {rooms} rooms, {points} points -> {cloud} ({time.time() - t:.1f}s)")
     model = ["--model", a.model] if a.model else []
-    out = work / f"scene-{a.points}-tiled.ply"
+    out = work / f"scene-{points}-tiled.ply"
     dt, rss, summary = run([a.bin, "mesh", str(cloud), "-o", str(out), "--tile-points",
                             str(a.tile_points), "--backend", "cpu"] + model)
     tiles = re.search(r"(\d+) tiles", summary)
-    print(f"tiled: {a.points} points, {tiles.group(1) if tiles else '?'} tiles of <= {a.tile_points}, "
-          f"{dt:.1f} s, {1e6 * dt / a.points:.1f} us/point, peak RSS {rss / 1e6:.0f} MB")
-    print(f"  {summary}")
+    print(f"tiled: {points} points, {tiles.group(1) if tiles else '?'} tiles of <= {a.tile_points}, "
+          f"{dt:.1f} s, {1e6 * dt / points:.1f} us/point, peak RSS {rss / 1e6:.0f} MB", flush=True)
+    print(f"  {summary}", flush=True)
     if a.compare:
-        mem = work / f"scene-{a.points}-memory.ply"
+        mem = work / f"scene-{points}-memory.ply"
         dt2, rss2, s2 = run([a.bin, "mesh", str(cloud), "-o", str(mem), "--backend", "cpu"] + model)
         A, B = faces_of(mem), faces_of(out)
         common = len(A & B)
         print(f"in memory: {dt2:.1f} s, peak RSS {rss2 / 1e6:.0f} MB; faces {len(A)} vs tiled {len(B)}, "
               f"identical {100 * common / max(1, len(A | B)):.3f}%")
         print(f"  {s2}")
+    out.unlink(missing_ok=True)
+    return points, tiles.group(1) if tiles else "?", dt, rss
 
 
 if __name__ == "__main__":
