@@ -62,6 +62,15 @@ pub struct MeshArgs {
     /// (implies tiled meshing).
     #[arg(long, value_name = "DIR")]
     pub stream: Option<PathBuf>,
+    /// Continue the killed run saved in the --stream DIR (same input, model and options):
+    /// its finalised tiles and saved detections are reused, the result is the same mesh.
+    /// Starts over when DIR holds no unfinished run of this input.
+    #[arg(long, requires = "stream")]
+    pub resume: bool,
+    /// Spill clouds of more than N points to per-tile temporary files (default 1000000;
+    /// for tests of the out-of-core path on small files).
+    #[arg(long, value_name = "N", hide = true)]
+    pub spill_above: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,

@@ -73,6 +73,13 @@ impl Progress {
         bar
     }
 
+    /// Prints a note to stderr unless quiet.
+    pub fn note(&self, line: &str) {
+        if self.verbosity != Verbosity::Quiet {
+            eprintln!("circmesh: {line}");
+        }
+    }
+
     /// Prints a verbose detail line to stderr.
     pub fn detail(&self, line: &str) {
         if self.verbosity == Verbosity::Verbose {

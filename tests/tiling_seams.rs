@@ -262,6 +262,7 @@ fn out_of_core_file_equals_in_memory_tiling() {
         spill_above: 0,
         spill_dir: Some(dir.path().to_path_buf()),
         stream_dir: Some(dir.path().join("tiles")),
+        resume: false,
     };
     let (mem, _) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
     let out = dir.path().join("out.ply");

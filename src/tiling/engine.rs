@@ -15,6 +15,7 @@
 //!   Hole filling sees them too and closes only loops whose vertices are *settled*: no pending
 //!   triangle of a later tile touches them, and all candidates that could are known.
 
+use super::checkpoint::{Carried, DetectedTile, FinalRecord};
 use super::fragments::Fragments;
 use super::grid::{CellBox, Grid, TileBox};
 use super::source::{HaloPoints, TileSource};
@@ -95,6 +96,8 @@ pub struct TilingStats {
     pub carried: usize,
     /// Joins whose windings contradicted earlier ones (a non-orientable surface; expected 0).
     pub winding_conflicts: usize,
+    /// Tiles whose finalisation was reused from an earlier run (`--resume`).
+    pub resumed_tiles: usize,
 }
 
 /// One finalised tile: its faces (global vertex indices) and the coordinates of their vertices.
@@ -186,11 +189,41 @@ impl Fixed {
     }
 }
 
-/// Called after each finalisation with the tile, every tile's state and the halo widths.
-pub type OnFinal<'a> = dyn FnMut(&TileResult, &[TileState], &[u32]) -> std::io::Result<()> + 'a;
-
-/// A finalised tile's faces, their winding fragments and their vertices (see [`TileResult`]).
-type Finalised = (Vec<[u32; 3]>, Vec<u32>, Vec<(u32, [f64; 3])>);
+/// What a run reports as it goes, and where it finds the work of an earlier, killed run.
+pub trait Hooks {
+    /// After each detection (or reuse of a saved one).
+    fn detected(&mut self, tile: usize, det: &DetectedTile, resumed: bool) -> std::io::Result<()>;
+    /// After each finalisation (or reuse of a saved one), in sweep order, with every tile's
+    /// state and the halo widths.
+    fn finalised(
+        &mut self,
+        r: &TileResult,
+        rec: &FinalRecord,
+        states: &[TileState],
+        halo: &[u32],
+        resumed: bool,
+    ) -> std::io::Result<()>;
+    /// Halo widths of an earlier run of the same plan.
+    fn saved_halos(&mut self) -> Option<Vec<u32>> {
+        None
+    }
+    /// A saved detection of `tile`.
+    fn saved_detection(&mut self, _tile: usize) -> Option<DetectedTile> {
+        None
+    }
+    /// Whether a finalisation of `tile` was saved.
+    fn has_saved_final(&mut self, _tile: usize) -> bool {
+        false
+    }
+    /// A saved finalisation of `tile`.
+    fn saved_final(&mut self, _tile: usize) -> Option<FinalRecord> {
+        None
+    }
+    /// A tile's detection is no longer needed (every tile that owns its candidates is final).
+    fn detection_consumed(&mut self, _tile: usize) -> std::io::Result<()> {
+        Ok(())
+    }
+}
 
 /// Settings of the engine.
 pub struct EngineOptions<'a> {
@@ -200,15 +233,15 @@ pub struct EngineOptions<'a> {
     pub assemble: AssembleOptions,
 }
 
-/// Runs tiled meshing over `source`. `on_detect(tile, owned_points)` is called after each
-/// detection, `on_final(result, states)` after each finalisation (in sweep order).
+/// Runs tiled meshing over `source`, reporting to `hooks` (and reusing the saved work they
+/// offer: a resumed run gives the same faces as an uninterrupted one). Returns the counters and
+/// the final flip of every winding fragment.
 pub fn run(
     plan: &TilePlan,
     source: &mut dyn TileSource,
     eo: &EngineOptions,
     times: &mut StageTimes,
-    on_detect: &mut dyn FnMut(usize, usize),
-    on_final: &mut OnFinal,
+    hooks: &mut dyn Hooks,
 ) -> Result<(TilingStats, Vec<bool>), MeshError> {
     let params = PatchParams::from_config(&eo.detector.model().config);
     let nt = plan.tiles.len();
@@ -219,11 +252,22 @@ pub fn run(
     // 1. halos
     let t = Instant::now();
     let mut halo = vec![1u32; nt];
-    for ti in 0..nt {
-        let (m, growths) = plan_halo(plan, source, ti, params, halo[ti.saturating_sub(1)])?;
-        halo[ti] = m;
-        stats.halo_growths += growths;
-        stats.max_halo_cells = stats.max_halo_cells.max(m);
+    match hooks
+        .saved_halos()
+        .filter(|h| h.len() == nt && h.iter().all(|&m| m >= 1))
+    {
+        Some(h) => {
+            halo = h;
+            stats.max_halo_cells = halo.iter().copied().max().unwrap_or(1);
+        }
+        None => {
+            for ti in 0..nt {
+                let (m, growths) = plan_halo(plan, source, ti, params, halo[ti.saturating_sub(1)])?;
+                halo[ti] = m;
+                stats.halo_growths += growths;
+                stats.max_halo_cells = stats.max_halo_cells.max(m);
+            }
+        }
     }
     let regions: Vec<CellBox> = (0..nt)
         .map(|i| plan.tiles[i].cells.grown(halo[i], plan.grid.dims))
@@ -259,61 +303,86 @@ pub fn run(
     let mut fixed = Fixed::default();
     let mut released = vec![false; nt];
     let mut next_final = 0usize;
+    let mut consumed = vec![false; nt];
+    let hook_err = |what: &str, tile: usize, e: std::io::Error| {
+        MeshError::Tiling(format!("{what} tile {tile}: {e}"))
+    };
     for ti in 0..nt {
-        // 2. detect tile ti
-        let owned = detect_tile(
-            plan,
-            source,
-            ti,
-            &regions[ti],
-            params,
-            eo,
-            times,
-            &mut pending,
-            &mut pend_count,
-            &mut stats,
-        )?;
+        // 2. detect tile ti (or reuse a saved detection; none is needed when every tile that
+        // could own its candidates was finalised before)
+        let (det, resumed) = match hooks.saved_detection(ti) {
+            Some(d) => (d, true),
+            None if near[ti].iter().all(|&u| hooks.has_saved_final(u as usize)) => {
+                (DetectedTile::default(), true)
+            }
+            None => (
+                detect_tile(plan, source, ti, &regions[ti], params, eo, times)?,
+                false,
+            ),
+        };
+        stats.candidates += det.cands.len();
+        route(plan, &det, &mut pending, &mut pend_count);
         state[ti] = TileState::Detected;
         for &a in &succ[ti] {
             undetected_pred[a as usize] -= 1;
         }
-        on_detect(ti, owned);
+        hooks
+            .detected(ti, &det, resumed)
+            .map_err(|e| hook_err("saving", ti, e))?;
+        drop(det);
         let waiting = state.iter().filter(|&&s| s == TileState::Detected).count();
         stats.max_waiting_tiles = stats.max_waiting_tiles.max(waiting);
-        // 3. finalise what is ready, in sweep order
+        // 3. finalise what is ready, in sweep order (or replay a saved finalisation)
         while next_final < nt && undetected_pred[next_final] == 0 {
             let tf = next_final;
             next_final += 1;
             let t = Instant::now();
-            let (faces, face_frags, verts) = finalise_tile(
-                plan,
-                tf,
-                eo,
-                &mut pending,
-                &mut pend_count,
-                &fixed,
-                &mut frags,
-                &undetected_pred,
-                &mut stats,
-            );
+            let (rec, resumed) = match hooks.saved_final(tf) {
+                Some(rec) => {
+                    take_pending(&mut pending[tf], &mut pend_count);
+                    frags.replay(&rec.ops);
+                    frags.take_log();
+                    (rec, true)
+                }
+                None => {
+                    let rec = finalise_tile(
+                        plan,
+                        tf,
+                        eo,
+                        &mut pending,
+                        &mut pend_count,
+                        &fixed,
+                        &mut frags,
+                        &undetected_pred,
+                        &mut stats,
+                    );
+                    (rec, false)
+                }
+            };
+            apply_carried(&rec.carried, &mut pending, &mut pend_count);
+            stats.carried += rec.carried.len();
             times.add("assemble", t.elapsed().as_secs_f64());
             state[tf] = TileState::Final;
-            stats.faces += faces.len();
+            stats.faces += rec.faces.len();
+            stats.resumed_tiles += resumed as usize;
             let t = Instant::now();
-            on_final(
-                &TileResult {
-                    tile: tf,
-                    faces: &faces,
-                    frags: &face_frags,
-                    vertices: &verts,
-                },
-                &state,
-                &halo,
-            )
-            .map_err(|e| MeshError::Tiling(format!("writing tile {tf}: {e}")))?;
+            hooks
+                .finalised(
+                    &TileResult {
+                        tile: tf,
+                        faces: &rec.faces,
+                        frags: &rec.frags,
+                        vertices: &rec.vertices,
+                    },
+                    &rec,
+                    &state,
+                    &halo,
+                    resumed,
+                )
+                .map_err(|e| hook_err("writing", tf, e))?;
             times.add("write", t.elapsed().as_secs_f64());
-            let vmap: FxMap<u32, [f64; 3]> = verts.iter().copied().collect();
-            fixed.add(tf, faces, face_frags, |v| vmap[&v]);
+            let vmap: FxMap<u32, [f64; 3]> = rec.vertices.iter().copied().collect();
+            fixed.add(tf, rec.faces, rec.frags, |v| vmap[&v]);
             stats.max_fixed_faces = stats.max_fixed_faces.max(fixed.live);
             // release fixed faces no later tile can reach (all tiles two steps away are final)
             for &f in &near[tf] {
@@ -329,6 +398,21 @@ pub fn run(
                 if done {
                     fixed.release(f);
                     released[f] = true;
+                }
+            }
+            // detections whose candidates all went to final tiles
+            for &d in &near[tf] {
+                let d = d as usize;
+                if !consumed[d]
+                    && state[d] != TileState::Pending
+                    && near[d]
+                        .iter()
+                        .all(|&u| state[u as usize] == TileState::Final)
+                {
+                    consumed[d] = true;
+                    hooks
+                        .detection_consumed(d)
+                        .map_err(|e| hook_err("cleaning up", d, e))?;
                 }
             }
         }
@@ -395,7 +479,7 @@ fn gather(
         .map_err(|e| MeshError::Tiling(format!("reading tile points: {e}")))
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Detects the owned points of tile `ti` with their halo: candidates in global indices.
 fn detect_tile(
     plan: &TilePlan,
     source: &mut dyn TileSource,
@@ -404,23 +488,24 @@ fn detect_tile(
     params: PatchParams,
     eo: &EngineOptions,
     times: &mut StageTimes,
-    pending: &mut [Pending],
-    pend_count: &mut FxMap<u32, u32>,
-    stats: &mut TilingStats,
-) -> Result<usize, MeshError> {
+) -> Result<DetectedTile, MeshError> {
     let t = Instant::now();
     let halo = gather(source, &plan.grid, region)?;
-    let owner: Vec<u32> = halo.pts.iter().map(|p| plan.tile_of(p)).collect();
     let centres: Vec<u32> = (0..halo.len() as u32)
-        .filter(|&i| halo.usable[i as usize] && owner[i as usize] as usize == ti)
+        .filter(|&i| halo.usable[i as usize] && plan.tile_of(&halo.pts[i as usize]) as usize == ti)
         .collect();
     times.add("read", t.elapsed().as_secs_f64());
+    let mut det = DetectedTile {
+        owned: centres.len(),
+        ..Default::default()
+    };
     if centres.is_empty() {
-        return Ok(0);
+        return Ok(det);
     }
     let t = Instant::now();
     let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params)?;
     times.add("index", t.elapsed().as_secs_f64());
+    let mut used = vec![false; halo.len()];
     for batch in centres.chunks(eo.batch_points.max(1)) {
         let t = Instant::now();
         let patches = index.patches(batch)?;
@@ -428,24 +513,81 @@ fn detect_tile(
         let t = Instant::now();
         let found = candidates(eo.detector, &patches, eo.threshold)?;
         times.add("detect", t.elapsed().as_secs_f64());
-        stats.candidates += found.len();
         for c in found {
-            let min = c.tri.iter().copied().min().unwrap_or(0) as usize;
-            let o = owner[min] as usize;
-            let p = &mut pending[o];
-            for &v in &c.tri {
-                p.coords
-                    .entry(halo.idx[v as usize])
-                    .or_insert(halo.pts[v as usize]);
-                *pend_count.entry(halo.idx[v as usize]).or_insert(0) += 1;
-            }
-            p.cands.push(Candidate {
+            c.tri.iter().for_each(|&v| used[v as usize] = true);
+            det.cands.push(Candidate {
                 tri: c.tri.map(|v| halo.idx[v as usize]),
                 confidence: c.confidence,
             });
         }
     }
-    Ok(centres.len())
+    det.coords = (0..halo.len())
+        .filter(|&i| used[i])
+        .map(|i| (halo.idx[i], halo.pts[i]))
+        .collect();
+    det.coords.sort_unstable_by_key(|c| c.0);
+    Ok(det)
+}
+
+/// Routes a tile's candidates to the tiles that own them (the owner of the smallest global
+/// vertex index), in detection order.
+fn route(
+    plan: &TilePlan,
+    det: &DetectedTile,
+    pending: &mut [Pending],
+    pend_count: &mut FxMap<u32, u32>,
+) {
+    let coord = |v: u32| {
+        det.coords
+            .binary_search_by_key(&v, |c| c.0)
+            .map_or([f64::NAN; 3], |i| det.coords[i].1)
+    };
+    for c in &det.cands {
+        let min = c.tri.iter().copied().min().unwrap_or(0);
+        let p = coord(min);
+        if !p.iter().all(|x| x.is_finite()) {
+            continue;
+        }
+        let Some(q) = pending.get_mut(plan.tile_of(&p) as usize) else {
+            continue;
+        };
+        for &v in &c.tri {
+            q.coords.entry(v).or_insert_with(|| coord(v));
+            *pend_count.entry(v).or_insert(0) += 1;
+        }
+        q.cands.push(*c);
+    }
+}
+
+/// Takes a tile's pending triangles out, and out of the vertex counts.
+fn take_pending(p: &mut Pending, pend_count: &mut FxMap<u32, u32>) -> Pending {
+    let p = std::mem::take(p);
+    let carried_keys = p.carried.iter().map(|t| t.key);
+    for tri in p.cands.iter().map(|c| c.tri).chain(carried_keys) {
+        for v in tri {
+            if let Some(n) = pend_count.get_mut(&v) {
+                *n -= 1;
+                if *n == 0 {
+                    pend_count.remove(&v);
+                }
+            }
+        }
+    }
+    p
+}
+
+/// Hands triangles on to later tiles (see [`carry_lost`]).
+fn apply_carried(items: &[Carried], pending: &mut [Pending], pend_count: &mut FxMap<u32, u32>) {
+    for c in items {
+        let Some(q) = pending.get_mut(c.dest as usize) else {
+            continue;
+        };
+        for (v, p) in c.tri.key.into_iter().zip(c.coords) {
+            q.coords.entry(v).or_insert(p);
+            *pend_count.entry(v).or_insert(0) += 1;
+        }
+        q.carried.push(c.tri);
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -459,19 +601,8 @@ fn finalise_tile(
     frags: &mut Fragments,
     undetected_pred: &[u32],
     stats: &mut TilingStats,
-) -> Finalised {
-    let mut p = std::mem::take(&mut pending[tf]);
-    let carried_keys = p.carried.iter().map(|t| t.key);
-    for tri in p.cands.iter().map(|c| c.tri).chain(carried_keys) {
-        for v in tri {
-            if let Some(n) = pend_count.get_mut(&v) {
-                *n -= 1;
-                if *n == 0 {
-                    pend_count.remove(&v);
-                }
-            }
-        }
-    }
+) -> FinalRecord {
+    let mut p = take_pending(&mut pending[tf], pend_count);
     let mut own = TriangleSoup::from_candidates(&p.cands);
     p.cands = Vec::new();
     // carried triangles are owned by finalised tiles, so their keys are never in `own`
@@ -679,17 +810,7 @@ fn finalise_tile(
             out_frag.push(all_frag[f]);
         }
     }
-    carry_lost(
-        &own_tris,
-        &out,
-        &won,
-        &comp_owner,
-        &lv,
-        &verts,
-        pending,
-        pend_count,
-        stats,
-    );
+    let carried = carry_lost(&own_tris, &out, &won, &comp_owner, &lv, &verts);
     let mut used: Vec<u32> = out.iter().flatten().copied().collect();
     used.sort_unstable();
     used.dedup();
@@ -697,7 +818,13 @@ fn finalise_tile(
         .iter()
         .map(|&g| (g, lv[verts.binary_search(&g).unwrap_or(0)]))
         .collect();
-    (out, out_frag, vout)
+    FinalRecord {
+        faces: out,
+        frags: out_frag,
+        vertices: vout,
+        ops: frags.take_log(),
+        carried,
+    }
 }
 
 /// Ties the fragments of faces that share an edge (hole fills join components): their
@@ -727,7 +854,6 @@ fn join_fragments(faces: &[[u32; 3]], frag: &[u32], frags: &mut Fragments) {
 /// accepted, to that competitor's tile: if the competitor's own tile refuses it (a conflict this
 /// tile could not see), the lost triangle can still close the seam there instead of leaving a
 /// crack. Each triangle still ends in at most one tile's output.
-#[allow(clippy::too_many_arguments)]
 fn carry_lost(
     own: &[SoupTriangle],
     out: &[[u32; 3]],
@@ -735,12 +861,10 @@ fn carry_lost(
     comp_owner: &FxMap<[u32; 3], u32>,
     lv: &[[f64; 3]],
     verts: &[u32],
-    pending: &mut [Pending],
-    pend_count: &mut FxMap<u32, u32>,
-    stats: &mut TilingStats,
-) {
+) -> Vec<Carried> {
+    let mut items = Vec::new();
     if won.is_empty() {
-        return;
+        return items;
     }
     // vertex -> earliest tile among the accepted competitors at it
     let mut dest: FxMap<u32, u32> = fx_map_with_capacity(won.len() * 3);
@@ -766,15 +890,16 @@ fn carry_lost(
         let Some(o) = t.key.iter().filter_map(|v| dest.get(v)).min().copied() else {
             continue;
         };
-        let q = &mut pending[o as usize];
-        for v in t.key {
-            let c = verts.binary_search(&v).map_or([f64::NAN; 3], |i| lv[i]);
-            q.coords.entry(v).or_insert(c);
-            *pend_count.entry(v).or_insert(0) += 1;
-        }
-        q.carried.push(*t);
-        stats.carried += 1;
+        let coords = t
+            .key
+            .map(|v| verts.binary_search(&v).map_or([f64::NAN; 3], |i| lv[i]));
+        items.push(Carried {
+            dest: o,
+            tri: *t,
+            coords,
+        });
     }
+    items
 }
 
 fn add_holes(acc: &mut HoleStats, h: &HoleStats) {

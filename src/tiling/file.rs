@@ -7,7 +7,9 @@
 use super::engine::{self, TilePlan};
 use super::grid::Grid;
 use super::spill::SpillWriter;
-use super::{engine_options, open_streamer, stream_err, target_cells, TileOptions, TiledSummary};
+use super::{
+    engine_options, run_key, target_cells, RunHooks, TileOptions, TileResult, TiledSummary,
+};
 use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
@@ -138,31 +140,11 @@ pub fn mesh_file_tiled(
     .map_err(out_err)?;
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
-    let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
     let eo = engine_options(detector, opts);
-    let bar = progress.tile_bar(usable_max as u64, plan.tiles.len());
-    let n_tiles = plan.tiles.len();
-    let mut done_tiles = 0usize;
-    let mut usable = 0usize;
-    let mut stream_error = None;
-    let (stats, flips) = engine::run(
-        &plan,
-        &mut source,
-        &eo,
-        &mut times,
-        &mut |tile, owned| {
-            done_tiles += 1;
-            usable += owned;
-            bar.inc(owned as u64);
-            bar.set_message(format!("tile {done_tiles}/{n_tiles}"));
-            if let Some(s) = streamer.borrow_mut().as_mut() {
-                if let Err(e) = s.detected(tile) {
-                    stream_error.get_or_insert(e);
-                }
-            }
-        },
-        &mut |r, _states, halo| {
-            // 16 bytes per face: 3 indices, then the winding fragment
+    let key = run_key(n, Some(input), detector, opts, topts);
+    let (stats, flips, usable) = {
+        // 16 bytes per face: 3 indices, then the winding fragment
+        let mut sink = |r: &TileResult| -> std::io::Result<()> {
             for (f, fr) in r.faces.iter().zip(r.frags) {
                 for &v in f {
                     faces_w.write_all(&v.to_le_bytes())?;
@@ -170,22 +152,17 @@ pub fn mesh_file_tiled(
                 faces_w.write_all(&fr.to_le_bytes())?;
             }
             n_faces += r.faces.len() as u64;
-            if let Some(s) = streamer.borrow_mut().as_mut() {
-                s.finalised(r, halo)?;
-            }
             Ok(())
-        },
-    )?;
-    bar.finish_and_clear();
+        };
+        let mut hooks = RunHooks::new(topts, &plan, key, progress, usable_max as u64)?;
+        hooks.sink = Some(&mut sink);
+        let (stats, flips) = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
+        hooks.finish(topts, &flips)?;
+        (stats, flips, hooks.usable)
+    };
     drop(source);
     faces_w.flush().map_err(out_err)?;
     drop(faces_w);
-    if let (Some(e), Some(d)) = (stream_error, &topts.stream_dir) {
-        return Err(stream_err(d, e));
-    }
-    if let (Some(s), Some(d)) = (streamer.borrow_mut().as_mut(), &topts.stream_dir) {
-        s.finish(&flips).map_err(|e| stream_err(d, e))?;
-    }
     // the output: header, vertices (pass 3 over the input), faces (from the temporary file)
     let t = Instant::now();
     write_streamed(

@@ -4,9 +4,20 @@
 //! crack for the sake of winding. The final mesh applies one flip per fragment: consistent
 //! windings everywhere, each closed component turned outwards (positive signed volume).
 
+/// One change to [`Fragments`], as logged for `--resume` (replaying the log of a tile gives
+/// the same state, bit for bit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FragOp {
+    Add,
+    Union(u32, u32, bool),
+    Volume(u32, f64),
+}
+
 /// Union-find over fragments with orientation parity and signed volume per fragment.
 #[derive(Debug, Clone, Default)]
 pub struct Fragments {
+    /// Changes since [`Fragments::take_log`] was last called.
+    log: Vec<FragOp>,
     parent: Vec<u32>,
     /// Parity to the parent: the fragment's stored windings are flipped relative to it.
     par: Vec<bool>,
@@ -27,6 +38,7 @@ impl Fragments {
 
     /// A new fragment.
     pub fn add(&mut self) -> u32 {
+        self.log.push(FragOp::Add);
         let id = self.parent.len() as u32;
         self.parent.push(id);
         self.par.push(false);
@@ -40,7 +52,32 @@ impl Fragments {
         let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
             + a[2] * (b[0] * c[1] - b[1] * c[0]);
         if det.is_finite() {
-            self.vol[f as usize] += det;
+            self.add_det(f, det);
+        }
+    }
+
+    fn add_det(&mut self, f: u32, det: f64) {
+        self.log.push(FragOp::Volume(f, det));
+        self.vol[f as usize] += det;
+    }
+
+    /// The changes since the last call.
+    pub fn take_log(&mut self) -> Vec<FragOp> {
+        std::mem::take(&mut self.log)
+    }
+
+    /// Applies logged changes (out of range ones are ignored: a corrupt log cannot panic).
+    pub fn replay(&mut self, ops: &[FragOp]) {
+        for &op in ops {
+            let n = self.len() as u32;
+            match op {
+                FragOp::Add => {
+                    self.add();
+                }
+                FragOp::Union(a, b, flip) if a < n && b < n => self.union(a, b, flip),
+                FragOp::Volume(f, det) if f < n => self.add_det(f, det),
+                _ => {}
+            }
         }
     }
 
@@ -67,6 +104,7 @@ impl Fragments {
 
     /// Records that fragment `a`'s stored windings equal `b`'s, flipped iff `flip`.
     pub fn union(&mut self, a: u32, b: u32, flip: bool) {
+        self.log.push(FragOp::Union(a, b, flip));
         let (ra, pa) = self.find(a);
         let (rb, pb) = self.find(b);
         if ra == rb {

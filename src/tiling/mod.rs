@@ -4,6 +4,7 @@
 //! stitched by seeding each tile's manifold selection with the faces of finalised neighbours.
 //! See `engine` for the rules and `stream` for `--stream DIR`.
 
+pub mod checkpoint;
 pub mod engine;
 pub mod file;
 pub mod fragments;
@@ -38,6 +39,9 @@ pub struct TileOptions {
     pub spill_above: usize,
     /// Directory for the spill files (default: the system temporary directory).
     pub spill_dir: Option<PathBuf>,
+    /// Continue the run saved in `stream_dir` (same input and options) instead of starting
+    /// over: finalised tiles and saved detections are reused, not recomputed.
+    pub resume: bool,
 }
 
 impl TileOptions {
@@ -55,6 +59,7 @@ impl Default for TileOptions {
             stream_dir: None,
             spill_above: Self::DEFAULT_SPILL_ABOVE,
             spill_dir: None,
+            resume: false,
         }
     }
 }
@@ -102,45 +107,22 @@ pub fn mesh_tiled(
     let mut source = MemorySource::new(&grid, &cloud.points, &validated.usable);
     let plan = TilePlan::new(grid, &source.counts(), topts.tile_points.max(1));
     times.add("plan", t.elapsed().as_secs_f64());
-    let streamer = std::cell::RefCell::new(open_streamer(topts, &plan)?);
     let eo = engine_options(detector, opts);
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut face_frags: Vec<u32> = Vec::new();
-    let bar = progress.tile_bar(validated.usable_count as u64, plan.tiles.len());
-    let mut stream_error: Option<std::io::Error> = None;
-    let n_tiles = plan.tiles.len();
-    let mut done_tiles = 0usize;
-    let (stats, flips) = engine::run(
-        &plan,
-        &mut source,
-        &eo,
-        &mut times,
-        &mut |_tile, owned| {
-            done_tiles += 1;
-            bar.inc(owned as u64);
-            bar.set_message(format!("tile {done_tiles}/{n_tiles}"));
-            if let Some(s) = streamer.borrow_mut().as_mut() {
-                if let Err(e) = s.detected(_tile) {
-                    stream_error.get_or_insert(e);
-                }
-            }
-        },
-        &mut |r, _states, halo| {
+    let key = run_key(cloud.points.len() as u64, None, detector, opts, topts);
+    let (stats, flips) = {
+        let mut sink = |r: &TileResult| -> std::io::Result<()> {
             faces.extend_from_slice(r.faces);
             face_frags.extend_from_slice(r.frags);
-            if let Some(s) = streamer.borrow_mut().as_mut() {
-                s.finalised(r, halo)?;
-            }
             Ok(())
-        },
-    )?;
-    bar.finish_and_clear();
-    if let (Some(e), Some(d)) = (stream_error, &topts.stream_dir) {
-        return Err(stream_err(d, e));
-    }
-    if let (Some(s), Some(d)) = (streamer.borrow_mut().as_mut(), &topts.stream_dir) {
-        s.finish(&flips).map_err(|e| stream_err(d, e))?;
-    }
+        };
+        let mut hooks = RunHooks::new(topts, &plan, key, progress, validated.usable_count as u64)?;
+        hooks.sink = Some(&mut sink);
+        let out = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
+        hooks.finish(topts, &out.1)?;
+        out
+    };
     for (f, &fr) in faces.iter_mut().zip(&face_frags) {
         if flips[fr as usize] {
             f.swap(1, 2);
@@ -171,16 +153,172 @@ pub fn mesh_tiled(
     ))
 }
 
-/// The `--stream` writer of a run, when one was asked for.
-pub(crate) fn open_streamer(
+/// Identity of a run for `--resume`: the input (size, modification time, point count), the
+/// model and every option that changes the result. FNV-1a, printed in hex.
+pub(crate) fn run_key(
+    points: u64,
+    input: Option<&std::path::Path>,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
     topts: &TileOptions,
-    plan: &engine::TilePlan,
-) -> Result<Option<stream::TileStreamer>, MeshError> {
-    match &topts.stream_dir {
-        Some(d) => Ok(Some(
-            stream::TileStreamer::new(d, plan).map_err(|e| stream_err(d, e))?,
-        )),
-        None => Ok(None),
+) -> String {
+    let m = detector.model();
+    let file = input.and_then(|p| std::fs::metadata(p).ok()).map(|md| {
+        let t = md
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
+        (md.len(), t.map(|d| d.as_nanos()))
+    });
+    let text = format!(
+        "{points} {file:?} {:?} {:?} {:?} {} {:?} {:?}",
+        m.config, opts.threshold, opts.assemble, opts.drop_invalid, topts.tile_points, m.opset
+    );
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let weights = m
+        .weights
+        .logit
+        .w
+        .iter()
+        .chain(&m.weights.offset.b)
+        .chain(&m.weights.logit.b);
+    let bytes = text.bytes().chain(weights.flat_map(|x| x.to_le_bytes()));
+    for b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Where a run's finalised tiles go (the caller's face list or faces file).
+pub(crate) type FaceSink<'a> = dyn FnMut(&TileResult) -> std::io::Result<()> + 'a;
+
+/// The engine hooks of a run: the tile progress bar, the `--stream` writer (which also keeps
+/// what `--resume` needs) and the sink of the final faces.
+pub(crate) struct RunHooks<'a> {
+    bar: indicatif::ProgressBar,
+    n_tiles: usize,
+    done_tiles: usize,
+    pub usable: usize,
+    streamer: Option<stream::TileStreamer>,
+    pub sink: Option<&'a mut FaceSink<'a>>,
+    /// Testing hook `CIRCMESH_TEST_ABORT_AFTER_TILES=N`: abort the process (no cleanup, like a
+    /// kill) right after the N-th tile this run finalised was saved; tests `--resume`.
+    abort_after: Option<usize>,
+    finalised_here: usize,
+}
+
+impl<'a> RunHooks<'a> {
+    pub(crate) fn new(
+        topts: &TileOptions,
+        plan: &engine::TilePlan,
+        key: String,
+        progress: &Progress,
+        usable: u64,
+    ) -> Result<RunHooks<'a>, MeshError> {
+        let streamer = match &topts.stream_dir {
+            Some(d) => Some(
+                stream::TileStreamer::new(d, plan, key, topts.resume)
+                    .map_err(|e| stream_err(d, e))?,
+            ),
+            None => None,
+        };
+        if let Some(s) = &streamer {
+            if s.resumed_tiles() > 0 {
+                progress.note(&format!(
+                    "resuming: {} of {} tiles already final",
+                    s.resumed_tiles(),
+                    plan.tiles.len()
+                ));
+            }
+        }
+        Ok(RunHooks {
+            bar: progress.tile_bar(usable, plan.tiles.len()),
+            n_tiles: plan.tiles.len(),
+            done_tiles: 0,
+            usable: 0,
+            streamer,
+            sink: None,
+            abort_after: std::env::var("CIRCMESH_TEST_ABORT_AFTER_TILES")
+                .ok()
+                .and_then(|v| v.parse().ok()),
+            finalised_here: 0,
+        })
+    }
+
+    /// Ends the bar and the stream (fragment flips applied to the tiles, manifest done).
+    pub(crate) fn finish(&mut self, topts: &TileOptions, flips: &[bool]) -> Result<(), MeshError> {
+        self.bar.finish_and_clear();
+        if let (Some(s), Some(d)) = (self.streamer.as_mut(), &topts.stream_dir) {
+            s.finish(flips).map_err(|e| stream_err(d, e))?;
+        }
+        Ok(())
+    }
+}
+
+impl engine::Hooks for RunHooks<'_> {
+    fn detected(
+        &mut self,
+        tile: usize,
+        det: &checkpoint::DetectedTile,
+        resumed: bool,
+    ) -> std::io::Result<()> {
+        self.done_tiles += 1;
+        self.usable += det.owned;
+        self.bar.inc(det.owned as u64);
+        self.bar
+            .set_message(format!("tile {}/{}", self.done_tiles, self.n_tiles));
+        match self.streamer.as_mut() {
+            Some(s) => s.detected(tile, det, resumed),
+            None => Ok(()),
+        }
+    }
+
+    fn finalised(
+        &mut self,
+        r: &TileResult,
+        rec: &checkpoint::FinalRecord,
+        _states: &[TileState],
+        halo: &[u32],
+        resumed: bool,
+    ) -> std::io::Result<()> {
+        if let Some(sink) = self.sink.as_mut() {
+            sink(r)?;
+        }
+        if let Some(s) = self.streamer.as_mut() {
+            s.finalised(r, rec, halo, resumed)?;
+        }
+        if !resumed {
+            self.finalised_here += 1;
+            if self.abort_after == Some(self.finalised_here) {
+                std::process::abort();
+            }
+        }
+        Ok(())
+    }
+
+    fn saved_halos(&mut self) -> Option<Vec<u32>> {
+        self.streamer.as_ref().and_then(|s| s.saved_halos())
+    }
+
+    fn saved_detection(&mut self, tile: usize) -> Option<checkpoint::DetectedTile> {
+        self.streamer.as_ref().and_then(|s| s.saved_detection(tile))
+    }
+
+    fn has_saved_final(&mut self, tile: usize) -> bool {
+        self.streamer
+            .as_ref()
+            .is_some_and(|s| s.has_saved_final(tile))
+    }
+
+    fn saved_final(&mut self, tile: usize) -> Option<checkpoint::FinalRecord> {
+        self.streamer.as_ref().and_then(|s| s.saved_final(tile))
+    }
+
+    fn detection_consumed(&mut self, tile: usize) -> std::io::Result<()> {
+        match self.streamer.as_mut() {
+            Some(s) => s.detection_consumed(tile),
+            None => Ok(()),
+        }
     }
 }
 

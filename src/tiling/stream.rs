@@ -4,6 +4,7 @@
 //! atomically after every change. When the run ends, tiles whose fragments were flipped to
 //! make the whole mesh consistently wound are rewritten, so the tiles merged equal the output.
 
+use super::checkpoint::{DetectedTile, FinalRecord};
 use super::engine::{TilePlan, TileResult, TileState};
 use super::grid::{CellBox, Grid};
 use std::io::{self, BufWriter, Write};
@@ -32,6 +33,8 @@ pub struct TileEntry {
 pub struct Manifest {
     pub format: &'static str,
     pub version: u32,
+    /// Identity of the run (input, model, options): `--resume` continues only the same run.
+    pub run_key: String,
     pub grid: Grid,
     pub total_tiles: usize,
     pub final_tiles: usize,
@@ -41,15 +44,35 @@ pub struct Manifest {
     pub tiles: Vec<TileEntry>,
 }
 
-/// Writes tiles and the manifest into a directory.
+/// Writes tiles and the manifest into a directory, and under `.state/` what `--resume` needs
+/// (each detected tile's candidates until no unfinished tile needs them, each finalised tile's
+/// record; removed when the run finishes).
 pub struct TileStreamer {
     dir: PathBuf,
     pub manifest: Manifest,
+    /// Tiles found final in the directory when resuming.
+    resumed: Vec<bool>,
+    /// Halo widths of the resumed run.
+    saved_halos: Option<Vec<u32>>,
+}
+
+const STATE_DIR: &str = ".state";
+
+fn tile_name(tile: usize) -> String {
+    format!("tile-{tile:05}.ply")
 }
 
 impl TileStreamer {
-    /// Creates `dir` (and parents) and writes the initial manifest (every tile pending).
-    pub fn new(dir: &Path, plan: &TilePlan) -> io::Result<TileStreamer> {
+    /// Creates `dir` (and parents) and writes the initial manifest (every tile pending). With
+    /// `resume`, an unfinished run of the same `run_key` found there is continued: its final
+    /// tiles stay final and its saved work is offered to the engine; anything else found there
+    /// (another run, a finished one) is replaced.
+    pub fn new(
+        dir: &Path,
+        plan: &TilePlan,
+        run_key: String,
+        resume: bool,
+    ) -> io::Result<TileStreamer> {
         std::fs::create_dir_all(dir)?;
         let tiles = plan
             .tiles
@@ -71,11 +94,12 @@ impl TileStreamer {
                 }
             })
             .collect();
-        let s = TileStreamer {
+        let mut s = TileStreamer {
             dir: dir.to_path_buf(),
             manifest: Manifest {
                 format: "circmesh-tiles",
-                version: 1,
+                version: 2,
+                run_key,
                 grid: plan.grid.clone(),
                 total_tiles: plan.tiles.len(),
                 final_tiles: 0,
@@ -83,24 +107,155 @@ impl TileStreamer {
                 done: false,
                 tiles,
             },
+            resumed: vec![false; plan.tiles.len()],
+            saved_halos: None,
         };
+        if !(resume && s.adopt_saved_run()?) {
+            s.clear_saved_run()?;
+        }
+        std::fs::create_dir_all(dir.join(STATE_DIR))?;
         s.write_manifest()?;
         Ok(s)
     }
 
-    /// Marks a tile detected.
-    pub fn detected(&mut self, tile: usize) -> io::Result<()> {
-        self.manifest.tiles[tile].state = TileState::Detected;
+    /// Takes over the final tiles of the unfinished run in the directory, when it is this run.
+    fn adopt_saved_run(&mut self) -> io::Result<bool> {
+        let Ok(bytes) = std::fs::read(self.dir.join("manifest.json")) else {
+            return Ok(false);
+        };
+        let Ok(old) = serde_json::from_slice::<serde_json::Value>(&bytes) else {
+            return Ok(false);
+        };
+        let same = old["run_key"].as_str() == Some(self.manifest.run_key.as_str())
+            && old["done"] == false
+            && old["tiles"].as_array().map(|t| t.len()) == Some(self.manifest.tiles.len());
+        if !same {
+            return Ok(false);
+        }
+        let old_tiles = old["tiles"].as_array().cloned().unwrap_or_default();
+        let halos: Vec<u32> = old_tiles
+            .iter()
+            .map(|t| t["halo_cells"].as_u64().unwrap_or(0) as u32)
+            .collect();
+        if halos.iter().all(|&h| h > 0) {
+            self.saved_halos = Some(halos);
+        }
+        for (e, o) in self.manifest.tiles.iter_mut().zip(&old_tiles) {
+            let name = tile_name(e.id);
+            let final_files = self.dir.join(&name).is_file()
+                && self
+                    .dir
+                    .join(STATE_DIR)
+                    .join(format!("fin-{:05}.bin", e.id))
+                    .is_file();
+            if o["state"] == "final" && final_files {
+                e.state = TileState::Final;
+                e.faces = o["faces"].as_u64().unwrap_or(0) as usize;
+                e.vertices = o["vertices"].as_u64().unwrap_or(0) as usize;
+                e.file = Some(name);
+                self.resumed[e.id] = true;
+                self.manifest.final_tiles += 1;
+                self.manifest.total_faces += e.faces;
+            }
+        }
+        Ok(true)
+    }
+
+    /// Removes the tiles and saved state of an earlier run in the directory.
+    fn clear_saved_run(&mut self) -> io::Result<()> {
+        let state = self.dir.join(STATE_DIR);
+        if state.is_dir() {
+            std::fs::remove_dir_all(&state)?;
+        }
+        for entry in std::fs::read_dir(&self.dir)? {
+            let name = entry?.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with("tile-") && name.ends_with(".ply") {
+                std::fs::remove_file(self.dir.join(&*name))?;
+            }
+        }
+        self.resumed.iter_mut().for_each(|r| *r = false);
+        self.saved_halos = None;
+        Ok(())
+    }
+
+    /// Tiles taken over from the saved run.
+    pub fn resumed_tiles(&self) -> usize {
+        self.resumed.iter().filter(|&&r| r).count()
+    }
+
+    pub fn saved_halos(&self) -> Option<Vec<u32>> {
+        self.saved_halos.clone()
+    }
+
+    fn det_path(&self, tile: usize) -> PathBuf {
+        self.dir.join(STATE_DIR).join(format!("det-{tile:05}.bin"))
+    }
+
+    fn fin_path(&self, tile: usize) -> PathBuf {
+        self.dir.join(STATE_DIR).join(format!("fin-{tile:05}.bin"))
+    }
+
+    /// The saved detection of a tile (a file that does not decode counts as absent).
+    pub fn saved_detection(&self, tile: usize) -> Option<DetectedTile> {
+        if self.saved_halos.is_none() && !self.resumed.iter().any(|&r| r) {
+            return None;
+        }
+        let b = std::fs::read(self.det_path(tile)).ok()?;
+        DetectedTile::decode(&b).ok()
+    }
+
+    pub fn has_saved_final(&self, tile: usize) -> bool {
+        self.resumed.get(tile).copied().unwrap_or(false)
+    }
+
+    pub fn saved_final(&self, tile: usize) -> Option<FinalRecord> {
+        if !self.has_saved_final(tile) {
+            return None;
+        }
+        let b = std::fs::read(self.fin_path(tile)).ok()?;
+        FinalRecord::decode(&b).ok()
+    }
+
+    /// Drops a saved detection that no unfinished tile needs any more.
+    pub fn detection_consumed(&mut self, tile: usize) -> io::Result<()> {
+        match std::fs::remove_file(self.det_path(tile)) {
+            Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+            _ => Ok(()),
+        }
+    }
+
+    /// Saves a tile's detection (unless it came from the saved run) and marks it detected.
+    pub fn detected(&mut self, tile: usize, det: &DetectedTile, resumed: bool) -> io::Result<()> {
+        if !resumed {
+            let bytes = det.encode();
+            atomic_write(&self.det_path(tile), |w| w.write_all(&bytes))?;
+        }
+        if self.manifest.tiles[tile].state == TileState::Pending {
+            self.manifest.tiles[tile].state = TileState::Detected;
+        }
         self.write_manifest()
     }
 
-    /// Writes a finalised tile and updates the manifest.
-    pub fn finalised(&mut self, r: &TileResult, halo: &[u32]) -> io::Result<()> {
-        let name = format!("tile-{:05}.ply", r.tile);
-        write_tile_ply(&self.dir.join(&name), r)?;
+    /// Saves a finalised tile's record and PLY (unless it came from the saved run) and updates
+    /// the manifest. The record goes first: a tile counts as final on resume only with both.
+    pub fn finalised(
+        &mut self,
+        r: &TileResult,
+        rec: &FinalRecord,
+        halo: &[u32],
+        resumed: bool,
+    ) -> io::Result<()> {
+        let name = tile_name(r.tile);
         for (e, &h) in self.manifest.tiles.iter_mut().zip(halo) {
             e.halo_cells = h;
         }
+        if resumed {
+            return self.write_manifest();
+        }
+        let bytes = rec.encode();
+        atomic_write(&self.fin_path(r.tile), |w| w.write_all(&bytes))?;
+        write_tile_ply(&self.dir.join(&name), r)?;
         let e = &mut self.manifest.tiles[r.tile];
         e.state = TileState::Final;
         e.faces = r.faces.len();
@@ -129,7 +284,8 @@ impl TileStreamer {
             }
         }
         self.manifest.done = true;
-        self.write_manifest()
+        self.write_manifest()?;
+        std::fs::remove_dir_all(self.dir.join(STATE_DIR))
     }
 
     fn write_manifest(&self) -> io::Result<()> {

@@ -1,0 +1,301 @@
+//! What `--resume` needs to continue a killed run exactly: per detected tile its candidates
+//! (global indices, in detection order, with the coordinates of their vertices), per finalised
+//! tile its faces, fragments, exact vertex coordinates, fragment operations and the triangles it
+//! handed on. Binary little-endian files, each written atomically; a file that does not decode
+//! is treated as absent (the work is redone).
+
+use super::fragments::FragOp;
+use crate::mesh::{Candidate, SoupTriangle};
+use std::io;
+
+const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x01\x00";
+const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x01\x00";
+
+/// The detection of one tile.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DetectedTile {
+    /// Usable points the tile owns.
+    pub owned: usize,
+    /// Candidates in global indices, in detection order.
+    pub cands: Vec<Candidate>,
+    /// `(global index, coordinates)` of every candidate vertex, ascending.
+    pub coords: Vec<(u32, [f64; 3])>,
+}
+
+/// A triangle a finalised tile handed on to a later tile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Carried {
+    pub dest: u32,
+    pub tri: SoupTriangle,
+    pub coords: [[f64; 3]; 3],
+}
+
+/// The finalisation of one tile.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FinalRecord {
+    pub faces: Vec<[u32; 3]>,
+    pub frags: Vec<u32>,
+    pub vertices: Vec<(u32, [f64; 3])>,
+    pub ops: Vec<FragOp>,
+    pub carried: Vec<Carried>,
+}
+
+struct Enc(Vec<u8>);
+
+impl Enc {
+    fn u32(&mut self, x: u32) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f32(&mut self, x: f32) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f64(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn p3(&mut self, p: [f64; 3]) {
+        p.iter().for_each(|&c| self.f64(c));
+    }
+    fn coords(&mut self, v: &[(u32, [f64; 3])]) {
+        self.u64(v.len() as u64);
+        for &(g, p) in v {
+            self.u32(g);
+            self.p3(p);
+        }
+    }
+}
+
+struct Dec<'a>(&'a [u8]);
+
+impl Dec<'_> {
+    fn take(&mut self, n: usize) -> io::Result<&[u8]> {
+        if self.0.len() < n {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "checkpoint truncated",
+            ));
+        }
+        let (a, b) = self.0.split_at(n);
+        self.0 = b;
+        Ok(a)
+    }
+    fn u32(&mut self) -> io::Result<u32> {
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
+    }
+    fn u64(&mut self) -> io::Result<u64> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
+    fn f32(&mut self) -> io::Result<f32> {
+        Ok(f32::from_bits(self.u32()?))
+    }
+    fn f64(&mut self) -> io::Result<f64> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn p3(&mut self) -> io::Result<[f64; 3]> {
+        Ok([self.f64()?, self.f64()?, self.f64()?])
+    }
+    /// A count whose records of `size` bytes must fit in what is left.
+    fn count(&mut self, size: usize) -> io::Result<usize> {
+        let n = self.u64()? as usize;
+        if n.checked_mul(size).is_none_or(|b| b > self.0.len()) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "checkpoint count",
+            ));
+        }
+        Ok(n)
+    }
+    fn coords(&mut self) -> io::Result<Vec<(u32, [f64; 3])>> {
+        let n = self.count(28)?;
+        (0..n).map(|_| Ok((self.u32()?, self.p3()?))).collect()
+    }
+    fn tri(&mut self) -> io::Result<[u32; 3]> {
+        Ok([self.u32()?, self.u32()?, self.u32()?])
+    }
+    fn magic(&mut self, m: &[u8; 8]) -> io::Result<()> {
+        if self.take(8)? != m {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "not a checkpoint",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl DetectedTile {
+    pub fn encode(&self) -> Vec<u8> {
+        let mut e = Enc(DETECTED_MAGIC.to_vec());
+        e.u64(self.owned as u64);
+        e.u64(self.cands.len() as u64);
+        for c in &self.cands {
+            c.tri.iter().for_each(|&v| e.u32(v));
+            e.f32(c.confidence);
+        }
+        e.coords(&self.coords);
+        e.0
+    }
+
+    pub fn decode(b: &[u8]) -> io::Result<DetectedTile> {
+        let mut d = Dec(b);
+        d.magic(DETECTED_MAGIC)?;
+        let owned = d.u64()? as usize;
+        let n = d.count(16)?;
+        let cands = (0..n)
+            .map(|_| {
+                Ok(Candidate {
+                    tri: d.tri()?,
+                    confidence: d.f32()?,
+                })
+            })
+            .collect::<io::Result<_>>()?;
+        let coords = d.coords()?;
+        Ok(DetectedTile {
+            owned,
+            cands,
+            coords,
+        })
+    }
+}
+
+impl FinalRecord {
+    pub fn encode(&self) -> Vec<u8> {
+        let mut e = Enc(FINAL_MAGIC.to_vec());
+        e.u64(self.faces.len() as u64);
+        for (f, &fr) in self.faces.iter().zip(&self.frags) {
+            f.iter().for_each(|&v| e.u32(v));
+            e.u32(fr);
+        }
+        e.coords(&self.vertices);
+        e.u64(self.ops.len() as u64);
+        for op in &self.ops {
+            match *op {
+                FragOp::Add => e.u32(0),
+                FragOp::Union(a, b, flip) => {
+                    e.u32(1 + flip as u32);
+                    e.u32(a);
+                    e.u32(b);
+                }
+                FragOp::Volume(f, v) => {
+                    e.u32(3);
+                    e.u32(f);
+                    e.f64(v);
+                }
+            }
+        }
+        e.u64(self.carried.len() as u64);
+        for c in &self.carried {
+            e.u32(c.dest);
+            c.tri.key.iter().for_each(|&v| e.u32(v));
+            e.u32(c.tri.votes as u32);
+            e.f32(c.tri.confidence);
+            c.coords.iter().for_each(|&p| e.p3(p));
+        }
+        e.0
+    }
+
+    pub fn decode(b: &[u8]) -> io::Result<FinalRecord> {
+        let bad = || io::Error::new(io::ErrorKind::InvalidData, "checkpoint record");
+        let mut d = Dec(b);
+        d.magic(FINAL_MAGIC)?;
+        let n = d.count(16)?;
+        let mut faces = Vec::with_capacity(n);
+        let mut frags = Vec::with_capacity(n);
+        for _ in 0..n {
+            faces.push(d.tri()?);
+            frags.push(d.u32()?);
+        }
+        let vertices = d.coords()?;
+        let n = d.count(4)?;
+        let mut ops = Vec::with_capacity(n);
+        for _ in 0..n {
+            ops.push(match d.u32()? {
+                0 => FragOp::Add,
+                t @ (1 | 2) => FragOp::Union(d.u32()?, d.u32()?, t == 2),
+                3 => FragOp::Volume(d.u32()?, d.f64()?),
+                _ => return Err(bad()),
+            });
+        }
+        let n = d.count(96)?;
+        let mut carried = Vec::with_capacity(n);
+        for _ in 0..n {
+            let dest = d.u32()?;
+            let key = d.tri()?;
+            let votes = d.u32()?.min(3) as u8;
+            let confidence = d.f32()?;
+            let coords = [d.p3()?, d.p3()?, d.p3()?];
+            carried.push(Carried {
+                dest,
+                tri: SoupTriangle {
+                    key,
+                    votes,
+                    confidence,
+                },
+                coords,
+            });
+        }
+        if !d.0.is_empty() {
+            return Err(bad());
+        }
+        Ok(FinalRecord {
+            faces,
+            frags,
+            vertices,
+            ops,
+            carried,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_round_trip_and_truncation_is_refused() {
+        let det = DetectedTile {
+            owned: 7,
+            cands: vec![Candidate {
+                tri: [3, 1, 2],
+                confidence: 0.75,
+            }],
+            coords: vec![
+                (1, [0.1, 0.2, 0.3]),
+                (2, [1.0, 2.0, 3.0]),
+                (3, [-1.0, 0.0, 1e-300]),
+            ],
+        };
+        assert_eq!(DetectedTile::decode(&det.encode()).unwrap(), det);
+        let rec = FinalRecord {
+            faces: vec![[1, 2, 3]],
+            frags: vec![4],
+            vertices: det.coords.clone(),
+            ops: vec![
+                FragOp::Add,
+                FragOp::Union(0, 1, true),
+                FragOp::Volume(1, -0.5),
+            ],
+            carried: vec![Carried {
+                dest: 9,
+                tri: SoupTriangle {
+                    key: [1, 2, 3],
+                    votes: 2,
+                    confidence: 0.5,
+                },
+                coords: [[0.0; 3], [1.0; 3], [2.0; 3]],
+            }],
+        };
+        let b = rec.encode();
+        assert_eq!(FinalRecord::decode(&b).unwrap(), rec);
+        for cut in [0, 8, b.len() / 2, b.len() - 1] {
+            assert!(FinalRecord::decode(&b[..cut]).is_err(), "cut at {cut}");
+        }
+        assert!(DetectedTile::decode(&b).is_err(), "wrong kind");
+    }
+}
