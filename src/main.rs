@@ -148,6 +148,10 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             _ => default_tile,
         },
         stream_dir: args.stream.clone(),
+        resume: args.resume,
+        spill_above: args
+            .spill_above
+            .map_or(circmesh::TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
         ..Default::default()
     };
     let no_tiles = args.tile_points == Some(0);
