@@ -67,6 +67,10 @@ pub struct MeshArgs {
     /// Starts over when DIR holds no unfinished run of this input.
     #[arg(long, requires = "stream")]
     pub resume: bool,
+    /// Memory budget (e.g. 2G, 1500M): chooses the tile size and spilling so the run stays
+    /// within it; a cloud that cannot fit is refused before any work.
+    #[arg(long, value_name = "SIZE", value_parser = circmesh::tiling::budget::parse_size)]
+    pub max_memory: Option<u64>,
     /// Spill clouds of more than N points to per-tile temporary files (default 1000000;
     /// for tests of the out-of-core path on small files).
     #[arg(long, value_name = "N", hide = true)]

@@ -152,10 +152,27 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         spill_above: args
             .spill_above
             .map_or(circmesh::TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
+        max_memory: args.max_memory,
         ..Default::default()
     };
     let no_tiles = args.tile_points == Some(0);
-    if (args.tile_points.is_some() && !no_tiles) || args.stream.is_some() {
+    let mut over_budget = false;
+    if let Some(budget) = args.max_memory {
+        let n = io::stream_points(&args.input, &mut |_| {})?;
+        over_budget = !circmesh::tiling::budget::fits_in_memory(n, budget);
+        if over_budget && no_tiles {
+            return Err(format!(
+                "--max-memory {} MB: meshing {n} points in memory needs about {} MB; \
+                 drop --tile-points 0 to mesh in tiles",
+                args.max_memory.map_or(0, |b| b >> 20),
+                (circmesh::tiling::budget::BASE_BYTES
+                    + n * circmesh::tiling::budget::IN_MEMORY_BYTES_PER_POINT)
+                    >> 20
+            )
+            .into());
+        }
+    }
+    if (args.tile_points.is_some() && !no_tiles) || args.stream.is_some() || over_budget {
         // out of core: two-pass ingestion, spill files for large inputs, streamed output
         let summary = circmesh::mesh_file_tiled(
             &args.input,

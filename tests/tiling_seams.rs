@@ -263,6 +263,7 @@ fn out_of_core_file_equals_in_memory_tiling() {
         spill_dir: Some(dir.path().to_path_buf()),
         stream_dir: Some(dir.path().join("tiles")),
         resume: false,
+        max_memory: None,
     };
     let (mem, _) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
     let out = dir.path().join("out.ply");

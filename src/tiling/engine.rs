@@ -301,7 +301,7 @@ pub fn run(
     let mut pending: Vec<Pending> = (0..nt).map(|_| Pending::default()).collect();
     let mut pend_count: FxMap<u32, u32> = fx_map_with_capacity(1024);
     let mut fixed = Fixed::default();
-    let mut released = vec![false; nt];
+    let mut unreleased: Vec<usize> = Vec::new();
     let mut next_final = 0usize;
     let mut consumed = vec![false; nt];
     let hook_err = |what: &str, tile: usize, e: std::io::Error| {
@@ -384,12 +384,10 @@ pub fn run(
             let vmap: FxMap<u32, [f64; 3]> = rec.vertices.iter().copied().collect();
             fixed.add(tf, rec.faces, rec.frags, |v| vmap[&v]);
             stats.max_fixed_faces = stats.max_fixed_faces.max(fixed.live);
-            // release fixed faces no later tile can reach (all tiles two steps away are final)
-            for &f in &near[tf] {
-                let f = f as usize;
-                if released[f] || state[f] != TileState::Final {
-                    continue;
-                }
+            // release fixed faces no later tile can reach (all tiles two steps away are final);
+            // any final tile may have become releasable, not only tf's neighbours
+            unreleased.push(tf);
+            unreleased.retain(|&f| {
                 let done = near[f].iter().all(|&g| {
                     near[g as usize]
                         .iter()
@@ -397,9 +395,9 @@ pub fn run(
                 });
                 if done {
                     fixed.release(f);
-                    released[f] = true;
                 }
-            }
+                !done
+            });
             // detections whose candidates all went to final tiles
             for &d in &near[tf] {
                 let d = d as usize;

@@ -76,6 +76,25 @@ pub fn mesh_file_tiled(
             "{n} points exceed the u32 index range"
         )));
     }
+    // the memory budget decides the tile size and whether to spill
+    let budgeted;
+    let topts = match topts.max_memory {
+        Some(b) => {
+            let (tile_points, spill) =
+                super::budget::tiled_plan(n, topts.tile_points, b).map_err(MeshError::Tiling)?;
+            progress.detail(&format!(
+                "--max-memory: tiles of at most {tile_points} points{}",
+                if spill { ", spilled to files" } else { "" }
+            ));
+            budgeted = TileOptions {
+                tile_points,
+                spill_above: if spill { 0 } else { topts.spill_above },
+                ..topts.clone()
+            };
+            &budgeted
+        }
+        None => topts,
+    };
     if (n as usize) <= topts.spill_above {
         // small: in memory
         times.add("read", t.elapsed().as_secs_f64());
@@ -97,6 +116,7 @@ pub fn mesh_file_tiled(
     })?;
     let plan = TilePlan::new(grid, &counts, topts.tile_points.max(1));
     drop(counts);
+    super::check_tiles_fit(&plan, topts)?;
     times.add("read", t.elapsed().as_secs_f64());
     // pass 2: spill
     let t = Instant::now();

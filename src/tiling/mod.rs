@@ -4,6 +4,7 @@
 //! stitched by seeding each tile's manifold selection with the faces of finalised neighbours.
 //! See `engine` for the rules and `stream` for `--stream DIR`.
 
+pub mod budget;
 pub mod checkpoint;
 pub mod engine;
 pub mod file;
@@ -42,6 +43,9 @@ pub struct TileOptions {
     /// Continue the run saved in `stream_dir` (same input and options) instead of starting
     /// over: finalised tiles and saved detections are reused, not recomputed.
     pub resume: bool,
+    /// Memory budget in bytes (`--max-memory`): bounds the tile size and forces spilling
+    /// (see [`budget`]); [`mesh_file_tiled`] refuses, before any work, a cloud it cannot fit.
+    pub max_memory: Option<u64>,
 }
 
 impl TileOptions {
@@ -60,6 +64,7 @@ impl Default for TileOptions {
             spill_above: Self::DEFAULT_SPILL_ABOVE,
             spill_dir: None,
             resume: false,
+            max_memory: None,
         }
     }
 }
@@ -106,6 +111,7 @@ pub fn mesh_tiled(
     let grid = Grid::new(&validated.bbox, target_cells(cloud.points.len()));
     let mut source = MemorySource::new(&grid, &cloud.points, &validated.usable);
     let plan = TilePlan::new(grid, &source.counts(), topts.tile_points.max(1));
+    check_tiles_fit(&plan, topts)?;
     times.add("plan", t.elapsed().as_secs_f64());
     let eo = engine_options(detector, opts);
     let mut faces: Vec<[u32; 3]> = Vec::new();
@@ -151,6 +157,20 @@ pub fn mesh_tiled(
         },
         summary,
     ))
+}
+
+/// With a memory budget, every tile must fit it (a single dense grid cell cannot be split).
+pub(crate) fn check_tiles_fit(
+    plan: &engine::TilePlan,
+    topts: &TileOptions,
+) -> Result<(), MeshError> {
+    let (Some(b), Some(t)) = (topts.max_memory, plan.tiles.iter().max_by_key(|t| t.points)) else {
+        return Ok(());
+    };
+    if t.points > topts.tile_points {
+        return Err(MeshError::Tiling(budget::tile_too_large(t.points, b)));
+    }
+    Ok(())
 }
 
 /// Identity of a run for `--resume`: the input (size, modification time, point count), the
