@@ -439,6 +439,29 @@ fn model_names_with_newlines_give_one_line_errors() {
     assert!(err.contains("circnet\\nstar"), "{err}");
 }
 
+/// Found by `cargo fuzz run model_import` before the fix, after 55,000 runs (11 s): the seed
+/// model (fuzz/seeds/model_import/tiny-model.onnx) with the first node's second input renamed
+/// to "pe\x01\0\0\nq" in place; the refusal quoted the name with its raw newline.
+#[test]
+fn fuzz_found_model_newline_in_input_name() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/model-newline-in-input-name.onnx");
+    let err = import("fuzz-found", std::fs::read(path).unwrap()).unwrap_err();
+    assert!(
+        err.contains("node 0: input pe\\u{1}\\u{0}\\u{0}\\nq, expected initializer pe.freq"),
+        "{err}"
+    );
+    // Same run (fork mode, 5 min, 8 crashes of this one kind): the Concat node's output
+    // renamed to "pe.o\0\r", quoted as the name the next node should read.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/model-newline-in-output-name.onnx");
+    let err = import("fuzz-found", std::fs::read(path).unwrap()).unwrap_err();
+    assert!(
+        err.contains("node 4: input pe.out, expected pe.o\\u{0}\\r"),
+        "{err}"
+    );
+}
+
 #[test]
 fn model_odd_varints_and_lengths() {
     let cases: Vec<(&'static str, Vec<u8>)> = vec![

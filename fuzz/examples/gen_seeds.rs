@@ -270,6 +270,7 @@ fn model() {
     cfg["widths"] = serde_json::json!({"point": [c, c, c], "star_beta": beta, "global": [g, g]});
     cfg["training"] = serde_json::json!({"note": "fuzz seed"});
     meta.value = cfg.to_string();
+    let meta_json = meta.value.clone();
 
     let pw = 3 + 6 * levels;
     let mut x = 1u32;
@@ -340,6 +341,8 @@ fn model() {
     let m = Model::from_bytes(&out, "seed").expect("the shrunk model must import");
     assert_eq!(m.config.n_cells(), cells);
     put("model_import", "tiny-model.onnx", &out);
+    // The target also reads each input as the seed model's config JSON.
+    put("model_import", "tiny-config.json", meta_json.as_bytes());
 }
 
 fn set_ints(t: &mut TensorProto, v: &[i64]) {

@@ -1,12 +1,25 @@
 #![no_main]
-//! Fuzzes the ONNX model importer (`Model::from_bytes`): no panic, no absurd allocation or
-//! hang, errors name the file, and an accepted model has self-consistent weights.
+//! Fuzzes the ONNX model importer: no panic, no absurd allocation or hang, one-line errors that
+//! name the file, and an accepted model has self-consistent weights. Each input is tried twice:
+//! as a whole model file (`Model::from_bytes`: protobuf decoding, then every check), and as the
+//! `circmesh.config` metadata JSON of the small valid seed model (so config validation is
+//! explored without the mutations breaking the protobuf framing first).
 
-use circmesh::model::{Dense, Model};
+use circmesh::model::onnx::ModelProto;
+use circmesh::model::{Dense, Model, ModelError};
 use libfuzzer_sys::fuzz_target;
+use prost::Message;
+use std::sync::OnceLock;
 
-fuzz_target!(|data: &[u8]| {
-    match Model::from_bytes(data, "fuzz.onnx") {
+static SEED: &[u8] = include_bytes!("../seeds/model_import/tiny-model.onnx");
+
+fn seed() -> &'static ModelProto {
+    static P: OnceLock<ModelProto> = OnceLock::new();
+    P.get_or_init(|| ModelProto::decode(SEED).expect("seed model decodes"))
+}
+
+fn check(r: Result<Model, ModelError>) {
+    match r {
         Ok(m) => {
             let w = &m.weights;
             let dense: Vec<&Dense> = w
@@ -31,5 +44,18 @@ fuzz_target!(|data: &[u8]| {
                 "multi-line error: {s:?}"
             );
         }
+    }
+}
+
+fuzz_target!(|data: &[u8]| {
+    check(Model::from_bytes(data, "fuzz.onnx"));
+    if let Ok(json) = std::str::from_utf8(data) {
+        let mut p = seed().clone();
+        for e in &mut p.metadata_props {
+            if e.key == "circmesh.config" {
+                e.value = json.to_string();
+            }
+        }
+        check(Model::from_proto(&p, "fuzz.onnx"));
     }
 });
