@@ -57,7 +57,9 @@ fn valid(t: &[u32; 3], nv: usize) -> bool {
 /// Checks faces over `n_vertices` vertices.
 pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
     let mut part = check_range(n_vertices, faces, 0..n_vertices as u32, true);
-    part.report.components = count_components(n_vertices, faces.iter().copied());
+    let mut comps = Components::new(n_vertices);
+    faces.iter().for_each(|&t| comps.add(t));
+    part.report.components = comps.count();
     part.report.non_manifold_vertices = part.bad_vertices.len();
     part.report
 }
@@ -106,44 +108,48 @@ pub fn check_faces_streamed<E>(
     bad.sort_unstable();
     bad.dedup();
     total.non_manifold_vertices = bad.len();
-    let mut uf = UnionFind::new(n_vertices);
+    let mut comps = Components::new(n_vertices);
     let mut nf = 0usize;
-    let mut used = vec![false; n_vertices];
     read(&mut |t| {
         nf += 1;
-        if valid(&t, n_vertices) {
-            uf.union(t[0], t[1]);
-            uf.union(t[1], t[2]);
-            used[t[0] as usize] = true;
-        }
+        comps.add(t);
     })?;
     total.faces = nf;
-    let mut roots: Vec<u32> = (0..n_vertices as u32)
-        .filter(|&v| used[v as usize])
-        .map(|v| uf.find(v))
-        .collect();
-    roots.sort_unstable();
-    roots.dedup();
-    total.components = roots.len();
+    total.components = comps.count();
     Ok(total)
 }
 
-/// Components of the valid faces (connected through shared vertices).
-fn count_components(nv: usize, faces: impl Iterator<Item = [u32; 3]>) -> usize {
-    let mut uf = UnionFind::new(nv);
-    let mut used = vec![false; nv];
-    for t in faces.filter(|t| valid(t, nv)) {
-        uf.union(t[0], t[1]);
-        uf.union(t[1], t[2]);
-        used[t[0] as usize] = true;
+/// Counts the components of valid faces (connected through shared vertices), face by face.
+struct Components {
+    uf: UnionFind,
+    used: Vec<bool>,
+}
+
+impl Components {
+    fn new(nv: usize) -> Self {
+        Components {
+            uf: UnionFind::new(nv),
+            used: vec![false; nv],
+        }
     }
-    let mut roots: Vec<u32> = (0..nv as u32)
-        .filter(|&v| used[v as usize])
-        .map(|v| uf.find(v))
-        .collect();
-    roots.sort_unstable();
-    roots.dedup();
-    roots.len()
+
+    fn add(&mut self, t: [u32; 3]) {
+        if valid(&t, self.used.len()) {
+            self.uf.union(t[0], t[1]);
+            self.uf.union(t[1], t[2]);
+            self.used[t[0] as usize] = true;
+        }
+    }
+
+    fn count(mut self) -> usize {
+        let mut roots: Vec<u32> = (0..self.used.len() as u32)
+            .filter(|&v| self.used[v as usize])
+            .map(|v| self.uf.find(v))
+            .collect();
+        roots.sort_unstable();
+        roots.dedup();
+        roots.len()
+    }
 }
 
 /// The checks of the vertices in `range` (edges and duplicates counted at their smallest

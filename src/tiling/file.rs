@@ -14,14 +14,14 @@ use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
 use crate::mesh::check_faces_streamed;
-
-/// Faces the final mesh check holds at once (~100 bytes each), bounding its memory.
-const CHECK_FACES_PER_PASS: usize = 4_000_000;
-use crate::pipeline::{MeshError, MeshOptions, MeshSummary};
+use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 use std::time::Instant;
+
+/// Faces the final mesh check holds at once (~100 bytes each), bounding its memory.
+const CHECK_FACES_PER_PASS: usize = 4_000_000;
 
 /// Meshes `input` into `output` tile by tile with bounded memory (see the module docs).
 pub fn mesh_file_tiled(
@@ -203,20 +203,14 @@ pub fn mesh_file_tiled(
     })
     .map_err(out_err)?;
     times.add("check", t.elapsed().as_secs_f64());
-    progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
-    Ok(TiledSummary {
-        mesh: MeshSummary {
-            points: n as usize,
-            usable_points: usable,
-            candidates: stats.candidates,
-            report,
-            filled_holes: stats.holes.filled,
-            backend: detector.name().to_string(),
-            times,
-        },
-        tiling: stats,
-        peak_rss: crate::progress::peak_rss_bytes(),
-    })
+    Ok(TiledSummary::new(
+        (n as usize, usable),
+        stats,
+        report,
+        detector,
+        times,
+        progress,
+    ))
 }
 
 /// One record of the faces file, wound by its fragment's final flip.

@@ -84,6 +84,34 @@ pub struct TiledSummary {
     pub peak_rss: Option<u64>,
 }
 
+impl TiledSummary {
+    /// The summary of a finished tiled run of `points.0` points (`points.1` usable); prints
+    /// the counters with `-v`.
+    pub(crate) fn new(
+        points: (usize, usize),
+        stats: TilingStats,
+        report: crate::mesh::MeshReport,
+        detector: &dyn Detector,
+        times: StageTimes,
+        progress: &Progress,
+    ) -> TiledSummary {
+        progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
+        TiledSummary {
+            mesh: MeshSummary {
+                points: points.0,
+                usable_points: points.1,
+                candidates: stats.candidates,
+                report,
+                filled_holes: stats.holes.filled,
+                backend: detector.name().to_string(),
+                times,
+            },
+            tiling: stats,
+            peak_rss: crate::progress::peak_rss_bytes(),
+        }
+    }
+}
+
 impl fmt::Display for TiledSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}; {} tiles", self.mesh, self.tiling.tiles)?;
@@ -136,20 +164,14 @@ pub fn mesh_tiled(
     }
     drop(face_frags);
     let report = times.time("check", || check_faces(cloud.points.len(), &faces));
-    progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
-    let summary = TiledSummary {
-        mesh: MeshSummary {
-            points: cloud.points.len(),
-            usable_points: validated.usable_count,
-            candidates: stats.candidates,
-            report,
-            filled_holes: stats.holes.filled,
-            backend: detector.name().to_string(),
-            times,
-        },
-        tiling: stats,
-        peak_rss: crate::progress::peak_rss_bytes(),
-    };
+    let summary = TiledSummary::new(
+        (cloud.points.len(), validated.usable_count),
+        stats,
+        report,
+        detector,
+        times,
+        progress,
+    );
     Ok((
         Mesh {
             vertices: cloud.points.clone(),
