@@ -180,9 +180,9 @@ def run_task(task: dict, out_dir: str, dcfg: dict):
     return len(variants)
 
 
-def _child(task, out_dir, dcfg, q):
+def _child(fn, task, out_dir, dcfg, q):
     try:
-        n = run_task(task, out_dir, dcfg)
+        n = fn(task, out_dir, dcfg)
         q.put((task["id"], n, None))
     except Exception as e:  # noqa: BLE001 - any failure is reported to the parent, which skips the shape
         q.put((task["id"], 0, f"{type(e).__name__}: {e}"))
@@ -210,24 +210,21 @@ def hash_kind(kind: str) -> int:
     return {"cad": 1, "organic": 2, "open": 3}[kind]
 
 
-def generate(cfg: dict, workers: int = 2, timeout: float = 60.0, quiet: bool = False) -> dict:
-    d = cfg["data"]
-    out = repo_path(d["out"])
-    (out / "train").mkdir(parents=True, exist_ok=True)
-    (out / "eval").mkdir(parents=True, exist_ok=True)
-    tasks, ev = build_tasks(cfg)
-    jobs = [(t, str(out / "train")) for t in tasks] + [(t, str(out / "eval")) for t in ev]
+def run_jobs(jobs: list, fn, dcfg: dict, workers: int = 2, timeout: float = 60.0, quiet: bool = False,
+             desc: str = "shapes") -> dict:
+    """Run fn(task, out_dir, dcfg) -> count for each (task, out_dir) in its own forked process,
+    `workers` at a time; a task that raises, dies or runs past `timeout` seconds is skipped
+    with a warning. Returns {task id: (count, error or None)}."""
     ctx = mp.get_context("fork")
     q = ctx.Queue()
     running = {}
     results = {}
-    t0 = time.time()
-    bar = tqdm(total=len(jobs), desc="shapes", disable=quiet)
+    bar = tqdm(total=len(jobs), desc=desc, disable=quiet)
     pending = list(jobs)
     while pending or running:
         while pending and len(running) < workers:
             task, od = pending.pop(0)
-            p = ctx.Process(target=_child, args=(task, od, d, q), daemon=True)
+            p = ctx.Process(target=_child, args=(fn, task, od, dcfg, q), daemon=True)
             p.start()
             running[task["id"]] = (p, time.time())
         try:
@@ -256,6 +253,18 @@ def generate(cfg: dict, workers: int = 2, timeout: float = 60.0, quiet: bool = F
                 del running[tid]
                 bar.update(1)
     bar.close()
+    return results
+
+
+def generate(cfg: dict, workers: int = 2, timeout: float = 60.0, quiet: bool = False) -> dict:
+    d = cfg["data"]
+    out = repo_path(d["out"])
+    (out / "train").mkdir(parents=True, exist_ok=True)
+    (out / "eval").mkdir(parents=True, exist_ok=True)
+    tasks, ev = build_tasks(cfg)
+    jobs = [(t, str(out / "train")) for t in tasks] + [(t, str(out / "eval")) for t in ev]
+    t0 = time.time()
+    results = run_jobs(jobs, run_task, d, workers, timeout, quiet)
     summary = {"seconds": round(time.time() - t0, 1), "tasks": {k: {"variants": v[0], "error": v[1]}
                                                                  for k, v in sorted(results.items())}}
     with open(out / "summary.json", "w") as fh:

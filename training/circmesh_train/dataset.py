@@ -10,6 +10,7 @@ from .anchors import DEFAULT_GRID, AnchorGrid
 from .geometry import vertex_face_csr
 from .gt import adjacent_pairs, cell_targets
 from .patches import build_patches
+from .samplers import add_noise, outlier_points
 
 
 def weld_close(verts: np.ndarray, faces: np.ndarray, rel: float = 0.25):
@@ -64,32 +65,49 @@ def augment(verts: np.ndarray, rng: np.random.Generator, acfg: dict) -> np.ndarr
     if rng.random() < float(acfg.get("scale_prob", 0.0)):
         v = v * rng.uniform(float(acfg.get("scale_min", 0.8)), float(acfg.get("scale_max", 1.2)), 3)
     if rng.random() < float(acfg.get("jitter_prob", 0.0)):
-        d, _ = cKDTree(v).query(v, k=2)
-        sigma = rng.uniform(0.0, float(acfg.get("jitter_max", 0.0))) * float(d[:, 1].mean())
-        if sigma > 0:
-            v = v + np.clip(rng.normal(size=v.shape) * sigma, -3 * sigma, 3 * sigma)
+        v, _ = add_noise(v, rng, rng.uniform(0.0, float(acfg.get("jitter_max", 0.0))))
     return v
 
 
-def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict | None,
+def with_outliers(v: np.ndarray, csr, rng: np.random.Generator, acfg: dict):
+    """With probability acfg.outlier_prob, append U[0, outlier_max] of outliers (points without
+    triangles). Returns (points, csr extended to them, outlier indices)."""
+    none = np.zeros(0, np.int64)
+    if rng.random() >= float(acfg.get("outlier_prob", 0.0)):
+        return v, csr, none
+    out = outlier_points(v, rng, rng.uniform(0.0, float(acfg.get("outlier_max", 0.0))))
+    if out.shape[0] == 0:
+        return v, csr, none
+    ptr, fids = csr
+    ptr = np.concatenate([ptr, np.full(out.shape[0], ptr[-1])])
+    return np.concatenate([v, out]), (ptr, fids), np.arange(v.shape[0], v.shape[0] + out.shape[0])
+
+
+def make_patch_batch(items: list[MeshItem], rng: np.random.Generator, acfg: dict | list | None,
                      per_mesh: int, k: int = 50, eta0: float = 0.01, grid: AnchorGrid = DEFAULT_GRID,
                      min_angle: float = 15.0, max_angle: float = 150.0, query=None,
                      max_extent: float = 1.0) -> dict:
-    """Patches + truth from each item (augmented when acfg is given). Returns numpy arrays."""
+    """Patches + truth from each item (augmented when acfg is given: one dict for all items or a
+    list with one per item). Returns numpy arrays."""
     xs, occs, igns, prs, pcs, pgs, pns = [], [], [], [], [], [], []
     pairs_all = []
     base = 0
     for j, it in enumerate(items):
-        v = augment(it.verts, rng, acfg) if acfg is not None else it.verts
+        ac = acfg[j] if isinstance(acfg, list) else acfg
+        v = augment(it.verts, rng, ac) if ac is not None else it.verts
+        csr, extra = it.csr, np.zeros(0, np.int64)
+        if ac is not None and float(ac.get("outlier_prob", 0.0)) > 0:
+            v, csr, extra = with_outliers(v, csr, rng, ac)
         if query is not None:
             q = np.asarray(query[j], np.int64)
         else:
-            q = rng.choice(it.has_faces, size=min(per_mesh, it.has_faces.shape[0]), replace=False)
+            pool = np.concatenate([it.has_faces, extra]) if extra.shape[0] else it.has_faces
+            q = rng.choice(pool, size=min(per_mesh, pool.shape[0]), replace=False)
         x, idx, scale, q, frames = build_patches(v, q, k, eta0, tree=cKDTree(v), return_frames=True)
         if query is None:  # training: drop the rare exploded patches (d0 far below the spacing)
             ok = np.abs(x).max(axis=(1, 2)) < max_extent
             x, idx, scale, q, frames = x[ok], idx[ok], scale[ok], q[ok], frames[ok]
-        pairs = adjacent_pairs(v, it.faces, it.csr, q, idx, scale, frames, grid, min_angle, max_angle)
+        pairs = adjacent_pairs(v, it.faces, csr, q, idx, scale, frames, grid, min_angle, max_angle)
         occ, ign, pr, pc, pg, pn = cell_targets(pairs, q.shape[0], grid.n_cells)
         xs.append(x)
         occs.append(occ)

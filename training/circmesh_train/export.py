@@ -131,6 +131,34 @@ def read_metadata(path: str) -> dict:
     raise KeyError(f"{path} has no circmesh.config metadata")
 
 
+def load_onnx(path: str) -> tuple[CircNet, dict]:
+    """The CircNet whose weights are the initializers of an exported model (the inverse of
+    build_onnx; Linear weights are stored transposed), and the model's metadata."""
+    meta = read_metadata(path)
+    if meta.get("architecture") != ARCHITECTURE:
+        raise ValueError(f"{path}: architecture {meta.get('architecture')!r}, expected {ARCHITECTURE}")
+    w = meta["widths"]
+    cfg = ModelConfig(point=list(w["point"]), star_beta=int(w["star_beta"]), global_=list(w["global"]),
+                      k=int(meta["k"]), pe_levels=int(meta["pe_levels"]), s=int(meta["s"]),
+                      n_cells=AnchorGrid.from_metadata(meta["anchors"]).n_cells)
+    model = CircNet(cfg)
+    inits = {i.name: numpy_helper.to_array(i) for i in onnx.load(path).graph.initializer}
+    lins = [(f"point.{i}", lin) for i, lin in enumerate(model.point)] + [("star", model.star)] + \
+        [(f"global.{i}", lin) for i, lin in enumerate(model.glob)] + \
+        [("head.logit", model.head_logit), ("head.offset", model.head_offset)]
+    with torch.no_grad():
+        for name, lin in lins:
+            wt, b = inits[f"{name}.w"], inits[f"{name}.b"]
+            if tuple(wt.shape) != (lin.in_features, lin.out_features):
+                raise ValueError(f"{path}: {name}.w has shape {wt.shape}, expected "
+                                 f"{(lin.in_features, lin.out_features)}")
+            lin.weight.copy_(torch.from_numpy(wt.T.copy()))
+            lin.bias.copy_(torch.from_numpy(b.copy()))
+        if not np.array_equal(inits["pe.freq"], model.freq.numpy()):
+            raise ValueError(f"{path}: positional-encoding frequencies differ from pe_matrix")
+    return model.eval(), meta
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", help="training checkpoint (.pt) to export")

@@ -25,10 +25,10 @@ from .anchors import DEFAULT_GRID
 from .config import load_config, repo_path
 from .data import load_meshes
 from .dataset import MeshItem, make_patch_batch, to_torch
-from .export import export, model_metadata
+from .export import export, load_onnx, model_metadata
 from .loss import circnet_loss
 from .model import CircNet, ModelConfig
-from .validate import ValSet
+from .validate import ValSet, kind_valsets
 
 
 def seed_all(seed: int):
@@ -46,6 +46,32 @@ def model_config(cfg: dict) -> ModelConfig:
 def load_items(folder) -> list[MeshItem]:
     return [MeshItem(m["vertices"], m["faces"], m["meta"]) for m in load_meshes(folder)
             if m["vertices"].shape[0] > 60]
+
+
+def mixed_pools(cfg: dict, remeshed: list[MeshItem]) -> tuple[dict, np.ndarray | None]:
+    """[mix] config: {kind: items} and the normalised shares ("remeshed": the vertex sets of the
+    remeshed training meshes; other kinds: the clouds of <samples.out>/train/<kind>). Kinds
+    without clouds yet are left out with a warning. ({}, None) without a [mix] section."""
+    mix = cfg.get("mix")
+    if not mix:
+        return {}, None
+    from .samples import load_sample_items
+    root = repo_path(cfg["samples"]["out"]) / "train"
+    pools = {}
+    for kind, share in mix.items():
+        if float(share) <= 0:
+            continue
+        its = remeshed if kind == "remeshed" else load_sample_items(root, kind)
+        if its:
+            pools[kind] = its
+        else:
+            print(f"warning: no training clouds of kind {kind!r} in {root}; left out of the mix", file=sys.stderr)
+    if not pools:
+        raise FileNotFoundError(f"no training items for any kind of [mix] under {root}")
+    sh = np.array([float(mix[k]) for k in pools])
+    print("mix: " + ", ".join(f"{k} {len(v)} items ({s:.2f})" for (k, v), s in zip(pools.items(), sh / sh.sum())),
+          file=sys.stderr)
+    return pools, sh / sh.sum()
 
 
 def _append_csv(path: Path, row: dict):
@@ -82,11 +108,14 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
     items = load_items(data_root / "train")
     if not items:
         raise FileNotFoundError(f"no training meshes in {data_root / 'train'}: run circmesh_train.data first")
+    pools, shares = mixed_pools(cfg, items)
     min_a, max_a = float(gcfg.get("min_angle", 15.0)), float(gcfg.get("max_angle", 150.0))
     if val_items is None:
         val_items = load_items(data_root / "eval")
     valset = ValSet(val_items, int(vcfg.get("n_points", 2000)), min_angle=min_a, max_angle=max_a) \
         if val_items else None
+    kind_sets = kind_valsets(cfg, int(vcfg.get("n_points_per_kind", 600)), remeshed_points=0) \
+        if pools and vcfg.get("kinds") else {}
     threshold = float(vcfg.get("threshold", 0.8))
 
     mcfg = model_config(cfg)
@@ -100,7 +129,7 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
     if fresh:
         for f in ("train.csv", "val.csv", "last.pt", "final.json"):
             (run_dir / f).unlink(missing_ok=True)
-    elif ck_path.exists():
+    if ck_path.exists():
         ck = torch.load(ck_path, map_location="cpu", weights_only=False)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
@@ -110,6 +139,12 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
         print(f"resumed {ck_path} at step {step} ({elapsed / 60:.1f} min)", file=sys.stderr)
+    elif tcfg.get("init_onnx"):
+        warm, _ = load_onnx(str(repo_path(tcfg["init_onnx"])))
+        if warm.cfg.widths() != mcfg.widths():
+            raise ValueError(f"init_onnx widths {warm.cfg.widths()} differ from the config's {mcfg.widths()}")
+        model.load_state_dict(warm.state_dict())
+        print(f"warm start from {tcfg['init_onnx']}", file=sys.stderr)
 
     def save(path=ck_path):
         tmp = str(path) + ".tmp"
@@ -124,8 +159,14 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
             return {}
         t = time.time()
         m = valset.evaluate(model, threshold)
+        for kind, vs in kind_sets.items():
+            km = vs.evaluate(model, threshold)
+            m.update({f"{kind}.{k}": km[k] for k in ("tri_recall", "tri_precision", "cell_recall", "cell_precision")})
         m = {"step": step, "minutes": round(elapsed / 60, 2), **{k: round(v, 5) if isinstance(v, float) else v
                                                                   for k, v in m.items()}}
+        if kind_sets:
+            tqdm.write("  per kind (recall/precision): " + ", ".join(
+                f"{kd} {m[kd + '.tri_recall']:.3f}/{m[kd + '.tri_precision']:.3f}" for kd in kind_sets))
         _append_csv(run_dir / "val.csv", m)
         tqdm.write(f"val step {step}: cell P {m['cell_precision']:.3f} R {m['cell_recall']:.3f} | tri R "
                    f"{m['tri_recall']:.3f} (non-degenerate {m['tri_recall_nondegenerate']:.3f}) P "
@@ -146,8 +187,14 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
     first_losses = []
     t_last = time.time()
     while step < max_steps and elapsed < budget:
-        chosen = [items[i] for i in rng.choice(len(items), size=n_mesh, replace=False)]
-        b = to_torch(make_patch_batch(chosen, rng, acfg, per_mesh, min_angle=min_a, max_angle=max_a))
+        if pools:
+            kinds = [list(pools)[i] for i in rng.choice(len(pools), size=n_mesh, p=shares)]
+            chosen = [pools[kd][int(rng.integers(len(pools[kd])))] for kd in kinds]
+            ac = [{**acfg, **cfg.get("augment_kind", {}).get(kd, {})} for kd in kinds]
+        else:
+            chosen = [items[i] for i in rng.choice(len(items), size=n_mesh, replace=False)]
+            ac = acfg
+        b = to_torch(make_patch_batch(chosen, rng, ac, per_mesh, min_angle=min_a, max_angle=max_a))
         logits, offsets = model.forward_train(b["patch"], b["pos_row"], b["pos_cell"])
         late = elapsed >= float(tcfg.get("late_after_min", 1e9)) * 60
         w_off = float(tcfg.get("w_off_late", 1.0) if late else tcfg.get("w_off", 1.0))

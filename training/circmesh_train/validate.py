@@ -5,8 +5,12 @@ import numpy as np
 import torch
 
 from .anchors import DEFAULT_GRID, AnchorGrid
+from .config import repo_path
 from .dataset import MeshItem, make_patch_batch
 from .decode import decode_patches, logit_threshold
+from .export import load_onnx
+from .model import CircNet, ModelConfig
+from .samplers import add_noise, outlier_points
 
 
 class ValSet:
@@ -17,10 +21,10 @@ class ValSet:
         if not items:
             raise ValueError("validation needs at least one evaluation mesh")
         rng = np.random.default_rng(seed)
-        sizes = np.array([it.has_faces.shape[0] for it in items], float)
+        sizes = np.array([getattr(it, "query_pool", it.has_faces).shape[0] for it in items], float)
         per = np.maximum(1, np.round(n_points * sizes / sizes.sum())).astype(int)
-        query = [np.sort(rng.choice(it.has_faces, size=min(int(n), it.has_faces.shape[0]), replace=False))
-                 for it, n in zip(items, per)]
+        pools = [getattr(it, "query_pool", it.has_faces) for it in items]
+        query = [np.sort(rng.choice(p, size=min(int(n), p.shape[0]), replace=False)) for p, n in zip(pools, per)]
         self.items = items
         self.grid = grid
         self.batch = make_patch_batch(items, rng, None, 0, k, eta0, grid, min_angle, max_angle, query=query)
@@ -83,3 +87,145 @@ class ValSet:
             "n_decoded_triangles": n_dec,
         })
         return out
+
+
+# ---------------------------------------------------------------- per sampling kind (issue 11)
+DERIVED_KINDS = {"noise": 0.2, "outliers": 0.02}  # from the uniform clouds: noise sigma / outlier share
+
+
+def derived_items(uniform_items: list[MeshItem], kind: str, seed: int = 4321) -> list[MeshItem]:
+    """Fixed variants of the uniform evaluation clouds: 'noise' (isotropic, sigma 0.2 x spacing;
+    labels of the clean points) and 'outliers' (2 % outliers, which are queries too)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for it in uniform_items:
+        if kind == "noise":
+            v, _ = add_noise(it.verts, rng, DERIVED_KINDS["noise"])
+            out.append(MeshItem(v, it.faces, dict(it.meta, kind=kind), weld=False))
+        elif kind == "outliers":
+            extra = outlier_points(it.verts, rng, DERIVED_KINDS["outliers"])
+            m = MeshItem(np.concatenate([it.verts, extra]), it.faces, dict(it.meta, kind=kind), weld=False)
+            m.query_pool = np.concatenate([m.has_faces, np.arange(it.verts.shape[0], m.verts.shape[0])])
+            out.append(m)
+        else:
+            raise ValueError(kind)
+    return out
+
+
+def kind_valsets(cfg: dict, n_points: int, kinds=None, remeshed_points: int | None = None) -> dict:
+    """{kind: ValSet} on the evaluation meshes only: 'remeshed' (v1's validation patches of the
+    remeshed evaluation meshes) and each sampled kind of val.kinds (clouds of samples.out/eval)."""
+    from .samples import load_sample_items
+    from .train import load_items
+    gcfg, vcfg = cfg.get("gt", {}), cfg.get("val", {})
+    ga = {"min_angle": float(gcfg.get("min_angle", 15.0)), "max_angle": float(gcfg.get("max_angle", 150.0))}
+    kinds = list(vcfg.get("kinds", [])) if kinds is None else list(kinds)
+    out = {}
+    if remeshed_points is None or remeshed_points > 0:
+        ev = load_items(repo_path(cfg["data"]["out"]) / "eval")
+        out["remeshed"] = ValSet(ev, remeshed_points or int(vcfg.get("n_points", 2000)), **ga)
+    root = repo_path(cfg["samples"]["out"]) / "eval"
+    for kind in kinds:
+        if kind in DERIVED_KINDS:
+            items = derived_items(load_sample_items(root, "uniform"), kind)
+        else:
+            items = load_sample_items(root, kind)
+        if items:
+            out[kind] = ValSet(items, n_points, **ga)
+    return out
+
+
+def evaluate_kinds(model, valsets: dict, threshold: float = 0.8) -> dict:
+    return {kind: vs.evaluate(model, threshold) for kind, vs in valsets.items()}
+
+
+def load_any(path: str):
+    """A CircNet from an exported .onnx or a training checkpoint (.pt)."""
+    if str(path).endswith(".onnx"):
+        return load_onnx(path)[0]
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    model = CircNet(ModelConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    return model.eval()
+
+
+def beats(new: dict, ref: dict, keep: str = "remeshed", tol: float = 0.01) -> tuple[bool, list]:
+    """new beats ref: better triangle recall and precision on every kind but `keep`, and on
+    `keep` neither drops by more than tol (absolute). Returns (verdict, reasons against)."""
+    why = []
+    for kind in ref:
+        if kind not in new:
+            why.append(f"{kind}: not measured")
+            continue
+        for m in ("tri_recall", "tri_precision"):
+            a, b = new[kind][m], ref[kind][m]
+            if kind == keep and a < b - tol:
+                why.append(f"{kind} {m} {a:.4f} < {b:.4f} - {tol}")
+            elif kind != keep and a <= b:
+                why.append(f"{kind} {m} {a:.4f} <= {b:.4f}")
+    return not why, why
+
+
+def main(argv=None):
+    import argparse
+    import json
+    import sys
+    import time
+
+    from .config import load_config
+    from .export import export, model_metadata
+    ap = argparse.ArgumentParser(description="Per-kind triangle recall/precision of v1 and a checkpoint on "
+                                 "the same evaluation patches; --export writes the checkpoint as ONNX "
+                                 "when it beats the reference.")
+    ap.add_argument("--config", default="training/configs/v2.toml")
+    ap.add_argument("--reference", default="models/circmesh-v1.onnx")
+    ap.add_argument("--checkpoint", help=".pt or .onnx to compare with the reference")
+    ap.add_argument("--n-points", type=int, default=None, help="points per kind (default: val.n_points)")
+    ap.add_argument("--export", help="write the checkpoint here (ONNX) if it beats the reference")
+    ap.add_argument("--json", help="write the numbers here")
+    a = ap.parse_args(argv)
+    cfg = load_config(repo_path(a.config))
+    thr = float(cfg.get("val", {}).get("threshold", 0.8))
+    torch.set_num_threads(1)
+    n = a.n_points or int(cfg.get("val", {}).get("n_points", 2000))
+    t0 = time.time()
+    vs = kind_valsets(cfg, n, remeshed_points=n)
+    models = {"reference": load_any(str(repo_path(a.reference)))}
+    if a.checkpoint:
+        models["checkpoint"] = load_any(str(repo_path(a.checkpoint)))
+    res = {name: evaluate_kinds(m, vs, thr) for name, m in models.items()}
+    print(f"{'kind':10s} {'points':>6s} | " + " | ".join(f"{name:>22s}" for name in res), file=sys.stderr)
+    print(f"{'':10s} {'':>6s} | " + " | ".join(f"{'recall':>10s} {'precision':>11s}" for _ in res))
+    for kind in vs:
+        row = " | ".join(f"{r[kind]['tri_recall']:10.4f} {r[kind]['tri_precision']:11.4f}" for r in res.values())
+        print(f"{kind:10s} {vs[kind].n:6d} | {row}")
+    print(f"({time.time() - t0:.0f} s, threshold {thr})")
+    out = {"threshold": thr, "n_points": n, "models": {k: str(v) for k, v in
+                                                       (("reference", a.reference), ("checkpoint", a.checkpoint))},
+           "results": res}
+    if a.checkpoint:
+        ok, why = beats(res["checkpoint"], res["reference"])
+        out["beats_reference"], out["against"] = ok, why
+        print("checkpoint beats the reference" if ok else "checkpoint does not beat the reference: " + "; ".join(why))
+        if a.export and ok:
+            if not str(a.checkpoint).endswith(".pt"):
+                sys.exit("--export needs a .pt checkpoint")
+            ck = torch.load(repo_path(a.checkpoint), map_location="cpu", weights_only=False)
+            meta = model_metadata(models["checkpoint"].cfg, DEFAULT_GRID, thr, training={
+                "config": cfg.get("name"), "seed": int(cfg.get("seed", 0)), "steps": int(ck["step"]),
+                "train_minutes": round(float(ck["elapsed"]) / 60, 2), "warm_start": cfg["train"].get("init_onnx"),
+                "validation": {k: {m: round(v[m], 5) for m in ("tri_recall", "tri_precision", "cell_recall",
+                                                               "cell_precision")}
+                               for k, v in res["checkpoint"].items()}})
+            export(models["checkpoint"], str(repo_path(a.export)), meta)
+            size = repo_path(a.export).stat().st_size
+            print(f"exported {a.export} ({size / 2 ** 20:.1f} MiB)")
+            if size > 16 * 2 ** 20:
+                sys.exit(f"{a.export} is over 16 MiB")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
