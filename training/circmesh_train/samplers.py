@@ -297,6 +297,7 @@ def range_scan(v, f, rng, n: int = 6000, n_views: int = 6, noise_rel: float = 0.
     clean = np.concatenate([x[0] for x in outs])
     return Cloud(clean, np.concatenate([x[1] for x in outs]), np.concatenate([x[2] for x in outs]),
                  "range", {"cameras": [np.asarray(o).tolist() for o in cameras], "res": res,
+                           "beam_step": [2 * fr[4] / res for fr in frames],
                            "noise_sigma_mean": float(np.concatenate([x[3] for x in outs]).mean())})
 
 

@@ -82,3 +82,17 @@ def test_forward_train_matches_forward(model, real_patches):
         l2, o2 = model.forward_train(x, rows, cells)
     assert torch.allclose(l1, l2)
     assert torch.allclose(o1[rows, cells], o2, atol=1e-6)
+
+
+def test_load_onnx_gives_back_the_exported_weights(model, real_patches, tmp_path):
+    from circmesh_train.export import export, load_onnx
+    path = tmp_path / "m.onnx"
+    export(model, str(path), model_metadata(model.cfg))
+    back, meta = load_onnx(str(path))
+    assert back.cfg.widths() == model.cfg.widths() and meta["architecture"] == "circnet-star-v1"
+    for (k, a), (k2, b) in zip(model.state_dict().items(), back.state_dict().items()):
+        assert k == k2 and torch.equal(a, b), k
+    with torch.no_grad():
+        la, oa = model(torch.from_numpy(real_patches))
+        lb, ob = back(torch.from_numpy(real_patches))
+    assert torch.equal(la, lb) and torch.equal(oa, ob)

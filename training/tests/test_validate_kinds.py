@@ -1,0 +1,41 @@
+import gpytoolbox as gpy
+import numpy as np
+
+from circmesh_train import labels, samplers
+from circmesh_train.dataset import MeshItem
+from circmesh_train.validate import ValSet, beats, derived_items
+
+
+def uniform_item(seed=0, n=1500):
+    v, f = gpy.icosphere(3)
+    rng = np.random.default_rng(seed)
+    c = samplers.uniform(v, f, n, rng)
+    return MeshItem(c.points, labels.restricted_delaunay(c.clean, v, f, rng), {"kind": "uniform"}, weld=False)
+
+
+def test_derived_kinds_noise_and_outliers():
+    it = uniform_item()
+    (nz,) = derived_items([it], "noise")
+    disp = nz.verts - it.verts
+    assert abs(disp.std() / (0.2 * samplers.mean_spacing(it.verts)) - 1) < 0.05
+    assert np.array_equal(nz.faces, it.faces)
+    (ol,) = derived_items([it], "outliers")
+    n_out = ol.verts.shape[0] - it.verts.shape[0]
+    assert abs(n_out / ol.verts.shape[0] - 0.02) < 1e-3
+    vs = ValSet([ol], 600)
+    q = vs.batch["detail"][0]["query"]
+    assert (q >= it.verts.shape[0]).any()  # outliers are validation queries too
+
+
+def test_beats_needs_every_sampled_kind_better_and_remeshed_within_tolerance():
+    ref = {"remeshed": {"tri_recall": 0.77, "tri_precision": 0.86},
+           "uniform": {"tri_recall": 0.25, "tri_precision": 0.60}}
+    good = {"remeshed": {"tri_recall": 0.765, "tri_precision": 0.855},
+            "uniform": {"tri_recall": 0.5, "tri_precision": 0.7}}
+    assert beats(good, ref) == (True, [])
+    worse_remeshed = dict(good, remeshed={"tri_recall": 0.75, "tri_precision": 0.86})
+    ok, why = beats(worse_remeshed, ref)
+    assert not ok and "remeshed tri_recall" in why[0]
+    worse_uniform = dict(good, uniform={"tri_recall": 0.5, "tri_precision": 0.6})
+    assert not beats(worse_uniform, ref)[0]
+    assert not beats({"remeshed": good["remeshed"]}, ref)[0]
