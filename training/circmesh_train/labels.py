@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, QhullError
 
 from .samplers import first_hits, mean_spacing, sample_on_faces
 
@@ -100,6 +100,36 @@ def restricted_delaunay(clean: np.ndarray, v: np.ndarray, f: np.ndarray, rng: np
     return np.unique(out, axis=0)
 
 
+def tangent_delaunay(clean: np.ndarray, normals: np.ndarray, k: int = 16, min_votes: int = 2) -> np.ndarray:
+    """The alternative labelling: per point, the 2D Delaunay triangulation of itself and its k
+    nearest neighbours projected on the true tangent plane (normal of the face under the sample);
+    the point's fan is the triangles at it; a triangle is kept when the fans of at least
+    `min_votes` of its vertices hold it. Returns sorted rows int64 [m, 3]."""
+    from scipy.spatial import cKDTree
+    x = np.asarray(clean, np.float64)
+    _, nb = cKDTree(x).query(x, k=k + 1)
+    tris = []
+    for i in range(x.shape[0]):
+        ids = nb[i]
+        n = normals[i]
+        e1 = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        d = x[ids] - x[i]
+        uv = np.stack([d @ e1, d @ e2], 1)
+        try:
+            t = Delaunay(uv).simplices
+        except QhullError:  # a degenerate (collinear) neighbourhood: no fan
+            t = np.zeros((0, 3), np.int64)
+        t = t[np.any(t == 0, axis=1)]
+        tris.append(ids[t])
+    if not tris:
+        return np.zeros((0, 3), np.int64)
+    allt = np.sort(np.concatenate(tris), axis=1)
+    u, cnt = np.unique(allt, axis=0, return_counts=True)
+    return u[cnt >= min_votes].astype(np.int64)
+
+
 def edge_counts(faces: np.ndarray):
     """Unique undirected edges [E, 2] and how many faces use each [E]."""
     e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
@@ -162,3 +192,46 @@ def label_quality(points: np.ndarray, faces: np.ndarray, v: np.ndarray, f: np.nd
     return {"closed_fan": float(fans[labelled].mean()), "has_triangle": float(used[labelled].mean()),
             "edge_manifold": float((cnt <= 2).mean()), "boundary_edges": float((cnt == 1).mean()),
             "chamfer_x100": float(50.0 * (d_ab + d_ba) / diag), "n_faces": int(faces.shape[0])}
+
+
+def main(argv=None):
+    """Label quality per kind on the evaluation clouds: the restricted Delaunay labels (stored
+    with the clouds) against the tangent-plane alternative, and the remeshed meshes themselves."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from .config import load_config, repo_path
+    from .data import load_meshes
+    from .samplers import face_normals
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--config", default="training/configs/v2.toml")
+    ap.add_argument("--split", default="eval", choices=["eval", "train"])
+    ap.add_argument("--no-tangent", action="store_true", help="skip the tangent-plane comparison")
+    a = ap.parse_args(argv)
+    cfg = load_config(repo_path(a.config))
+    meshes = {Path(m["path"]).stem: m for m in load_meshes(repo_path(cfg["data"]["out"]) / a.split)}
+    keys = ("closed_fan", "edge_manifold", "boundary_edges", "chamfer_x100")
+    print(f"{'kind':10s} {'labels':10s} {'clouds':>6s} " + " ".join(f"{k:>14s}" for k in keys))
+    ref = [label_quality(m["vertices"], m["faces"], m["vertices"], m["faces"], n_chamfer=2000)
+           for m in meshes.values()]
+    print(f"{'remeshed':10s} {'mesh':10s} {len(ref):6d} " + " ".join(f"{np.mean([q[k] for q in ref]):14.4f}" for k in keys))
+    for kd in sorted(d for d in (repo_path(cfg["samples"]["out"]) / a.split).glob("*") if d.is_dir()):
+        rows = {"restricted": [], "tangent": []}
+        for p in sorted(kd.glob("*.npz")):
+            z = np.load(p)
+            meta = json.loads(str(z["meta"]))
+            rows["restricted"].append(meta["quality"])
+            if not a.no_tangent and meta["source"] in meshes:
+                m = meshes[meta["source"]]
+                nrm = face_normals(m["vertices"], m["faces"])[z["fid"]]
+                t = tangent_delaunay(z["clean"], nrm)
+                rows["tangent"].append(label_quality(z["clean"], t, m["vertices"], m["faces"], n_chamfer=5000))
+        for name, qs in rows.items():
+            if qs:
+                print(f"{kd.name:10s} {name:10s} {len(qs):6d} " + " ".join(f"{np.mean([q[k] for q in qs]):14.4f}"
+                                                                         for k in keys))
+
+
+if __name__ == "__main__":
+    main()

@@ -70,3 +70,22 @@ def test_noisy_points_keep_clean_labels_and_noisy_circumcentres():
         assert np.allclose(np.linalg.norm(xa - pairs["centre"][ok], axis=1), r, rtol=1e-6)
     b = make_patch_batch([it], rng, None, 0, query=[q])
     assert b["pos_row"].shape[0] > 0.9 * q.shape[0]
+
+
+def test_tangent_delaunay_fans_on_a_plane():
+    rng = np.random.default_rng(3)
+    m = 30
+    g = np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="ij"), -1).reshape(-1, 2) / (m - 1)
+    g = g + rng.uniform(-0.2, 0.2, g.shape) / (m - 1)   # a jittered grid: no co-circular ties
+    pts = np.concatenate([g, np.zeros((g.shape[0], 1))], 1)
+    nrm = np.tile([0.0, 0.0, 1.0], (pts.shape[0], 1))
+    t = labels.tangent_delaunay(pts, nrm)
+    inner = np.flatnonzero(np.all((g > 0.15) & (g < 0.85), axis=1))
+    assert labels.closed_fans(t, pts.shape[0])[inner].mean() > 0.99
+    # on a plane it agrees with the restricted Delaunay triangulation away from the border
+    vv, ff = rooms._grid_quad(np.array([-0.2, -0.2, 0]), np.array([1.4, 0, 0.0]), np.array([0, 1.4, 0.0]), 7, 7)
+    r = labels.restricted_delaunay(pts, vv, ff, rng)
+    inner_set = set(inner.tolist())
+    ti = {tuple(x) for x in t.tolist() if set(x) <= inner_set}
+    ri = {tuple(x) for x in r.tolist() if set(x) <= inner_set}
+    assert len(ti ^ ri) <= 0.01 * len(ri)
