@@ -25,7 +25,8 @@ def plot(run: Path, out: Path):
     tr, va = _read(run / "train.csv"), _read(run / "val.csv")
     if not tr:
         raise FileNotFoundError(f"{run / 'train.csv'} is missing or empty")
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6), dpi=90)
+    kinds = sorted({k.split(".")[0] for r in va for k in r if k.endswith(".tri_recall")})
+    fig, ax = plt.subplots(1, 3 if kinds else 2, figsize=(15 if kinds else 10, 3.6), dpi=90)
     s = [r["step"] for r in tr]
     ax[0].plot(s, [r["loss_ema"] for r in tr], label="total (EMA)")
     ax[0].plot(s, [r["bce_pos"] for r in tr], alpha=0.4, lw=0.7, label="BCE positives")
@@ -46,6 +47,18 @@ def plot(run: Path, out: Path):
         ax[1].set_xlabel("step")
         ax[1].set_title("validation (evaluation meshes, threshold 0.8)")
         ax[1].legend(fontsize=7)
+    if kinds:  # per sampling kind (v2): recall solid, precision dashed, one colour per kind
+        vs = [r["step"] for r in va]
+        for i, kd in enumerate(["remeshed", *kinds]):
+            pre = "" if kd == "remeshed" else kd + "."
+            col = f"C{i % 10}"
+            ax[2].plot(vs, [r.get(pre + "tri_recall", float("nan")) for r in va], color=col, marker="o", ms=2,
+                       label=kd)
+            ax[2].plot(vs, [r.get(pre + "tri_precision", float("nan")) for r in va], color=col, ls="--", lw=0.8)
+        ax[2].set_ylim(0, 1.01)
+        ax[2].set_xlabel("step")
+        ax[2].set_title("per kind: triangle recall (solid), precision (dashed)")
+        ax[2].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
