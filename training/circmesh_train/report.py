@@ -1,6 +1,7 @@
 """Plot loss and validation curves of a run.
 
 python -m circmesh_train.report --run training/runs/v1 --out training/report/curves.png
+python -m circmesh_train.report --run training/runs/v2 --table      # per-kind validation rows
 """
 from __future__ import annotations
 
@@ -64,13 +65,32 @@ def plot(run: Path, out: Path):
     fig.savefig(out)
 
 
+def table(run: Path) -> str:
+    """The validation rows as text: step, training minutes, then recall/precision per kind."""
+    va = _read(run / "val.csv")
+    kinds = sorted({k.split(".")[0] for r in va for k in r if k.endswith(".tri_recall")})
+    head = f"{'step':>7s} {'min':>6s} " + " ".join(f"{kd[:9]:>13s}" for kd in ["remeshed", *kinds])
+    lines = [head, f"{'':>14s} " + " ".join(f"{'R':>6s} {'P':>6s}" for _ in ["remeshed", *kinds])]
+    for r in va:
+        cells = [(r.get("tri_recall"), r.get("tri_precision"))] + \
+            [(r.get(kd + ".tri_recall"), r.get(kd + ".tri_precision")) for kd in kinds]
+        lines.append(f"{int(r['step']):7d} {r['minutes']:6.1f} " + " ".join(
+            f"{a if a is not None else float('nan'):6.3f} {b if b is not None else float('nan'):6.3f}"
+            for a, b in cells))
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out", help="write the curves here (PNG)")
+    ap.add_argument("--table", action="store_true", help="print the validation rows per kind")
     a = ap.parse_args(argv)
-    plot(Path(a.run), Path(a.out))
-    print(f"wrote {a.out}")
+    if a.table:
+        print(table(Path(a.run)))
+    if a.out:
+        plot(Path(a.run), Path(a.out))
+        print(f"wrote {a.out}")
 
 
 if __name__ == "__main__":
