@@ -151,7 +151,7 @@ def load_any(path: str):
 
 def beats(new: dict, ref: dict, keep: str = "remeshed", tol: float = 0.01) -> tuple[bool, list]:
     """new beats ref: better triangle recall and precision on every kind but `keep`, and on
-    `keep` neither drops by more than tol (absolute). Returns (verdict, reasons against)."""
+    `keep` neither is below (1 - tol) x ref's. Returns (verdict, reasons against)."""
     why = []
     for kind in ref:
         if kind not in new:
@@ -159,8 +159,8 @@ def beats(new: dict, ref: dict, keep: str = "remeshed", tol: float = 0.01) -> tu
             continue
         for m in ("tri_recall", "tri_precision"):
             a, b = new[kind][m], ref[kind][m]
-            if kind == keep and a < b - tol:
-                why.append(f"{kind} {m} {a:.4f} < {b:.4f} - {tol}")
+            if kind == keep and a < b * (1 - tol):
+                why.append(f"{kind} {m} {a:.4f} < {1 - tol:g} x {b:.4f}")
             elif kind != keep and a <= b:
                 why.append(f"{kind} {m} {a:.4f} <= {b:.4f}")
     return not why, why

@@ -33,7 +33,7 @@ def test_beats_needs_every_sampled_kind_better_and_remeshed_within_tolerance():
     good = {"remeshed": {"tri_recall": 0.765, "tri_precision": 0.855},
             "uniform": {"tri_recall": 0.5, "tri_precision": 0.7}}
     assert beats(good, ref) == (True, [])
-    worse_remeshed = dict(good, remeshed={"tri_recall": 0.75, "tri_precision": 0.86})
+    worse_remeshed = dict(good, remeshed={"tri_recall": 0.76, "tri_precision": 0.86})  # < 0.99 x 0.77
     ok, why = beats(worse_remeshed, ref)
     assert not ok and "remeshed tri_recall" in why[0]
     worse_uniform = dict(good, uniform={"tri_recall": 0.5, "tri_precision": 0.6})
