@@ -156,6 +156,17 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         ..Default::default()
     };
     let no_tiles = args.tile_points == Some(0);
+    // A cloud too large to read whole (by its header, before reading it) goes out of core,
+    // and one beyond the u32 index range is refused at once.
+    let declared = io::declared_points(&args.input)?;
+    if let Some(n) = declared.filter(|&n| n > u32::MAX as u64) {
+        return Err(format!(
+            "{}: {n} points exceed the u32 index range of a mesh",
+            args.input.display()
+        )
+        .into());
+    }
+    let large = declared.is_some_and(|n| n > topts.spill_above as u64);
     let mut over_budget = false;
     if let Some(budget) = args.max_memory {
         let n = io::stream_points(&args.input, &mut |_| {})?;
@@ -172,7 +183,11 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             .into());
         }
     }
-    if (args.tile_points.is_some() && !no_tiles) || args.stream.is_some() || over_budget {
+    if (args.tile_points.is_some() && !no_tiles)
+        || args.stream.is_some()
+        || over_budget
+        || (large && !no_tiles)
+    {
         // out of core: two-pass ingestion, spill files for large inputs, streamed output
         let summary = circmesh::mesh_file_tiled(
             &args.input,

@@ -56,6 +56,9 @@ pub enum MeshError {
     Detect(#[from] DetectError),
     #[error("tiling: {0}")]
     Tiling(String),
+    /// A `--stream DIR` problem; the message names the directory.
+    #[error("{0}")]
+    Stream(String),
     #[error("{0}")]
     Output(#[from] crate::io::OutputError),
 }
@@ -193,10 +196,11 @@ pub fn check_output_path(output: &std::path::Path) -> Result<(), crate::io::Outp
             path: output.to_path_buf(),
         });
     }
-    let dir = match output.parent() {
+    let parent = |p: &std::path::Path| match p.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
+    let dir = parent(output);
     if !dir.is_dir() {
         return Err(if dir.exists() {
             OutputError::NotADirectory { dir }
@@ -204,6 +208,13 @@ pub fn check_output_path(output: &std::path::Path) -> Result<(), crate::io::Outp
             OutputError::MissingDir { dir }
         });
     }
+    // devices, FIFOs and sockets are refused; a symbolic link is written through, so the
+    // probe goes where its target is
+    let target = crate::io::atomic::replace_target(output).map_err(|err| OutputError::Io {
+        path: output.to_path_buf(),
+        err,
+    })?;
+    let dir = parent(&target);
     crate::cleanup::track(|| tempfile::NamedTempFile::new_in(&dir))
         .map(drop)
         .map_err(|err| OutputError::Io {

@@ -138,7 +138,11 @@ fn header_only_ply() {
     let run = mesh(&input, &out, &[]);
     assert_error(
         &run,
-        &["h.ply", "data ends after 0 of 100 vertices", "truncated"],
+        &[
+            "h.ply",
+            "header declares 100 'vertex' records",
+            "the file has only",
+        ],
         dir.path(),
         &[&input],
     );
@@ -172,7 +176,11 @@ fn vertex_count_larger_than_data() {
     let run = mesh(&input, &out, &[]);
     assert_error(
         &run,
-        &["c.ply", "data ends after 100 of 200 vertices", "truncated"],
+        &[
+            "c.ply",
+            "header declares 200 'vertex' records",
+            "the file has only",
+        ],
         dir.path(),
         &[&input],
     );

@@ -126,12 +126,13 @@ fn ply_huge_vertex_count_with_ten_bytes_of_data() {
         ("ascii", &b"1 2 3\n4 5\n"[..]),
     ] {
         let header = format!("element vertex 4000000000\n{XYZ_PROPS}");
+        // refused from the header and the file size, before anything is read or reserved
         let err = read("huge.ply", ply(format, &header, data)).unwrap_err();
         assert!(
             matches!(
                 err,
-                FormatError::Truncated {
-                    expected: 4000000000,
+                FormatError::DeclaredTooLarge {
+                    count: 4000000000,
                     ..
                 }
             ),
@@ -151,12 +152,12 @@ fn ply_huge_face_count() {
     let err = read("faces.ply", ply("binary_little_endian", &header, &data)).unwrap_err();
     assert!(
         matches!(
-            err,
-            FormatError::Truncated {
-                got: 1,
-                expected: 4000000000,
+            &err,
+            FormatError::DeclaredTooLarge {
+                element,
+                count: 4000000000,
                 ..
-            }
+            } if element == "face"
         ),
         "{err}"
     );
@@ -215,10 +216,12 @@ fn ply_truncated_lists() {
         matches!(err, FormatError::Truncated { got: 1, .. }),
         "{err}"
     );
+    // ASCII: one record per line, so the short list is reported on its own line
     let body = b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n5 0 1\n";
     let err = read("tla.ply", ply("ascii", &header, body)).unwrap_err();
     assert!(
-        matches!(err, FormatError::Truncated { got: 1, .. }),
+        matches!(&err, FormatError::BadValue { location, msg }
+            if location == "body line 5" && msg.contains("fewer values")),
         "{err}"
     );
 }

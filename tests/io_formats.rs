@@ -214,35 +214,52 @@ fn ply_error_cases() {
     let dir = tempfile::tempdir().unwrap();
     let header = "ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\n\
                   property float y\nproperty float z\nend_header\n";
-    // Header only.
+    // Header only: the declared records cannot fit in the file.
     let p = write(dir.path(), "h.ply", header.as_bytes());
     assert_eq!(
         format_error(read_points(&p)),
-        FormatError::Truncated {
-            what: "vertices".into(),
-            got: 0,
-            expected: 100
+        FormatError::DeclaredTooLarge {
+            element: "vertex".into(),
+            count: 100,
+            needed: 1200,
+            file_bytes: header.len() as u64,
         }
     );
-    // Truncated inside the 11th record.
+    // Truncated inside the 91st record (header and data together as large as 100 records
+    // would need, so the size check alone does not catch it).
     let mut bytes = header.as_bytes().to_vec();
-    bytes.extend(std::iter::repeat_n(0u8, 12 * 10 + 5));
+    bytes.extend(std::iter::repeat_n(0u8, 12 * 90 + 5));
+    assert!(bytes.len() >= 1200);
     let p = write(dir.path(), "t.ply", &bytes);
     let err = read_points(&p).unwrap_err();
     assert_eq!(
         err.to_string(),
         format!(
-            "{}: data ends after 10 of 100 vertices (truncated file)",
+            "{}: data ends after 90 of 100 vertices (truncated file)",
             p.display()
         )
     );
-    // Truncated ASCII, and one with a list property (slow path).
+    // Cut short by more than the header's size: refused from the header and the file size.
+    let mut bytes = header.as_bytes().to_vec();
+    bytes.extend(std::iter::repeat_n(0u8, 12 * 10 + 5));
+    let p = write(dir.path(), "t10.ply", &bytes);
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::DeclaredTooLarge { count: 100, .. }
+    ));
+    // Truncated ASCII (a short last line is reported as such, missing lines as truncation),
+    // and one with a list property (slow path).
     let p = write(dir.path(), "ta.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n");
+    assert!(matches!(
+        format_error(read_points(&p)),
+        FormatError::BadValue { location, .. } if location == "body line 2"
+    ));
+    let p = write(dir.path(), "tb.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n");
     assert_eq!(
         format_error(read_points(&p)),
         FormatError::Truncated {
             what: "vertices".into(),
-            got: 1,
+            got: 2,
             expected: 3
         }
     );
@@ -305,11 +322,14 @@ fn ply_error_cases() {
             vertices: 1
         }
     );
-    // A header claiming a huge count must not allocate it up front.
+    // A header claiming a huge count must not allocate it up front: refused from the header.
     let p = write(dir.path(), "huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0");
     assert!(matches!(
         format_error(read_points(&p)),
-        FormatError::Truncated { got: 0, .. }
+        FormatError::DeclaredTooLarge {
+            count: u64::MAX,
+            ..
+        }
     ));
     // Binary junk after the magic is not read into memory as one giant header line.
     let mut junk = b"ply\n".to_vec();

@@ -25,6 +25,18 @@ pub enum InputError {
     /// Every usable point has the same coordinates.
     #[error("all {count} points are identical")]
     AllIdentical { count: usize },
+    /// A later pass over the input read other points than the first one: the file was
+    /// changed while circmesh was meshing it.
+    #[error(
+        "{} changed while it was being meshed ({before} points in the first pass, {after} \
+         in a later one, or other coordinates); nothing was written",
+        path.display()
+    )]
+    Changed {
+        path: PathBuf,
+        before: u64,
+        after: u64,
+    },
     /// The usable points lie on one line, so no surface passes through them.
     #[error("all {count} points are collinear; a surface needs points spanning a plane")]
     Collinear { count: usize },
@@ -55,6 +67,16 @@ pub enum FormatError {
     UnterminatedHeader,
     #[error("bad PLY header at line {line}: {msg}")]
     BadHeader { line: usize, msg: String },
+    #[error(
+        "header declares {count} '{element}' records, which need at least {needed} bytes, \
+         but the file has only {file_bytes} (corrupt or truncated header?)"
+    )]
+    DeclaredTooLarge {
+        element: String,
+        count: u64,
+        needed: u128,
+        file_bytes: u64,
+    },
     #[error("no '{0}' element")]
     MissingElement(&'static str),
     #[error("'{element}' element lacks property '{property}'")]

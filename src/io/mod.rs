@@ -1,6 +1,7 @@
 //! Readers and writers. Input format is chosen from the content first (PLY magic, OFF keyword)
 //! and then from the extension; every failure becomes one [`InputError`] / [`OutputError`] line.
 
+pub mod atomic;
 mod error;
 mod info;
 mod ply;
@@ -98,10 +99,11 @@ pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64,
         path: path.to_path_buf(),
         err,
     })?;
+    let size = regular_file_size(&file);
     let mut r = BufReader::with_capacity(READ_BUFFER, file);
     let format = detect(&mut r, path).map_err(|e| e.at(path))?;
     let n = match format {
-        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f),
+        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size),
         InputFormat::Xyz => text::stream_xyz(&mut r, f),
         InputFormat::Off | InputFormat::Obj => {
             drop(r);
@@ -117,6 +119,24 @@ pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64,
         return Err(FormatError::NoPoints.at(path));
     }
     Ok(n)
+}
+
+/// The number of points a PLY file's header declares (checked against the file's size),
+/// read without touching the body; `None` for the text formats, whose size is known only
+/// by reading them.
+pub fn declared_points(path: &Path) -> Result<Option<u64>, InputError> {
+    let file = File::open(path).map_err(|err| InputError::Io {
+        path: path.to_path_buf(),
+        err,
+    })?;
+    let size = regular_file_size(&file);
+    let mut r = BufReader::with_capacity(1 << 16, file);
+    match detect(&mut r, path).map_err(|e| e.at(path))? {
+        InputFormat::Ply(_) => ply::declared_vertices(&mut r, size)
+            .map(Some)
+            .map_err(|e| e.at(path)),
+        _ => Ok(None),
+    }
 }
 
 /// Reads vertices and triangles (polygons fan-triangulated) of a PLY, OFF or OBJ mesh.
@@ -138,15 +158,30 @@ pub fn read_input(path: &Path, want_faces: bool) -> Result<InputData, InputError
         path: path.to_path_buf(),
         err,
     })?;
+    let size = regular_file_size(&file);
     let mut reader = BufReader::with_capacity(READ_BUFFER, file);
-    let data = read_from(&mut reader, path, want_faces).map_err(|f| f.at(path))?;
+    let data = read_from(&mut reader, path, want_faces, size).map_err(|f| f.at(path))?;
     if data.points.is_empty() {
         return Err(FormatError::NoPoints.at(path));
     }
     Ok(data)
 }
 
-fn read_from<R: BufRead>(r: &mut R, path: &Path, want_faces: bool) -> Result<InputData, Fail> {
+/// The size of a regular file (what a header's counts are checked against); pipes and
+/// devices have none.
+fn regular_file_size(file: &File) -> Option<u64> {
+    file.metadata()
+        .ok()
+        .filter(|m| m.is_file())
+        .map(|m| m.len())
+}
+
+fn read_from<R: BufRead>(
+    r: &mut R,
+    path: &Path,
+    want_faces: bool,
+    file_bytes: Option<u64>,
+) -> Result<InputData, Fail> {
     let format = detect(r, path)?;
     let mut data = InputData {
         format,
@@ -155,7 +190,7 @@ fn read_from<R: BufRead>(r: &mut R, path: &Path, want_faces: bool) -> Result<Inp
     };
     match format {
         InputFormat::Ply(_) => {
-            let ply = ply::read_ply(r, want_faces)?;
+            let ply = ply::read_ply(r, want_faces, file_bytes)?;
             data.format = InputFormat::Ply(ply.encoding);
             data.points = ply.points;
             data.faces = ply.faces;
@@ -221,7 +256,8 @@ pub fn read_input_from_bytes(
     want_faces: bool,
 ) -> Result<InputData, InputError> {
     let mut r = bytes;
-    let data = read_from(&mut r, name, want_faces).map_err(|f| f.at(name))?;
+    let data =
+        read_from(&mut r, name, want_faces, Some(bytes.len() as u64)).map_err(|f| f.at(name))?;
     if data.points.is_empty() {
         return Err(FormatError::NoPoints.at(name));
     }
@@ -238,14 +274,16 @@ pub fn stream_points_from_bytes(
     let mut r = bytes;
     let format = detect(&mut r, name).map_err(|e| e.at(name))?;
     let n = match format {
-        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f),
+        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, Some(bytes.len() as u64)),
         InputFormat::Xyz => text::stream_xyz(&mut r, f),
-        InputFormat::Off | InputFormat::Obj => read_from(&mut r, name, false).map(|data| {
-            for c in data.points.chunks(8192) {
-                f(c);
-            }
-            data.points.len() as u64
-        }),
+        InputFormat::Off | InputFormat::Obj => {
+            read_from(&mut r, name, false, Some(bytes.len() as u64)).map(|data| {
+                for c in data.points.chunks(8192) {
+                    f(c);
+                }
+                data.points.len() as u64
+            })
+        }
     }
     .map_err(|e| e.at(name))?;
     if n == 0 {

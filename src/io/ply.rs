@@ -22,8 +22,14 @@ pub struct PlyData {
     pub faces: Option<Vec<[u32; 3]>>,
 }
 
-pub fn read_ply<R: BufRead>(mut r: R, want_faces: bool) -> Result<PlyData, Fail> {
+/// `file_bytes`, when known, bounds what the header may declare (see [`check_declared`]).
+pub fn read_ply<R: BufRead>(
+    mut r: R,
+    want_faces: bool,
+    file_bytes: Option<u64>,
+) -> Result<PlyData, Fail> {
     let header = parse_header(&mut r)?;
+    check_declared(&header, file_bytes)?;
     let (vertex_idx, _) = header
         .element("vertex")
         .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
@@ -60,6 +66,47 @@ pub fn read_ply<R: BufRead>(mut r: R, want_faces: bool) -> Result<PlyData, Fail>
         points,
         faces,
     })
+}
+
+/// The vertex count a PLY header declares, once checked against the file size.
+pub fn declared_vertices<R: BufRead>(mut r: R, file_bytes: Option<u64>) -> Result<u64, Fail> {
+    let header = parse_header(&mut r)?;
+    check_declared(&header, file_bytes)?;
+    let (_, vertex) = header
+        .element("vertex")
+        .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
+    Ok(vertex.count)
+}
+
+/// Refuses a header whose element counts need more bytes than the whole file has (each binary
+/// record at least its scalars and list counts, each ASCII record at least two characters
+/// per property), before anything is read or allocated for them.
+fn check_declared(header: &Header, file_bytes: Option<u64>) -> Result<(), Fail> {
+    let Some(file_bytes) = file_bytes else {
+        return Ok(());
+    };
+    for e in &header.elements {
+        let per_record: u64 = e
+            .props
+            .iter()
+            .map(|p| match (header.encoding, p.kind) {
+                (Encoding::Ascii, _) => 2,
+                (_, PropKind::Scalar(ty)) | (_, PropKind::List { count: ty, .. }) => {
+                    ty.size() as u64
+                }
+            })
+            .sum();
+        let needed = (e.count as u128) * (per_record as u128);
+        if needed > file_bytes as u128 {
+            return Err(Fail::Format(FormatError::DeclaredTooLarge {
+                element: e.name.clone(),
+                count: e.count,
+                needed,
+                file_bytes,
+            }));
+        }
+    }
+    Ok(())
 }
 
 enum Body<R> {
@@ -156,8 +203,12 @@ impl<R: BufRead> Body<R> {
     fn scalar(&mut self, ty: Scalar) -> Result<Option<f64>, Fail> {
         match self {
             Body::Ascii(t) => {
-                let Some(tok) = t.next_token()? else {
-                    return Ok(None);
+                let line = t.line_no();
+                let Some(tok) = t.next_token() else {
+                    return Err(Fail::Format(FormatError::bad_value(
+                        format!("body line {line}"),
+                        "the line has fewer values than the header's properties",
+                    )));
                 };
                 match tok.parse::<f64>() {
                     Ok(v) if !ty.is_integer() || v.fract() == 0.0 => Ok(Some(v)),
@@ -169,7 +220,7 @@ impl<R: BufRead> Body<R> {
                             "a number"
                         };
                         Err(Fail::Format(FormatError::bad_value(
-                            format!("body line {}", t.line_no()),
+                            format!("body line {line}"),
                             format!("'{shown}' is not {kind}"),
                         )))
                     }
@@ -213,6 +264,11 @@ impl<R: BufRead> Body<R> {
         mut list_sink: impl FnMut(usize) -> bool,
         list_items: &mut Vec<f64>,
     ) -> Result<bool, Fail> {
+        if let Body::Ascii(t) = self {
+            if !t.next_line()? {
+                return Ok(false);
+            }
+        }
         for (p, prop) in element.props.iter().enumerate() {
             match prop.kind {
                 PropKind::Scalar(ty) => match self.scalar(ty)? {
@@ -236,6 +292,16 @@ impl<R: BufRead> Body<R> {
                         return Ok(false);
                     }
                 }
+            }
+        }
+        if let Body::Ascii(t) = self {
+            let line = t.line_no();
+            if let Some(tok) = t.next_token() {
+                let shown: String = tok.chars().take(32).collect();
+                return Err(Fail::Format(FormatError::bad_value(
+                    format!("body line {line}"),
+                    format!("more values than the header's properties ('{shown}' is extra)"),
+                )));
             }
         }
         Ok(true)
@@ -386,8 +452,10 @@ fn read_fixed_vertices<R: Read>(
 pub fn stream_ply_points<R: BufRead>(
     mut r: R,
     f: &mut dyn FnMut(&[[f64; 3]]),
+    file_bytes: Option<u64>,
 ) -> Result<u64, Fail> {
     let header = parse_header(&mut r)?;
+    check_declared(&header, file_bytes)?;
     let (vertex_idx, _) = header
         .element("vertex")
         .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;

@@ -1,5 +1,5 @@
-//! Whitespace token stream over a `BufRead`, tracking line numbers for error messages.
-//! Used for ASCII PLY bodies, where a record may (rarely) span several lines.
+//! Line-structured token reader over a `BufRead`, tracking line numbers for error messages.
+//! Used for ASCII PLY bodies (one record per line).
 
 use super::error::FormatError;
 use super::Fail;
@@ -21,6 +21,9 @@ pub fn read_line_capped<R: BufRead>(r: &mut R, buf: &mut String) -> Result<usize
     Ok(n)
 }
 
+/// The lines of an ASCII PLY body, one record per line (as the format defines it), split into
+/// whitespace-separated tokens. Keeping to lines is what lets a line with a missing or an
+/// extra value be reported where it is, instead of shifting every value after it.
 pub struct Tokens<R> {
     reader: R,
     line: String,
@@ -43,23 +46,32 @@ impl<R: BufRead> Tokens<R> {
         self.line_no
     }
 
-    /// The next token, or `None` at end of input.
-    pub fn next_token(&mut self) -> Result<Option<&str>, Fail> {
+    /// Moves to the next line that is not blank; false at end of input.
+    pub fn next_line(&mut self) -> Result<bool, Fail> {
         loop {
-            let rest = &self.line[self.pos..];
-            let trimmed = rest.trim_start();
-            if !trimmed.is_empty() {
-                let start = self.pos + (rest.len() - trimmed.len());
-                let len = trimmed.find(char::is_whitespace).unwrap_or(trimmed.len());
-                self.pos = start + len;
-                return Ok(Some(&self.line[start..start + len]));
-            }
             self.line.clear();
             self.pos = 0;
             if read_line_capped(&mut self.reader, &mut self.line)? == 0 {
-                return Ok(None);
+                return Ok(false);
             }
             self.line_no += 1;
+            if !self.line.trim().is_empty() {
+                return Ok(true);
+            }
         }
+    }
+
+    /// The next token of the current line, or `None` at its end.
+    pub fn next_token(&mut self) -> Option<&str> {
+        let rest = &self.line[self.pos..];
+        let trimmed = rest.trim_start();
+        if trimmed.is_empty() {
+            self.pos = self.line.len();
+            return None;
+        }
+        let start = self.pos + (rest.len() - trimmed.len());
+        let len = trimmed.find(char::is_whitespace).unwrap_or(trimmed.len());
+        self.pos = start + len;
+        Some(&self.line[start..start + len])
     }
 }

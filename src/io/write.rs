@@ -3,7 +3,7 @@
 
 use super::error::OutputError;
 use crate::mesh::Mesh;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::Path;
 
 /// Writes `mesh` to `path` (OBJ when the extension is `.obj`, binary PLY otherwise).
@@ -34,34 +34,17 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
             OutputError::MissingDir { dir }
         });
     }
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".circmesh-").suffix(".tmp");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        // NamedTempFile defaults to 0600; a finished mesh should be readable like any output.
-        builder.permissions(std::fs::Permissions::from_mode(0o644));
-    }
-    // Registered so that Ctrl-C removes it too (see crate::cleanup).
-    let (tmp, guard) = crate::cleanup::track(|| builder.tempfile_in(dir)).map_err(io_err)?;
     let is_obj = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
-    {
-        let mut w = BufWriter::with_capacity(1 << 20, tmp.as_file());
+    super::atomic::write_atomically(path, |w| {
         if is_obj {
-            write_obj(&mut w, mesh)
+            write_obj(w, mesh)
         } else {
-            write_ply(&mut w, mesh)
+            write_ply(w, mesh)
         }
-        .and_then(|_| w.flush())
-        .map_err(io_err)?;
-    }
-    tmp.as_file().sync_all().map_err(io_err)?;
-    // On error the temporary file is dropped, which deletes it.
-    tmp.persist(path).map_err(|e| io_err(e.error))?;
-    guard.disarm();
-    Ok(())
+    })
+    .map_err(io_err)
 }
 
 fn check_indices(mesh: &Mesh) -> Result<(), OutputError> {

@@ -41,15 +41,50 @@ pub struct Model {
     pub opset: i64,
 }
 
+/// Largest model file read: the shipped model is a few MB and the contract's widths cap a
+/// model far below this, so a larger file is not a model (an endless file or a device).
+pub const MAX_MODEL_BYTES: u64 = 256 << 20;
+
 impl Model {
     /// Reads and checks a model file.
     pub fn load(path: impl AsRef<Path>) -> Result<Model, ModelError> {
         let path = path.as_ref();
         let label = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+        let io_err = |source| ModelError::Io {
             path: label.clone(),
             source,
-        })?;
+        };
+        let file = std::fs::File::open(path).map_err(io_err)?;
+        let meta = file.metadata().map_err(io_err)?;
+        if !meta.is_file() {
+            return Err(ModelError::Invalid {
+                path: label.clone(),
+                reason: "not a regular file".into(),
+            });
+        }
+        if meta.len() > MAX_MODEL_BYTES {
+            return Err(ModelError::Invalid {
+                path: label.clone(),
+                reason: format!(
+                    "{} bytes; circmesh models are at most {} MB",
+                    meta.len(),
+                    MAX_MODEL_BYTES >> 20
+                ),
+            });
+        }
+        // read at most the cap even if the file grows while it is read
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        std::io::Read::read_to_end(
+            &mut std::io::Read::take(file, MAX_MODEL_BYTES + 1),
+            &mut bytes,
+        )
+        .map_err(io_err)?;
+        if bytes.len() as u64 > MAX_MODEL_BYTES {
+            return Err(ModelError::Invalid {
+                path: label.clone(),
+                reason: "grew past the size cap while being read".into(),
+            });
+        }
         Model::from_bytes(&bytes, &label)
     }
 

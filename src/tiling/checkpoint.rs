@@ -1,15 +1,62 @@
 //! What `--resume` needs to continue a killed run exactly: per detected tile its candidates
 //! (global indices, in detection order, with the coordinates of their vertices), per finalised
 //! tile its faces, fragments, exact vertex coordinates, fragment operations and the triangles it
-//! handed on. Binary little-endian files, each written atomically; a file that does not decode
+//! handed on. Binary little-endian files, each written atomically and sealed with a BLAKE3
+//! checksum of its contents; a record whose checksum or structure is wrong does not decode and
 //! is treated as absent (the work is redone).
 
 use super::fragments::FragOp;
 use crate::mesh::{Candidate, SoupTriangle};
 use std::io;
 
-const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x01\x00";
-const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x01\x00";
+const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x02\x00";
+const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x02\x00";
+const CHECKSUM_BYTES: usize = 32;
+
+fn invalid(what: &str) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, format!("checkpoint {what}"))
+}
+
+/// The record's bytes followed by their BLAKE3 checksum.
+fn seal(mut body: Vec<u8>) -> Vec<u8> {
+    let sum = blake3::hash(&body);
+    body.extend_from_slice(sum.as_bytes());
+    body
+}
+
+/// The record's bytes, once its checksum matches.
+fn unseal(b: &[u8]) -> io::Result<&[u8]> {
+    let Some(split) = b.len().checked_sub(CHECKSUM_BYTES) else {
+        return Err(invalid("truncated"));
+    };
+    let (body, sum) = b.split_at(split);
+    if blake3::hash(body).as_bytes() != sum {
+        return Err(invalid("checksum mismatch"));
+    }
+    Ok(body)
+}
+
+/// Coordinates strictly ascending by global index, so lookups by index are well defined.
+fn check_ascending(coords: &[(u32, [f64; 3])]) -> io::Result<()> {
+    if coords.windows(2).all(|w| w[0].0 < w[1].0) {
+        Ok(())
+    } else {
+        Err(invalid("vertices out of order"))
+    }
+}
+
+/// Every vertex of `tris` has coordinates in `coords` (sorted).
+fn check_covered<'a>(
+    mut tris: impl Iterator<Item = &'a [u32; 3]>,
+    coords: &[(u32, [f64; 3])],
+) -> io::Result<()> {
+    let known = |v: &u32| coords.binary_search_by_key(v, |c| c.0).is_ok();
+    if tris.all(|t| t.iter().all(known)) {
+        Ok(())
+    } else {
+        Err(invalid("face vertex without coordinates"))
+    }
+}
 
 /// The detection of one tile.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -139,15 +186,15 @@ impl DetectedTile {
             e.f32(c.confidence);
         }
         e.coords(&self.coords);
-        e.0
+        seal(e.0)
     }
 
     pub fn decode(b: &[u8]) -> io::Result<DetectedTile> {
-        let mut d = Dec(b);
+        let mut d = Dec(unseal(b)?);
         d.magic(DETECTED_MAGIC)?;
         let owned = d.u64()? as usize;
         let n = d.count(16)?;
-        let cands = (0..n)
+        let cands: Vec<Candidate> = (0..n)
             .map(|_| {
                 Ok(Candidate {
                     tri: d.tri()?,
@@ -156,6 +203,11 @@ impl DetectedTile {
             })
             .collect::<io::Result<_>>()?;
         let coords = d.coords()?;
+        if !d.0.is_empty() {
+            return Err(invalid("trailing bytes"));
+        }
+        check_ascending(&coords)?;
+        check_covered(cands.iter().map(|c| &c.tri), &coords)?;
         Ok(DetectedTile {
             owned,
             cands,
@@ -197,12 +249,12 @@ impl FinalRecord {
             e.f32(c.tri.confidence);
             c.coords.iter().for_each(|&p| e.p3(p));
         }
-        e.0
+        seal(e.0)
     }
 
     pub fn decode(b: &[u8]) -> io::Result<FinalRecord> {
-        let bad = || io::Error::new(io::ErrorKind::InvalidData, "checkpoint record");
-        let mut d = Dec(b);
+        let bad = || invalid("record");
+        let mut d = Dec(unseal(b)?);
         d.magic(FINAL_MAGIC)?;
         let n = d.count(16)?;
         let mut faces = Vec::with_capacity(n);
@@ -243,6 +295,8 @@ impl FinalRecord {
         if !d.0.is_empty() {
             return Err(bad());
         }
+        check_ascending(&vertices)?;
+        check_covered(faces.iter(), &vertices)?;
         Ok(FinalRecord {
             faces,
             frags,
@@ -297,5 +351,43 @@ mod tests {
             assert!(FinalRecord::decode(&b[..cut]).is_err(), "cut at {cut}");
         }
         assert!(DetectedTile::decode(&b).is_err(), "wrong kind");
+    }
+
+    #[test]
+    fn any_flipped_byte_is_refused() {
+        let rec = FinalRecord {
+            faces: vec![[1, 2, 3]],
+            frags: vec![0],
+            vertices: vec![(1, [0.0; 3]), (2, [1.0; 3]), (3, [2.0; 3])],
+            ops: vec![FragOp::Add],
+            carried: vec![],
+        };
+        let b = rec.encode();
+        for i in 0..b.len() {
+            let mut c = b.clone();
+            c[i] ^= 0x10;
+            assert!(FinalRecord::decode(&c).is_err(), "flip at byte {i}");
+        }
+    }
+
+    #[test]
+    fn sealed_but_inconsistent_records_are_refused() {
+        // a face whose vertex has no coordinates (used to panic the engine on resume)
+        let rec = FinalRecord {
+            faces: vec![[1, 2, 9]],
+            frags: vec![0],
+            vertices: vec![(1, [0.0; 3]), (2, [1.0; 3])],
+            ..Default::default()
+        };
+        assert!(FinalRecord::decode(&rec.encode()).is_err());
+        let det = DetectedTile {
+            owned: 1,
+            cands: vec![Candidate {
+                tri: [1, 2, 3],
+                confidence: 0.9,
+            }],
+            coords: vec![(2, [0.0; 3]), (1, [1.0; 3]), (3, [2.0; 3])],
+        };
+        assert!(DetectedTile::decode(&det.encode()).is_err(), "unsorted");
     }
 }

@@ -216,8 +216,8 @@ pub trait Hooks {
         false
     }
     /// A saved finalisation of `tile`.
-    fn saved_final(&mut self, _tile: usize) -> Option<FinalRecord> {
-        None
+    fn saved_final(&mut self, _tile: usize) -> std::io::Result<Option<FinalRecord>> {
+        Ok(None)
     }
     /// A tile's detection is no longer needed (every tile that owns its candidates is final).
     fn detection_consumed(&mut self, _tile: usize) -> std::io::Result<()> {
@@ -337,7 +337,10 @@ pub fn run(
             let tf = next_final;
             next_final += 1;
             let t = Instant::now();
-            let (rec, resumed) = match hooks.saved_final(tf) {
+            let saved = hooks
+                .saved_final(tf)
+                .map_err(|e| hook_err("reading the saved", tf, e))?;
+            let (rec, resumed) = match saved {
                 Some(rec) => {
                     take_pending(&mut pending[tf], &mut pend_count);
                     frags.replay(&rec.ops);

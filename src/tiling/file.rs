@@ -6,10 +6,9 @@
 
 use super::engine::{self, TilePlan};
 use super::grid::Grid;
+use super::identity::{check_unchanged, run_key, PointDigest};
 use super::spill::SpillWriter;
-use super::{
-    engine_options, run_key, target_cells, RunHooks, TileOptions, TileResult, TiledSummary,
-};
+use super::{engine_options, target_cells, RunHooks, TileOptions, TileResult, TiledSummary};
 use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
@@ -33,6 +32,7 @@ pub fn mesh_file_tiled(
     progress: &Progress,
 ) -> Result<TiledSummary, MeshError> {
     let mut times = StageTimes::default();
+    let claim = super::claim_stream_dir(topts, Some(input), Some(output))?;
     // pass 1a: count, bounding box, non-finite points
     let t = Instant::now();
     let mut n = 0u64;
@@ -40,7 +40,9 @@ pub fn mesh_file_tiled(
     let mut non_finite = 0usize;
     let mut first_non_finite = None;
     let mut fits_f32 = true;
+    let mut digest = PointDigest::default();
     io::stream_points(input, &mut |chunk| {
+        digest.update(chunk);
         for p in chunk {
             if p.iter().all(|c| c.is_finite()) {
                 let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
@@ -99,7 +101,9 @@ pub fn mesh_file_tiled(
         // small: in memory
         times.add("read", t.elapsed().as_secs_f64());
         let cloud = io::read_points(input)?;
-        let (mesh, mut summary) = super::mesh_tiled(&cloud, detector, opts, topts, progress)?;
+        check_unchanged(input, &digest, &PointDigest::of(&cloud.points))?;
+        let (mesh, mut summary) =
+            super::mesh_tiled_claimed(&cloud, detector, opts, topts, claim, progress)?;
         let t = Instant::now();
         io::write_mesh(output, &mesh)?;
         summary.mesh.times.add("write", t.elapsed().as_secs_f64());
@@ -109,11 +113,14 @@ pub fn mesh_file_tiled(
     // pass 1b: per-cell counts
     let grid = Grid::new(&bbox, target_cells(n as usize));
     let mut counts = vec![0u32; grid.n_cells()];
+    let mut again = PointDigest::default();
     io::stream_points(input, &mut |chunk| {
+        again.update(chunk);
         for p in chunk.iter().filter(|p| p.iter().all(|c| c.is_finite())) {
             counts[grid.cell_index(p)] += 1;
         }
     })?;
+    check_unchanged(input, &digest, &again)?;
     let plan = TilePlan::new(grid, &counts, topts.tile_points.max(1));
     drop(counts);
     super::check_tiles_fit(&plan, topts)?;
@@ -124,7 +131,9 @@ pub fn mesh_file_tiled(
         .map_err(|e| MeshError::Tiling(format!("creating spill files: {e}")))?;
     let mut gid = 0u32;
     let mut spill_err = None;
+    let mut again = PointDigest::default();
     io::stream_points(input, &mut |chunk| {
+        again.update(chunk);
         for p in chunk {
             if spill_err.is_none() {
                 if let Err(e) = spill.push(&plan.grid, gid, p) {
@@ -137,6 +146,7 @@ pub fn mesh_file_tiled(
     if let Some(e) = spill_err {
         return Err(MeshError::Tiling(format!("writing spill files: {e}")));
     }
+    check_unchanged(input, &digest, &again)?;
     let mut source = spill
         .finish()
         .map_err(|e| MeshError::Tiling(format!("writing spill files: {e}")))?;
@@ -161,7 +171,7 @@ pub fn mesh_file_tiled(
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
     let eo = engine_options(detector, opts);
-    let key = run_key(n, Some(input), detector, opts, topts);
+    let key = run_key(&digest, detector, opts, topts);
     let (stats, flips, usable) = {
         // 16 bytes per face: 3 indices, then the winding fragment
         let mut sink = |r: &TileResult| -> std::io::Result<()> {
@@ -174,7 +184,7 @@ pub fn mesh_file_tiled(
             n_faces += r.faces.len() as u64;
             Ok(())
         };
-        let mut hooks = RunHooks::new(topts, &plan, key, progress, usable_max as u64)?;
+        let mut hooks = RunHooks::new(topts, claim, &plan, key, progress, usable_max as u64)?;
         hooks.sink = Some(&mut sink);
         let (stats, flips) = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
         hooks.finish(topts, &flips)?;
@@ -188,7 +198,7 @@ pub fn mesh_file_tiled(
     write_streamed(
         input,
         output,
-        n,
+        &digest,
         fits_f32,
         faces_tmp.path(),
         n_faces,
@@ -231,12 +241,13 @@ fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
 fn write_streamed(
     input: &Path,
     output: &Path,
-    n_vertices: u64,
+    digest: &PointDigest,
     fits_f32: bool,
     faces: &Path,
     n_faces: u64,
     flips: &[bool],
 ) -> Result<(), MeshError> {
+    let n_vertices = digest.points();
     let out_err = |err| {
         MeshError::Output(OutputError::Io {
             path: output.to_path_buf(),
@@ -255,7 +266,8 @@ fn write_streamed(
         .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
     let mut write_err = None;
     let mut input_result = Ok(0);
-    super::stream::atomic_write(output, |w| {
+    let mut again = PointDigest::default();
+    let written = crate::io::atomic::write_atomically(output, |w| {
         if is_obj {
             writeln!(w, "# written by circmesh")?;
         } else {
@@ -269,6 +281,7 @@ fn write_streamed(
             )?;
         }
         input_result = io::stream_points(input, &mut |chunk| {
+            again.update(chunk);
             if write_err.is_some() {
                 return;
             }
@@ -289,7 +302,8 @@ fn write_streamed(
         if let Some(e) = write_err.take() {
             return Err(e);
         }
-        if input_result.is_err() {
+        if input_result.is_err() || again != *digest {
+            // the vertices written are not the points meshed: keep nothing
             return Err(std::io::Error::other("input changed while meshing"));
         }
         let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces)?);
@@ -308,8 +322,8 @@ fn write_streamed(
             }
         }
         Ok(())
-    })
-    .map_err(out_err)?;
+    });
     input_result?;
-    Ok(())
+    check_unchanged(input, digest, &again)?;
+    written.map_err(out_err)
 }

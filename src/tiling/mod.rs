@@ -10,15 +10,18 @@ pub mod engine;
 pub mod file;
 pub mod fragments;
 pub mod grid;
+pub mod identity;
 pub mod source;
 pub mod spill;
 pub mod stream;
+pub mod stream_dir;
 
 pub use engine::{TilePlan, TileResult, TileState, TilingStats};
 pub use file::mesh_file_tiled;
 pub use grid::{plan_tiles, CellBox, Grid, TileBox};
 pub use source::{HaloPoints, MemorySource, TileSource};
 pub use stream::{Manifest, TileStreamer};
+pub use stream_dir::StreamDir;
 
 use crate::cloud::PointCloud;
 use crate::detect::Detector;
@@ -132,6 +135,38 @@ pub fn mesh_tiled(
     topts: &TileOptions,
     progress: &Progress,
 ) -> Result<(Mesh, TiledSummary), MeshError> {
+    let claim = claim_stream_dir(topts, None, None)?;
+    mesh_tiled_claimed(cloud, detector, opts, topts, claim, progress)
+}
+
+/// Claims `--stream DIR` (see [`stream_dir`]) before any work, after refusing an input or an
+/// output that lies inside it.
+pub(crate) fn claim_stream_dir(
+    topts: &TileOptions,
+    input: Option<&std::path::Path>,
+    output: Option<&std::path::Path>,
+) -> Result<Option<StreamDir>, MeshError> {
+    let Some(dir) = &topts.stream_dir else {
+        return Ok(None);
+    };
+    if let Some(p) = input {
+        stream_dir::check_outside(dir, "input", p)?;
+    }
+    if let Some(p) = output {
+        stream_dir::check_outside(dir, "output", p)?;
+    }
+    StreamDir::claim(dir).map(Some)
+}
+
+/// [`mesh_tiled`] with the stream directory already claimed.
+pub(crate) fn mesh_tiled_claimed(
+    cloud: &PointCloud,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
+    topts: &TileOptions,
+    claim: Option<StreamDir>,
+    progress: &Progress,
+) -> Result<(Mesh, TiledSummary), MeshError> {
     let mut times = StageTimes::default();
     let validated = crate::pipeline::validate_for(cloud, detector, opts, &mut times)?;
     crate::cloud::check_tiled_scale(&validated.bbox)?;
@@ -144,14 +179,26 @@ pub fn mesh_tiled(
     let eo = engine_options(detector, opts);
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut face_frags: Vec<u32> = Vec::new();
-    let key = run_key(cloud.points.len() as u64, None, detector, opts, topts);
+    let key = identity::run_key(
+        &identity::PointDigest::of(&cloud.points),
+        detector,
+        opts,
+        topts,
+    );
     let (stats, flips) = {
         let mut sink = |r: &TileResult| -> std::io::Result<()> {
             faces.extend_from_slice(r.faces);
             face_frags.extend_from_slice(r.frags);
             Ok(())
         };
-        let mut hooks = RunHooks::new(topts, &plan, key, progress, validated.usable_count as u64)?;
+        let mut hooks = RunHooks::new(
+            topts,
+            claim,
+            &plan,
+            key,
+            progress,
+            validated.usable_count as u64,
+        )?;
         hooks.sink = Some(&mut sink);
         let out = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
         hooks.finish(topts, &out.1)?;
@@ -195,42 +242,6 @@ pub(crate) fn check_tiles_fit(
     Ok(())
 }
 
-/// Identity of a run for `--resume`: the input (size, modification time, point count), the
-/// model and every option that changes the result. FNV-1a, printed in hex.
-pub(crate) fn run_key(
-    points: u64,
-    input: Option<&std::path::Path>,
-    detector: &dyn Detector,
-    opts: &MeshOptions,
-    topts: &TileOptions,
-) -> String {
-    let m = detector.model();
-    let file = input.and_then(|p| std::fs::metadata(p).ok()).map(|md| {
-        let t = md
-            .modified()
-            .ok()
-            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
-        (md.len(), t.map(|d| d.as_nanos()))
-    });
-    let text = format!(
-        "{points} {file:?} {:?} {:?} {:?} {} {:?} {:?}",
-        m.config, opts.threshold, opts.assemble, opts.drop_invalid, topts.tile_points, m.opset
-    );
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let weights = m
-        .weights
-        .logit
-        .w
-        .iter()
-        .chain(&m.weights.offset.b)
-        .chain(&m.weights.logit.b);
-    let bytes = text.bytes().chain(weights.flat_map(|x| x.to_le_bytes()));
-    for b in bytes {
-        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
 /// Where a run's finalised tiles go (the caller's face list or faces file).
 pub(crate) type FaceSink<'a> = dyn FnMut(&TileResult) -> std::io::Result<()> + 'a;
 
@@ -252,16 +263,20 @@ pub(crate) struct RunHooks<'a> {
 impl<'a> RunHooks<'a> {
     pub(crate) fn new(
         topts: &TileOptions,
+        claim: Option<StreamDir>,
         plan: &engine::TilePlan,
         key: String,
         progress: &Progress,
         usable: u64,
     ) -> Result<RunHooks<'a>, MeshError> {
-        let streamer = match &topts.stream_dir {
-            Some(d) => Some(
-                stream::TileStreamer::new(d, plan, key, topts.resume)
-                    .map_err(|e| stream_err(d, e))?,
-            ),
+        let streamer = match claim {
+            Some(c) => {
+                let d = c.path().to_path_buf();
+                Some(
+                    stream::TileStreamer::new(c, plan, key, topts.resume)
+                        .map_err(|e| stream_err(&d, e))?,
+                )
+            }
             None => None,
         };
         if let Some(s) = &streamer {
@@ -352,8 +367,11 @@ impl engine::Hooks for RunHooks<'_> {
             .is_some_and(|s| s.has_saved_final(tile))
     }
 
-    fn saved_final(&mut self, tile: usize) -> Option<checkpoint::FinalRecord> {
-        self.streamer.as_ref().and_then(|s| s.saved_final(tile))
+    fn saved_final(&mut self, tile: usize) -> std::io::Result<Option<checkpoint::FinalRecord>> {
+        match self.streamer.as_ref() {
+            Some(s) => s.saved_final(tile),
+            None => Ok(None),
+        }
     }
 
     fn detection_consumed(&mut self, tile: usize) -> std::io::Result<()> {
@@ -378,5 +396,5 @@ pub(crate) fn engine_options<'a>(
 }
 
 pub(crate) fn stream_err(dir: &std::path::Path, e: std::io::Error) -> MeshError {
-    MeshError::Tiling(format!("--stream {}: {e}", dir.display()))
+    MeshError::Stream(format!("--stream {}: {e}", dir.display()))
 }

@@ -7,7 +7,10 @@
 use super::checkpoint::{DetectedTile, FinalRecord};
 use super::engine::{TilePlan, TileResult, TileState};
 use super::grid::{CellBox, Grid};
-use std::io::{self, BufWriter, Write};
+use super::stream_dir::StreamDir;
+use crate::io::atomic::write_atomically;
+use std::collections::HashSet;
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 /// One tile in the manifest.
@@ -49,7 +52,12 @@ pub struct Manifest {
 /// record; removed when the run finishes).
 pub struct TileStreamer {
     dir: PathBuf,
+    /// The claimed directory: marked as circmesh's and locked while the run goes on.
+    _claim: StreamDir,
     pub manifest: Manifest,
+    /// Tile files that circmesh wrote there: listed by the previous run's manifest or by this
+    /// run's. Only these are ever overwritten or removed.
+    owned_files: HashSet<String>,
     /// Tiles found final in the directory when resuming.
     resumed: Vec<bool>,
     /// Halo widths of the resumed run.
@@ -58,22 +66,27 @@ pub struct TileStreamer {
 
 const STATE_DIR: &str = ".state";
 
+fn fin_path(dir: &Path, tile: usize) -> PathBuf {
+    dir.join(STATE_DIR).join(format!("fin-{tile:05}.bin"))
+}
+
 fn tile_name(tile: usize) -> String {
     format!("tile-{tile:05}.ply")
 }
 
 impl TileStreamer {
-    /// Creates `dir` (and parents) and writes the initial manifest (every tile pending). With
+    /// Writes the initial manifest (every tile pending) into the claimed directory. With
     /// `resume`, an unfinished run of the same `run_key` found there is continued: its final
-    /// tiles stay final and its saved work is offered to the engine; anything else found there
-    /// (another run, a finished one) is replaced.
+    /// tiles stay final and its saved work is offered to the engine; another run found there
+    /// (or a finished one) is replaced, removing only the files its manifest lists.
     pub fn new(
-        dir: &Path,
+        claim: StreamDir,
         plan: &TilePlan,
         run_key: String,
         resume: bool,
     ) -> io::Result<TileStreamer> {
-        std::fs::create_dir_all(dir)?;
+        let dir = claim.path().to_path_buf();
+        let old = read_old_manifest(&dir);
         let tiles = plan
             .tiles
             .iter()
@@ -94,8 +107,11 @@ impl TileStreamer {
                 }
             })
             .collect();
+        let owned_files = old.as_ref().map(listed_tile_files).unwrap_or_default();
         let mut s = TileStreamer {
-            dir: dir.to_path_buf(),
+            dir: dir.clone(),
+            _claim: claim,
+            owned_files,
             manifest: Manifest {
                 format: "circmesh-tiles",
                 version: 2,
@@ -110,8 +126,12 @@ impl TileStreamer {
             resumed: vec![false; plan.tiles.len()],
             saved_halos: None,
         };
-        if !(resume && s.adopt_saved_run()?) {
-            s.clear_saved_run()?;
+        let adopted = match (&old, resume) {
+            (Some(old), true) => s.adopt_saved_run(old),
+            _ => false,
+        };
+        if !adopted {
+            s.clear_saved_run(old.as_ref())?;
         }
         std::fs::create_dir_all(dir.join(STATE_DIR))?;
         s.write_manifest()?;
@@ -119,18 +139,12 @@ impl TileStreamer {
     }
 
     /// Takes over the final tiles of the unfinished run in the directory, when it is this run.
-    fn adopt_saved_run(&mut self) -> io::Result<bool> {
-        let Ok(bytes) = std::fs::read(self.dir.join("manifest.json")) else {
-            return Ok(false);
-        };
-        let Ok(old) = serde_json::from_slice::<serde_json::Value>(&bytes) else {
-            return Ok(false);
-        };
+    fn adopt_saved_run(&mut self, old: &serde_json::Value) -> bool {
         let same = old["run_key"].as_str() == Some(self.manifest.run_key.as_str())
             && old["done"] == false
             && old["tiles"].as_array().map(|t| t.len()) == Some(self.manifest.tiles.len());
         if !same {
-            return Ok(false);
+            return false;
         }
         let old_tiles = old["tiles"].as_array().cloned().unwrap_or_default();
         let halos: Vec<u32> = old_tiles
@@ -142,13 +156,12 @@ impl TileStreamer {
         }
         for (e, o) in self.manifest.tiles.iter_mut().zip(&old_tiles) {
             let name = tile_name(e.id);
+            // a record that is missing, corrupt or inconsistent makes the tile pending: it
+            // is recomputed (deterministically, so the result is the same)
             let final_files = self.dir.join(&name).is_file()
-                && self
-                    .dir
-                    .join(STATE_DIR)
-                    .join(format!("fin-{:05}.bin", e.id))
-                    .is_file();
-            if o["state"] == "final" && final_files {
+                && std::fs::read(fin_path(&self.dir, e.id))
+                    .is_ok_and(|b| FinalRecord::decode(&b).is_ok());
+            if o["state"] == "final" && final_files && self.owned_files.contains(&name) {
                 e.state = TileState::Final;
                 e.faces = o["faces"].as_u64().unwrap_or(0) as usize;
                 e.vertices = o["vertices"].as_u64().unwrap_or(0) as usize;
@@ -158,21 +171,17 @@ impl TileStreamer {
                 self.manifest.total_faces += e.faces;
             }
         }
-        Ok(true)
+        true
     }
 
-    /// Removes the tiles and saved state of an earlier run in the directory.
-    fn clear_saved_run(&mut self) -> io::Result<()> {
-        let state = self.dir.join(STATE_DIR);
-        if state.is_dir() {
-            std::fs::remove_dir_all(&state)?;
+    /// Removes the tiles and saved state of an earlier run in the directory: only the tile
+    /// files its manifest lists and the state records of its tiles.
+    fn clear_saved_run(&mut self, old: Option<&serde_json::Value>) -> io::Result<()> {
+        if let Some(old) = old {
+            self.remove_state(old_tile_count(old))?;
         }
-        for entry in std::fs::read_dir(&self.dir)? {
-            let name = entry?.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with("tile-") && name.ends_with(".ply") {
-                std::fs::remove_file(self.dir.join(&*name))?;
-            }
+        for name in std::mem::take(&mut self.owned_files) {
+            remove_if_present(&self.dir.join(&name))?;
         }
         self.resumed.iter_mut().for_each(|r| *r = false);
         self.saved_halos = None;
@@ -193,7 +202,7 @@ impl TileStreamer {
     }
 
     fn fin_path(&self, tile: usize) -> PathBuf {
-        self.dir.join(STATE_DIR).join(format!("fin-{tile:05}.bin"))
+        fin_path(&self.dir, tile)
     }
 
     /// The saved detection of a tile (a file that does not decode counts as absent).
@@ -209,27 +218,30 @@ impl TileStreamer {
         self.resumed.get(tile).copied().unwrap_or(false)
     }
 
-    pub fn saved_final(&self, tile: usize) -> Option<FinalRecord> {
+    /// The saved finalisation of a tile taken over from the saved run. It was checked when
+    /// the run was taken over, so failing to read it now is an error, not a reason to
+    /// recompute (the neighbours' detections may have been skipped because of it).
+    pub fn saved_final(&self, tile: usize) -> io::Result<Option<FinalRecord>> {
         if !self.has_saved_final(tile) {
-            return None;
+            return Ok(None);
         }
-        let b = std::fs::read(self.fin_path(tile)).ok()?;
-        FinalRecord::decode(&b).ok()
+        let path = self.fin_path(tile);
+        let b = std::fs::read(&path)?;
+        FinalRecord::decode(&b)
+            .map(Some)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))
     }
 
     /// Drops a saved detection that no unfinished tile needs any more.
     pub fn detection_consumed(&mut self, tile: usize) -> io::Result<()> {
-        match std::fs::remove_file(self.det_path(tile)) {
-            Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
-            _ => Ok(()),
-        }
+        remove_if_present(&self.det_path(tile))
     }
 
     /// Saves a tile's detection (unless it came from the saved run) and marks it detected.
     pub fn detected(&mut self, tile: usize, det: &DetectedTile, resumed: bool) -> io::Result<()> {
         if !resumed {
             let bytes = det.encode();
-            atomic_write(&self.det_path(tile), |w| w.write_all(&bytes))?;
+            write_atomically(&self.det_path(tile), |w| w.write_all(&bytes))?;
         }
         if self.manifest.tiles[tile].state == TileState::Pending {
             self.manifest.tiles[tile].state = TileState::Detected;
@@ -253,9 +265,20 @@ impl TileStreamer {
         if resumed {
             return self.write_manifest();
         }
+        let path = self.dir.join(&name);
+        if !self.owned_files.contains(&name) && std::fs::symlink_metadata(&path).is_ok() {
+            return Err(io::Error::new(
+                io::ErrorKind::AlreadyExists,
+                format!(
+                    "{} was not written by circmesh; refusing to replace it",
+                    path.display()
+                ),
+            ));
+        }
         let bytes = rec.encode();
-        atomic_write(&self.fin_path(r.tile), |w| w.write_all(&bytes))?;
-        write_tile_ply(&self.dir.join(&name), r)?;
+        write_atomically(&self.fin_path(r.tile), |w| w.write_all(&bytes))?;
+        write_tile_ply(&path, r)?;
+        self.owned_files.insert(name.clone());
         let e = &mut self.manifest.tiles[r.tile];
         e.state = TileState::Final;
         e.faces = r.faces.len();
@@ -285,40 +308,63 @@ impl TileStreamer {
         }
         self.manifest.done = true;
         self.write_manifest()?;
-        std::fs::remove_dir_all(self.dir.join(STATE_DIR))
+        self.remove_state(self.manifest.tiles.len())
+    }
+
+    /// Removes the state records of tiles `0..tiles` and then `.state/` itself when nothing
+    /// else is left in it.
+    fn remove_state(&self, tiles: usize) -> io::Result<()> {
+        for tile in 0..tiles {
+            remove_if_present(&self.det_path(tile))?;
+            remove_if_present(&self.fin_path(tile))?;
+        }
+        match std::fs::remove_dir(self.dir.join(STATE_DIR)) {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(()),
+            // something that is not ours is in there: leave it
+            Err(e) if e.kind() == io::ErrorKind::DirectoryNotEmpty => Ok(()),
+            r => r,
+        }
     }
 
     fn write_manifest(&self) -> io::Result<()> {
         let json = serde_json::to_vec_pretty(&self.manifest).map_err(io::Error::other)?;
-        atomic_write(&self.dir.join("manifest.json"), |w| w.write_all(&json))
+        write_atomically(&self.dir.join("manifest.json"), |w| w.write_all(&json))
     }
 }
 
-/// Writes `path` through a temporary file in the same directory, renamed into place.
-pub fn atomic_write(
-    path: &Path,
-    body: impl FnOnce(&mut BufWriter<&std::fs::File>) -> io::Result<()>,
-) -> io::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".circmesh-").suffix(".tmp");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o644));
+/// The manifest of an earlier run in `dir`, when there is one that parses.
+fn read_old_manifest(dir: &Path) -> Option<serde_json::Value> {
+    let bytes = std::fs::read(dir.join("manifest.json")).ok()?;
+    let old: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    (old["format"] == "circmesh-tiles").then_some(old)
+}
+
+/// Tiles of an earlier run's manifest (bounded: a hand-edited count cannot make us loop).
+fn old_tile_count(old: &serde_json::Value) -> usize {
+    old["tiles"].as_array().map_or(0, |t| t.len())
+}
+
+/// The tile files an earlier run's manifest lists under the names circmesh gives them.
+fn listed_tile_files(old: &serde_json::Value) -> HashSet<String> {
+    let tiles = old["tiles"]
+        .as_array()
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    tiles
+        .iter()
+        .enumerate()
+        .filter_map(|(i, t)| {
+            let name = tile_name(i);
+            (t["file"].as_str() == Some(name.as_str())).then_some(name)
+        })
+        .collect()
+}
+
+fn remove_if_present(path: &Path) -> io::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
     }
-    let (tmp, guard) = crate::cleanup::track(|| builder.tempfile_in(dir))?;
-    {
-        let mut w = BufWriter::with_capacity(1 << 16, tmp.as_file());
-        body(&mut w)?;
-        w.flush()?;
-    }
-    tmp.persist(path).map_err(|e| e.error)?;
-    guard.disarm();
-    Ok(())
 }
 
 /// A tile file read back: global vertex indices and coordinates, faces in global indices,
@@ -405,7 +451,7 @@ pub fn read_tile_ply(path: &Path) -> io::Result<TileData> {
 }
 
 fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
-    atomic_write(path, |w| {
+    write_atomically(path, |w| {
         let double = !r
             .vertices
             .iter()
