@@ -149,7 +149,7 @@ pub fn install_signal_handler() -> Result<(), String> {
             // Start a fresh line in case a progress bar was being drawn.
             use std::io::IsTerminal;
             let nl = if io::stderr().is_terminal() { "\n" } else { "" };
-            eprintln!("{nl}{INTERRUPTED_MESSAGE}");
+            crate::progress::say(&format!("{nl}{INTERRUPTED_MESSAGE}"));
             std::process::exit(INTERRUPTED_EXIT);
         })
         .map_err(|e| format!("cannot install the interrupt handler: {e}"));

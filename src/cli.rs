@@ -48,7 +48,7 @@ pub struct MeshArgs {
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
     /// Cell confidence threshold in (0, 1); defaults to the model's.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_threshold)]
     pub threshold: Option<f32>,
     /// Fill boundary loops of at most this many edges.
     #[arg(long, default_value_t = circmesh::MeshOptions::DEFAULT_MAX_HOLE)]
@@ -76,8 +76,8 @@ pub struct MeshArgs {
     #[arg(long, value_name = "N", hide = true)]
     pub spill_above: Option<u64>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
     /// Ignore points with NaN/Inf coordinates instead of refusing the file.
     #[arg(long)]
     pub drop_invalid: bool,
@@ -97,7 +97,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub reference: Option<PathBuf>,
     /// Surface samples per mesh.
-    #[arg(long, default_value_t = 100_000)]
+    #[arg(long, default_value_t = 100_000, value_parser = parse_samples)]
     pub samples: usize,
     /// Machine-readable output.
     #[arg(long)]
@@ -108,4 +108,24 @@ pub struct EvalArgs {
 pub struct InfoArgs {
     /// A point cloud, mesh, or .onnx model file.
     pub file: PathBuf,
+}
+
+/// `--threshold`: a probability strictly between 0 and 1 (a usage error otherwise, exit 2).
+fn parse_threshold(s: &str) -> Result<f32, String> {
+    let t: f32 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if t > 0.0 && t < 1.0 {
+        Ok(t)
+    } else {
+        Err(format!("{s} is not in (0, 1)"))
+    }
+}
+
+/// `--samples`: at least one, at most 100 million (memory grows with it).
+fn parse_samples(s: &str) -> Result<usize, String> {
+    let n: usize = s.parse().map_err(|_| format!("'{s}' is not a count"))?;
+    if (1..=100_000_000).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n} is not in 1..=100000000"))
+    }
 }

@@ -5,7 +5,7 @@ mod cli;
 
 use circmesh::detect::{CpuDetector, Detector, GpuDetector, GpuOptions};
 use circmesh::model::Model;
-use circmesh::progress::{Progress, Verbosity};
+use circmesh::progress::{say, Progress, Verbosity};
 use circmesh::{io, mesh_cloud, MeshOptions};
 use clap::Parser;
 use cli::{BackendArg, Cli, Command, EvalArgs, InfoArgs, MeshArgs};
@@ -28,13 +28,23 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("circmesh: error: {e}");
+            say(&format!("circmesh: error: {e}"));
             ExitCode::from(1)
         }
     }
 }
 
 type CmdResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Prints a result on stdout. A reader that has gone away (`| head -0`) ends the command
+/// quietly: what it wanted is no longer wanted, and that is not an error of the run.
+fn print_out(text: impl std::fmt::Display) -> CmdResult {
+    use std::io::Write;
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.map_err(Into::into),
+    }
+}
 
 fn load_model(path: Option<&Path>) -> Result<Model, circmesh::model::ModelError> {
     match path {
@@ -89,14 +99,14 @@ fn make_backend(choice: BackendArg, model: Model, progress: &Progress) -> Result
                 match GpuDetector::new(model.clone(), GpuOptions::default()) {
                     Ok(d) => {
                         let d = circmesh::detect::FallbackDetector::new(d, |w: &str| {
-                            eprintln!("circmesh: warning: {w}")
+                            say(&format!("circmesh: warning: {w}"))
                         });
                         return Ok(Backend::AutoGpu(Box::new(d)));
                     }
-                    Err(e) => eprintln!(
+                    Err(e) => say(&format!(
                         "circmesh: warning: GPU {} unusable ({e}); using the CPU backend",
                         adapter.name
-                    ),
+                    )),
                 }
             }
             progress.detail("backend: cpu (no hardware GPU adapter)");
@@ -108,7 +118,7 @@ fn make_backend(choice: BackendArg, model: Model, progress: &Progress) -> Result
 fn run_mesh(args: MeshArgs) -> CmdResult {
     if let Some(n) = args.threads {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
+            .num_threads(n as usize)
             .build_global()
             .map_err(|e| format!("--threads {n}: {e}"))?;
     }
@@ -123,11 +133,6 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     // Ctrl-C / SIGTERM: remove registered temporaries, print one line, exit 130.
     if let Err(e) = circmesh::cleanup::install_signal_handler() {
         progress.detail(&e);
-    }
-    if let Some(t) = args.threshold {
-        if !(t > 0.0 && t < 1.0) {
-            return Err(format!("--threshold {t}: must be in (0, 1)").into());
-        }
     }
     let start = Instant::now();
     let model = load_model(args.model.as_deref())?;
@@ -198,7 +203,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             &progress,
         )?;
         if verbosity != Verbosity::Quiet {
-            eprintln!("circmesh: {summary}");
+            say(&format!("circmesh: {summary}"));
         }
         return Ok(());
     }
@@ -212,7 +217,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         summary.mesh.times.add("write", t.elapsed().as_secs_f64());
         summary.mesh.times.add("read", read_s);
         if verbosity != Verbosity::Quiet {
-            eprintln!("circmesh: {summary}");
+            say(&format!("circmesh: {summary}"));
         }
         return Ok(());
     }
@@ -229,7 +234,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     summary.times.add("write", t.elapsed().as_secs_f64());
     summary.times.add("read", read_s);
     if verbosity != Verbosity::Quiet {
-        eprintln!("circmesh: {summary}");
+        say(&format!("circmesh: {summary}"));
     }
     Ok(())
 }
@@ -248,17 +253,17 @@ fn run_eval(args: EvalArgs) -> CmdResult {
             };
             let report = circmesh::metrics::evaluate(&mesh, &reference, &opts)?;
             if args.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                print_out(serde_json::to_string_pretty(&report)?)?;
             } else {
-                println!("{report}");
+                print_out(report)?;
             }
         }
         None => {
             let checks = circmesh::metrics::mesh_checks(&mesh);
             if args.json {
-                println!("{}", serde_json::to_string_pretty(&checks)?);
+                print_out(serde_json::to_string_pretty(&checks)?)?;
             } else {
-                println!("{checks}");
+                print_out(checks)?;
             }
         }
     }
@@ -272,9 +277,9 @@ fn run_info(args: InfoArgs) -> CmdResult {
         .is_some_and(|e| e.eq_ignore_ascii_case("onnx"));
     if is_onnx {
         let model = Model::load(&args.file)?;
-        println!("{}", circmesh::model_summary(&model));
+        print_out(circmesh::model_summary(&model))?;
     } else {
-        println!("{}", io::info(&args.file)?);
+        print_out(io::info(&args.file)?)?;
     }
     Ok(())
 }

@@ -76,16 +76,23 @@ impl Progress {
     /// Prints a note to stderr unless quiet.
     pub fn note(&self, line: &str) {
         if self.verbosity != Verbosity::Quiet {
-            eprintln!("circmesh: {line}");
+            say(&format!("circmesh: {line}"));
         }
     }
 
     /// Prints a verbose detail line to stderr.
     pub fn detail(&self, line: &str) {
         if self.verbosity == Verbosity::Verbose {
-            eprintln!("{line}");
+            say(line);
         }
     }
+}
+
+/// Writes a line to stderr; a closed stderr (`2>&-`, a dead pipe) is not worth a panic, so
+/// the line is dropped.
+pub fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
 
 /// Wall time of each named stage, in the order they ran.
