@@ -30,8 +30,8 @@ class ValSet:
         self.batch = make_patch_batch(items, rng, None, 0, k, eta0, grid, min_angle, max_angle, query=query)
         self.n = self.batch["x"].shape[0]
 
-    def evaluate(self, model: torch.nn.Module, threshold: float = 0.8, fit_tol: float = 0.2,
-                 chunk: int = 500) -> dict:
+    def predict(self, model: torch.nn.Module, chunk: int = 500):
+        """(logits [n, T], offsets [n, T, S, 3]) of the model on the fixed patches."""
         model.eval()
         logits, offsets = [], []
         with torch.no_grad():
@@ -40,7 +40,11 @@ class ValSet:
                 logits.append(lg.numpy())
                 offsets.append(of.numpy())
         model.train()
-        return self.metrics(np.concatenate(logits), np.concatenate(offsets), threshold, fit_tol)
+        return np.concatenate(logits), np.concatenate(offsets)
+
+    def evaluate(self, model: torch.nn.Module, threshold: float = 0.8, fit_tol: float = 0.2,
+                 chunk: int = 500) -> dict:
+        return self.metrics(*self.predict(model, chunk), threshold, fit_tol)
 
     def metrics(self, logits, offsets, threshold=0.8, fit_tol=0.2) -> dict:
         b = self.batch
@@ -135,8 +139,19 @@ def kind_valsets(cfg: dict, n_points: int, kinds=None, remeshed_points: int | No
     return out
 
 
-def evaluate_kinds(model, valsets: dict, threshold: float = 0.8) -> dict:
-    return {kind: vs.evaluate(model, threshold) for kind, vs in valsets.items()}
+def evaluate_kinds(model, valsets: dict, threshold: float = 0.8, sweep=()) -> dict:
+    """{kind: metrics at threshold}; with `sweep`, each kind also gets {"sweep": {t: (recall,
+    precision)}} for those thresholds (one forward pass per kind)."""
+    out = {}
+    for kind, vs in valsets.items():
+        lg, of = vs.predict(model)
+        out[kind] = vs.metrics(lg, of, threshold)
+        if sweep:
+            out[kind]["sweep"] = {}
+            for t in sweep:
+                m = vs.metrics(lg, of, t)
+                out[kind]["sweep"][str(t)] = (round(m["tri_recall"], 4), round(m["tri_precision"], 4))
+    return out
 
 
 def load_any(path: str):
@@ -183,6 +198,8 @@ def main(argv=None):
     ap.add_argument("--n-points", type=int, default=None, help="points per kind (default: val.n_points)")
     ap.add_argument("--export", help="write the checkpoint here (ONNX) if it beats the reference")
     ap.add_argument("--json", help="write the numbers here")
+    ap.add_argument("--sweep", type=float, nargs="*", default=(),
+                    help="also print recall/precision at these thresholds")
     a = ap.parse_args(argv)
     cfg = load_config(repo_path(a.config))
     thr = float(cfg.get("val", {}).get("threshold", 0.8))
@@ -193,13 +210,17 @@ def main(argv=None):
     models = {"reference": load_any(str(repo_path(a.reference)))}
     if a.checkpoint:
         models["checkpoint"] = load_any(str(repo_path(a.checkpoint)))
-    res = {name: evaluate_kinds(m, vs, thr) for name, m in models.items()}
+    res = {name: evaluate_kinds(m, vs, thr, a.sweep) for name, m in models.items()}
     print(f"{'kind':10s} {'points':>6s} | " + " | ".join(f"{name:>22s}" for name in res), file=sys.stderr)
     print(f"{'':10s} {'':>6s} | " + " | ".join(f"{'recall':>10s} {'precision':>11s}" for _ in res))
     for kind in vs:
         row = " | ".join(f"{r[kind]['tri_recall']:10.4f} {r[kind]['tri_precision']:11.4f}" for r in res.values())
         print(f"{kind:10s} {vs[kind].n:6d} | {row}")
     print(f"({time.time() - t0:.0f} s, threshold {thr})")
+    for t in a.sweep:
+        print(f"threshold {t}: " + " | ".join(
+            f"{name} " + ", ".join(f"{kd} {r[kd]['sweep'][str(t)][0]:.3f}/{r[kd]['sweep'][str(t)][1]:.3f}" for kd in vs)
+            for name, r in res.items()))
     out = {"threshold": thr, "n_points": n, "models": {k: str(v) for k, v in
                                                        (("reference", a.reference), ("checkpoint", a.checkpoint))},
            "results": res}
