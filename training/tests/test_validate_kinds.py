@@ -39,3 +39,24 @@ def test_beats_needs_every_sampled_kind_better_and_remeshed_within_tolerance():
     worse_uniform = dict(good, uniform={"tri_recall": 0.5, "tri_precision": 0.6})
     assert not beats(worse_uniform, ref)[0]
     assert not beats({"remeshed": good["remeshed"]}, ref)[0]
+
+
+def test_mixed_pools_reads_sampled_kinds_and_normalises_shares(tmp_path, capsys):
+    from circmesh_train.samples import label_and_save
+    from circmesh_train.train import mixed_pools
+    v, f = gpy.icosphere(3)
+    rng = np.random.default_rng(1)
+    (tmp_path / "train" / "uniform").mkdir(parents=True)
+    for j in range(2):
+        c = samplers.uniform(v, f, 800, rng)
+        q = label_and_save(tmp_path / "train" / "uniform" / f"s{j}.npz", c, v, f, {"kind": "uniform"}, rng,
+                           n_chamfer=500)
+        assert q["closed_fan"] > 0.98
+    remeshed = [MeshItem(v, f)]
+    cfg = {"mix": {"remeshed": 0.6, "uniform": 0.2, "ramp": 0.2}, "samples": {"out": str(tmp_path)}}
+    pools, shares = mixed_pools(cfg, remeshed)
+    assert list(pools) == ["remeshed", "uniform"] and np.allclose(shares, [0.75, 0.25])
+    assert "ramp" in capsys.readouterr().err  # a kind without clouds is reported and left out
+    it = pools["uniform"][0]
+    assert it.verts.shape[0] == 800 and it.meta["kind"] == "uniform" and it.has_faces.shape[0] == 800
+    assert mixed_pools({}, remeshed) == ({}, None)
