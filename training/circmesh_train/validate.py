@@ -181,6 +181,30 @@ def beats(new: dict, ref: dict, keep: str = "remeshed", tol: float = 0.01) -> tu
     return not why, why
 
 
+def export_checkpoint(checkpoint: str, cfg: dict, results: dict, threshold: float, out: str,
+                      max_bytes: int = 16 * 2 ** 20):
+    """Export a training checkpoint with the exporter of export.py; its per-kind validation goes
+    into the metadata (training.validation). Refuses a file over max_bytes. Returns the path."""
+    from pathlib import Path
+
+    from .export import export, model_metadata
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    model = CircNet(ModelConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    meta = model_metadata(model.cfg, DEFAULT_GRID, threshold, training={
+        "config": cfg.get("name"), "seed": int(cfg.get("seed", 0)), "steps": int(ck["step"]),
+        "train_minutes": round(float(ck["elapsed"]) / 60, 2), "warm_start": cfg["train"].get("init_onnx"),
+        "validation": {k: {m: round(float(v[m]), 5) for m in ("tri_recall", "tri_precision", "cell_recall",
+                                                               "cell_precision")} for k, v in results.items()}})
+    tmp = Path(out + ".tmp")
+    export(model.eval(), str(tmp), meta)
+    if tmp.stat().st_size > max_bytes:
+        tmp.unlink()
+        raise ValueError(f"{out}: the model is over {max_bytes} bytes")
+    tmp.replace(out)
+    return Path(out)
+
+
 def main(argv=None):
     import argparse
     import json
@@ -188,7 +212,6 @@ def main(argv=None):
     import time
 
     from .config import load_config
-    from .export import export, model_metadata
     ap = argparse.ArgumentParser(description="Per-kind triangle recall/precision of v1 and a checkpoint on "
                                  "the same evaluation patches; --export writes the checkpoint as ONNX "
                                  "when it beats the reference.")
@@ -231,18 +254,9 @@ def main(argv=None):
         if a.export and ok:
             if not str(a.checkpoint).endswith(".pt"):
                 sys.exit("--export needs a .pt checkpoint")
-            ck = torch.load(repo_path(a.checkpoint), map_location="cpu", weights_only=False)
-            meta = model_metadata(models["checkpoint"].cfg, DEFAULT_GRID, thr, training={
-                "config": cfg.get("name"), "seed": int(cfg.get("seed", 0)), "steps": int(ck["step"]),
-                "train_minutes": round(float(ck["elapsed"]) / 60, 2), "warm_start": cfg["train"].get("init_onnx"),
-                "validation": {k: {m: round(v[m], 5) for m in ("tri_recall", "tri_precision", "cell_recall",
-                                                               "cell_precision")}
-                               for k, v in res["checkpoint"].items()}})
-            export(models["checkpoint"], str(repo_path(a.export)), meta)
-            size = repo_path(a.export).stat().st_size
-            print(f"exported {a.export} ({size / 2 ** 20:.1f} MiB)")
-            if size > 16 * 2 ** 20:
-                sys.exit(f"{a.export} is over 16 MiB")
+            path = export_checkpoint(str(repo_path(a.checkpoint)), cfg, res["checkpoint"], thr,
+                                     str(repo_path(a.export)))
+            print(f"exported {a.export} ({path.stat().st_size / 2 ** 20:.1f} MiB)")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -96,3 +96,23 @@ def test_load_onnx_gives_back_the_exported_weights(model, real_patches, tmp_path
         la, oa = model(torch.from_numpy(real_patches))
         lb, ob = back(torch.from_numpy(real_patches))
     assert torch.equal(la, lb) and torch.equal(oa, ob)
+
+
+def test_export_checkpoint_writes_the_weights_and_per_kind_validation(model, real_patches, tmp_path):
+    from circmesh_train.export import load_onnx, read_metadata
+    from circmesh_train.validate import export_checkpoint
+    ck = tmp_path / "last.pt"
+    torch.save({"model": model.state_dict(), "model_config": model.cfg.to_dict(), "step": 123,
+                "elapsed": 600.0}, ck)
+    res = {"remeshed": {"tri_recall": 0.8, "tri_precision": 0.9, "cell_recall": 0.9, "cell_precision": 0.6}}
+    cfg = {"name": "v2", "seed": 0, "train": {"init_onnx": "models/circmesh-v1.onnx"}}
+    out = export_checkpoint(str(ck), cfg, res, 0.8, str(tmp_path / "m.onnx"))
+    meta = read_metadata(str(out))
+    assert meta["training"]["steps"] == 123 and meta["training"]["train_minutes"] == 10.0
+    assert meta["training"]["validation"]["remeshed"]["tri_recall"] == 0.8 and meta["threshold"] == 0.8
+    back, _ = load_onnx(str(out))
+    with torch.no_grad():
+        assert torch.equal(back(torch.from_numpy(real_patches))[0], model.eval()(torch.from_numpy(real_patches))[0])
+    with pytest.raises(ValueError, match="over 1000 bytes"):
+        export_checkpoint(str(ck), cfg, res, 0.8, str(tmp_path / "big.onnx"), max_bytes=1000)
+    assert not (tmp_path / "big.onnx").exists() and not (tmp_path / "big.onnx.tmp").exists()
