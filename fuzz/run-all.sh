@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(ply xyz off obj model_import)
+[ ${#targets[@]} -eq 0 ] && targets=(ply xyz off obj model_import state_record)
 logdir=${LOGDIR:-/tmp/fuzz-logs}
 mkdir -p "$logdir"
 # Build once, then run the binaries: a source edit mid-campaign does not trigger rebuilds.
@@ -17,6 +17,7 @@ for t in "${targets[@]}"; do
     case $t in
         ply) dict=ply.dict ;;
         model_import) dict=model.dict ;;
+        state_record) dict=state.dict ;;
         *) dict=text.dict ;;
     esac
     mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t"

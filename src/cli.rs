@@ -81,6 +81,10 @@ pub struct MeshArgs {
     /// Ignore points with NaN/Inf coordinates instead of refusing the file.
     #[arg(long)]
     pub drop_invalid: bool,
+    /// Ignore far outliers (points more than 100 times the cloud's robust size away from it)
+    /// instead of refusing the file; they are still written, unused.
+    #[arg(long)]
+    pub drop_outliers: bool,
     /// No progress bars and no summary line.
     #[arg(short, long, conflicts_with = "verbose")]
     pub quiet: bool,

@@ -149,6 +149,8 @@ pub struct ValidateOptions {
     pub drop_invalid: bool,
     /// Fewest distinct usable points accepted (K + 1).
     pub min_points: usize,
+    /// Mark far outliers ([`crate::outliers`]) unusable instead of failing.
+    pub drop_outliers: bool,
 }
 
 impl Default for ValidateOptions {
@@ -156,6 +158,7 @@ impl Default for ValidateOptions {
         ValidateOptions {
             drop_invalid: false,
             min_points: MIN_POINTS,
+            drop_outliers: false,
         }
     }
 }
@@ -184,6 +187,8 @@ pub struct ValidationReport {
     pub non_finite: usize,
     /// Exact duplicates of an earlier point (marked unusable).
     pub duplicates: usize,
+    /// Far outliers (marked unusable; only possible with `drop_outliers`).
+    pub far_outliers: usize,
     pub bbox: Bbox,
     /// Normalised local frame for the usable points.
     pub frame: Frame,
@@ -272,7 +277,8 @@ impl PointCloud {
 
     /// Checks the cloud can be meshed and returns the mask of usable points.
     pub fn validate(&self, opts: &ValidateOptions) -> Result<ValidationReport, InputError> {
-        let stats = self.stats();
+        let mut stats = self.stats();
+        let far_outliers = self.mark_far_outliers(&mut stats, opts.drop_outliers)?;
         if let (false, Some(first)) = (opts.drop_invalid, stats.first_non_finite) {
             return Err(InputError::NonFinite {
                 count: stats.non_finite,
@@ -319,10 +325,53 @@ impl PointCloud {
             usable_count: stats.usable_count,
             non_finite: stats.non_finite,
             duplicates: stats.duplicates,
+            far_outliers,
             bbox,
             frame,
             coplanar: flatness.coplanar,
         })
+    }
+}
+
+impl PointCloud {
+    /// Finds the far outliers among the usable points: refuses them, or (`drop`) marks them
+    /// unusable and shrinks the bounding box to the rest. Returns how many were dropped.
+    fn mark_far_outliers(&self, stats: &mut CloudStats, drop: bool) -> Result<usize, InputError> {
+        let usable = || {
+            self.points
+                .iter()
+                .zip(&stats.usable)
+                .filter(|(_, &u)| u)
+                .map(|(p, _)| p)
+        };
+        let mut sample = crate::outliers::StreamSample::default();
+        usable().for_each(|p| sample.push(p));
+        let Some(limit) = sample.far_limit() else {
+            return Ok(0);
+        };
+        if stats.bbox.as_ref().is_none_or(|b| limit.contains(b)) {
+            return Ok(0);
+        }
+        let far: Vec<usize> = (0..self.points.len())
+            .filter(|&i| stats.usable[i] && limit.is_far(&self.points[i]))
+            .collect();
+        if far.is_empty() {
+            return Ok(0);
+        }
+        if !drop {
+            return Err(InputError::FarOutliers {
+                count: far.len(),
+                first: far[0],
+                factor: crate::outliers::FAR_FACTOR,
+            });
+        }
+        for &i in &far {
+            stats.usable[i] = false;
+        }
+        stats.usable_count -= far.len();
+        let kept = self.points.iter().zip(&stats.usable).filter(|(_, &u)| u);
+        stats.bbox = Bbox::of(kept.map(|(p, _)| p));
+        Ok(far.len())
     }
 }
 

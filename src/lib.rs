@@ -14,6 +14,7 @@ pub mod knn;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod outliers;
 pub mod patch_frame;
 pub mod pipeline;
 pub mod progress;

@@ -143,6 +143,7 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     let mut opts = MeshOptions {
         threshold: args.threshold,
         drop_invalid: args.drop_invalid,
+        drop_outliers: args.drop_outliers,
         ..MeshOptions::default()
     };
     opts.assemble.max_hole = args.max_hole;

@@ -20,6 +20,8 @@ pub struct MeshOptions {
     pub batch_points: usize,
     /// Mark NaN/Inf points unusable instead of refusing the cloud.
     pub drop_invalid: bool,
+    /// Leave far outliers ([`crate::outliers`]) out of meshing instead of refusing the cloud.
+    pub drop_outliers: bool,
     /// Mesh assembly (manifold selection, hole filling, orientation).
     pub assemble: AssembleOptions,
 }
@@ -37,6 +39,7 @@ impl Default for MeshOptions {
             threshold: None,
             batch_points: Self::DEFAULT_BATCH_POINTS,
             drop_invalid: false,
+            drop_outliers: false,
             assemble: AssembleOptions {
                 max_hole: Self::DEFAULT_MAX_HOLE,
                 ..AssembleOptions::default()
@@ -139,6 +142,7 @@ pub fn validate_for(
         cloud.validate(&ValidateOptions {
             drop_invalid: opts.drop_invalid,
             min_points: k + 1,
+            drop_outliers: opts.drop_outliers,
         })
     })?;
     Ok(report)

@@ -126,12 +126,7 @@ fn bad_input_and_bad_model_are_one_line_errors() {
             "--model".into(),
             garbage_model.display().to_string(),
         ],
-        vec![
-            "mesh".into(),
-            example().display().to_string(),
-            "--threshold".into(),
-            "1.5".into(),
-        ],
+        // (an out-of-range --threshold is a usage error, exit 2: tests/process_exits.rs)
     ];
     for mut args in cases {
         args.extend(["-o".to_string(), out_path.display().to_string()]);

@@ -17,7 +17,7 @@ fn root() -> PathBuf {
 }
 
 fn put(target: &str, name: &str, bytes: &[u8]) {
-    if target != "model_import" && !name.contains("-head-") {
+    if target != "model_import" && target != "state_record" && !name.contains("-head-") {
         let ext = Path::new(name).extension().unwrap();
         let path = Path::new("seed").with_extension(ext);
         circmesh::io::read_input_from_bytes(bytes, &path, true)
@@ -354,7 +354,47 @@ fn set_ints(t: &mut TensorProto, v: &[i64]) {
     }
 }
 
+/// Small valid `--resume` records of both kinds (a fan of four triangles, one carried).
+fn state_records() {
+    use circmesh::mesh::{Candidate, SoupTriangle};
+    use circmesh::tiling::checkpoint::{Carried, DetectedTile, FinalRecord};
+    use circmesh::tiling::fragments::FragOp;
+    let coords: Vec<(u32, [f64; 3])> = (0..5u32)
+        .map(|i| (i * 3, [i as f64, (i * i) as f64 * 0.5, -0.25 * i as f64]))
+        .collect();
+    let fan = [[0, 3, 6], [0, 6, 9], [0, 9, 12], [0, 12, 3]];
+    let det = DetectedTile {
+        owned: 5,
+        cands: fan
+            .iter()
+            .map(|&tri| Candidate {
+                tri,
+                confidence: 0.9,
+            })
+            .collect(),
+        coords: coords.clone(),
+    };
+    put("state_record", "detected.bin", &det.encode());
+    let rec = FinalRecord {
+        faces: fan.to_vec(),
+        frags: vec![0, 0, 1, 1],
+        vertices: coords.clone(),
+        ops: vec![FragOp::Add, FragOp::Add, FragOp::Union(0, 1, true), FragOp::Volume(0, 1.5)],
+        carried: vec![Carried {
+            dest: 2,
+            tri: SoupTriangle {
+                key: [3, 6, 9],
+                votes: 2,
+                confidence: 0.7,
+            },
+            coords: [coords[1].1, coords[2].1, coords[3].1],
+        }],
+    };
+    put("state_record", "final.bin", &rec.encode());
+}
+
 fn main() {
     readers();
     model();
+    state_records();
 }

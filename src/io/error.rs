@@ -37,6 +37,17 @@ pub enum InputError {
         before: u64,
         after: u64,
     },
+    /// Some points lie so far from the rest that they would wreck the geometry (see
+    /// [`crate::outliers`]).
+    #[error(
+        "{count} point(s) lie more than {factor} times the cloud's size away from it (first at \
+         index {first}); --drop-outliers meshes without them"
+    )]
+    FarOutliers {
+        count: usize,
+        first: usize,
+        factor: f64,
+    },
     /// The usable points lie on one line, so no surface passes through them.
     #[error("all {count} points are collinear; a surface needs points spanning a plane")]
     Collinear { count: usize },

@@ -13,6 +13,7 @@ use crate::cloud::Bbox;
 use crate::detect::Detector;
 use crate::io::{self, InputError, OutputError};
 use crate::mesh::check_faces_streamed;
+use crate::outliers::{FarLimit, StreamSample};
 use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -21,6 +22,36 @@ use std::time::Instant;
 
 /// Faces the final mesh check holds at once (~100 bytes each), bounding its memory.
 const CHECK_FACES_PER_PASS: usize = 4_000_000;
+
+/// A pass counting the far outliers beyond `limit`: their number, the first one's index, and
+/// the bounding box of the other finite points.
+fn far_outliers(
+    input: &Path,
+    limit: &FarLimit,
+    digest: &PointDigest,
+) -> Result<(usize, usize, Option<Bbox>), MeshError> {
+    let (mut count, mut first, mut i) = (0usize, 0usize, 0usize);
+    let mut again = PointDigest::default();
+    let mut rest: Option<Bbox> = None;
+    io::stream_points(input, &mut |chunk| {
+        again.update(chunk);
+        for p in chunk {
+            if p.iter().all(|c| c.is_finite()) {
+                if limit.is_far(p) {
+                    first = if count == 0 { i } else { first };
+                    count += 1;
+                } else {
+                    let b = rest.get_or_insert(Bbox { min: *p, max: *p });
+                    b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
+                    b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
+                }
+            }
+            i += 1;
+        }
+    })?;
+    check_unchanged(input, digest, &again)?;
+    Ok((count, first, rest))
+}
 
 /// Meshes `input` into `output` tile by tile with bounded memory (see the module docs).
 pub fn mesh_file_tiled(
@@ -41,10 +72,12 @@ pub fn mesh_file_tiled(
     let mut first_non_finite = None;
     let mut fits_f32 = true;
     let mut digest = PointDigest::default();
+    let mut sample = StreamSample::default();
     io::stream_points(input, &mut |chunk| {
         digest.update(chunk);
         for p in chunk {
             if p.iter().all(|c| c.is_finite()) {
+                sample.push(p);
                 let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
                 b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
                 b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
@@ -63,20 +96,6 @@ pub fn mesh_file_tiled(
             first,
         }
         .into());
-    }
-    let usable_max = n as usize - non_finite;
-    let Some(bbox) = bbox.filter(|_| usable_max > k) else {
-        return Err(InputError::TooFewPoints {
-            needed: k + 1,
-            got: usable_max,
-        }
-        .into());
-    };
-    crate::cloud::check_tiled_scale(&bbox)?;
-    if n > u32::MAX as u64 {
-        return Err(MeshError::Tiling(format!(
-            "{n} points exceed the u32 index range"
-        )));
     }
     // the memory budget decides the tile size and whether to spill
     let budgeted;
@@ -97,6 +116,40 @@ pub fn mesh_file_tiled(
         }
         None => topts,
     };
+    let spilled = n as usize > topts.spill_above;
+    // far outliers: in memory the cloud's validation handles them; here they would stretch
+    // the grid, so they are refused, or dropped from pass 1b on (bbox of the rest)
+    let mut far = None;
+    if let (true, Some(limit), Some(b)) = (spilled, sample.far_limit(), &bbox) {
+        if !limit.contains(b) {
+            let (count, first, rest) = far_outliers(input, &limit, &digest)?;
+            if count > 0 && !opts.drop_outliers {
+                return Err(InputError::FarOutliers {
+                    count,
+                    first,
+                    factor: crate::outliers::FAR_FACTOR,
+                }
+                .into());
+            }
+            far = Some((limit, count));
+            bbox = rest;
+        }
+    }
+    let is_far = |p: &[f64; 3]| far.is_some_and(|(l, _)| l.is_far(p));
+    let usable_max = n as usize - non_finite - far.map_or(0, |f| f.1);
+    let Some(bbox) = bbox.filter(|_| usable_max > k) else {
+        return Err(InputError::TooFewPoints {
+            needed: k + 1,
+            got: usable_max,
+        }
+        .into());
+    };
+    crate::cloud::check_tiled_scale(&bbox)?;
+    if n > u32::MAX as u64 {
+        return Err(MeshError::Tiling(format!(
+            "{n} points exceed the u32 index range"
+        )));
+    }
     if (n as usize) <= topts.spill_above {
         // small: in memory
         times.add("read", t.elapsed().as_secs_f64());
@@ -116,7 +169,10 @@ pub fn mesh_file_tiled(
     let mut again = PointDigest::default();
     io::stream_points(input, &mut |chunk| {
         again.update(chunk);
-        for p in chunk.iter().filter(|p| p.iter().all(|c| c.is_finite())) {
+        for p in chunk
+            .iter()
+            .filter(|p| p.iter().all(|c| c.is_finite()) && !is_far(p))
+        {
             counts[grid.cell_index(p)] += 1;
         }
     })?;
@@ -135,7 +191,7 @@ pub fn mesh_file_tiled(
     io::stream_points(input, &mut |chunk| {
         again.update(chunk);
         for p in chunk {
-            if spill_err.is_none() {
+            if spill_err.is_none() && !is_far(p) {
                 if let Err(e) = spill.push(&plan.grid, gid, p) {
                     spill_err = Some(e);
                 }

@@ -82,12 +82,14 @@ pub(crate) fn run_key(
     topts: &TileOptions,
 ) -> String {
     let text = format!(
-        "points {} model {} threshold {:?} assemble {:?} drop_invalid {} tile_points {}",
+        "points {} model {} threshold {:?} assemble {:?} drop_invalid {} drop_outliers {} \
+         tile_points {}",
         input.summary(),
         model_digest(detector.model()).to_hex(),
         opts.threshold,
         opts.assemble,
         opts.drop_invalid,
+        opts.drop_outliers,
         topts.tile_points,
     );
     blake3::hash(text.as_bytes()).to_hex().to_string()
