@@ -123,10 +123,12 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
     opt = torch.optim.Adam(model.parameters(), lr=float(tcfg.get("lr", 1e-3)))
     every, gamma = int(tcfg.get("lr_decay_every", 3000)), float(tcfg.get("lr_decay", 0.5))
     warmup = int(tcfg.get("lr_warmup_steps", 0))
-    if warmup > 0:  # linear warm-up, then the step decay (a warm start with fresh Adam moments
-        # otherwise moves every weight by ~lr per step at first and wipes out what it starts from)
+    floor = float(tcfg.get("lr_min", 0.0)) / float(tcfg.get("lr", 1e-3))
+    if warmup > 0:  # linear warm-up, then the step decay down to lr_min (a warm start with fresh
+        # Adam moments otherwise moves every weight by ~lr per step at first and wipes out what
+        # it starts from)
         sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, lambda s: min(1.0, (s + 1) / warmup) * gamma ** (s // every))
+            opt, lambda s: min(1.0, (s + 1) / warmup) * max(floor, gamma ** (s // every)))
     else:
         sched = torch.optim.lr_scheduler.StepLR(opt, step_size=every, gamma=gamma)
     rng = np.random.default_rng(seed)
