@@ -43,14 +43,33 @@ fn assert_refused(run: &Output, needle: &str) {
 
 #[test]
 fn device_output_is_refused_and_untouched() {
-    let null = Path::new("/dev/null");
+    // As root, a private null device (c 1 3): a regression must not replace the system's
+    // /dev/null with a regular file. Otherwise /dev/null itself, which a user cannot replace.
+    let dir = tempfile::tempdir().unwrap();
+    let private = dir.path().join("null");
+    let made = Command::new("mknod")
+        .arg(&private)
+        .args(["c", "1", "3"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.trim_ascii() == b"0");
+    let null = match (made, root) {
+        (true, _) => private.as_path(),
+        (false, false) => Path::new("/dev/null"),
+        (false, true) => panic!("root but mknod failed: refusing to test on /dev/null"),
+    };
     for extra in MODES {
         let run = mesh(null, extra);
         assert_refused(&run, "a character device");
         let md = fs::symlink_metadata(null).unwrap();
         assert!(
             md.file_type().is_char_device(),
-            "/dev/null is still a device"
+            "{} is still a device",
+            null.display()
         );
     }
 }

@@ -79,8 +79,9 @@ fn another_input_of_the_same_size_starts_over() {
         let a = dir.path().join("a.ply");
         let b = dir.path().join("b.ply");
         write_points(&a, pts.clone());
-        // the same number of points, mirrored: same size, same point count, other surface
-        write_points(&b, pts.iter().map(|p| [-p[0], p[1], p[2]]).collect());
+        // the same points in reverse order: same size, same tiles, other indices (the old
+        // key, point count plus options, took over a's connectivity)
+        write_points(&b, pts.iter().rev().copied().collect());
         assert_eq!(
             fs::metadata(&a).unwrap().len(),
             fs::metadata(&b).unwrap().len()
