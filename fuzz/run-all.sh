@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(ply xyz off obj model_import state_record)
+[ ${#targets[@]} -eq 0 ] && targets=(state_record ply xyz off obj model_import)
 logdir=${LOGDIR:-/tmp/fuzz-logs}
 mkdir -p "$logdir"
 # Build once, then run the binaries: a source edit mid-campaign does not trigger rebuilds.

@@ -69,6 +69,15 @@ fn fresh(input: &Path, out: &Path, extra: &[&str]) -> Vec<u8> {
     fs::read(out).unwrap()
 }
 
+/// `--resume` on `input` takes nothing over and gives the mesh of a fresh run.
+fn assert_starts_over(input: &Path, dir: &Path, args: &[String], extra: &[&str]) {
+    let out = dir.join("out.ply");
+    let err = resumed(input, &out, args);
+    assert!(!err.contains("resuming"), "took over stale tiles: {err}");
+    let want = fresh(input, &dir.join("fresh.ply"), extra);
+    assert_eq!(fs::read(&out).unwrap(), want, "{extra:?}");
+}
+
 const MODES: [&[&str]; 2] = [&[], &["--spill-above", "1000"]];
 
 #[test]
@@ -87,11 +96,7 @@ fn another_input_of_the_same_size_starts_over() {
             fs::metadata(&b).unwrap().len()
         );
         let args = killed_run(&a, dir.path(), extra);
-        let out = dir.path().join("out.ply");
-        let err = resumed(&b, &out, &args);
-        assert!(!err.contains("resuming"), "took over a's tiles: {err}");
-        let want = fresh(&b, &dir.path().join("fresh.ply"), extra);
-        assert_eq!(fs::read(&out).unwrap(), want, "{extra:?}");
+        assert_starts_over(&b, dir.path(), &args, extra);
     }
 }
 
@@ -120,11 +125,7 @@ fn in_place_edit_with_mtime_put_back_starts_over() {
             .set_modified(mtime)
             .unwrap();
         assert_eq!(fs::metadata(&input).unwrap().modified().unwrap(), mtime);
-        let out = dir.path().join("out.ply");
-        let err = resumed(&input, &out, &args);
-        assert!(!err.contains("resuming"), "took over stale tiles: {err}");
-        let want = fresh(&input, &dir.path().join("fresh.ply"), extra);
-        assert_eq!(fs::read(&out).unwrap(), want, "{extra:?}");
+        assert_starts_over(&input, dir.path(), &args, extra);
     }
 }
 

@@ -13,13 +13,27 @@ fn kitten() -> PathBuf {
 }
 
 fn mesh(input: &Path, out: &Path, stream: &Path) -> Output {
+    mesh_tiles(input, out, stream, "2000")
+}
+
+fn mesh_tiles(input: &Path, out: &Path, stream: &Path, tile_points: &str) -> Output {
     Command::new(env!("CARGO_BIN_EXE_circmesh"))
         .args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
-        .args(["--tile-points", "2000", "--backend", "cpu", "-q"])
+        .args(["--tile-points", tile_points, "--backend", "cpu", "-q"])
         .args(["--stream", stream.to_str().unwrap()])
         .env("XDG_RUNTIME_DIR", "/tmp")
         .output()
         .unwrap()
+}
+
+/// A streamed run of the kitten that must succeed.
+fn mesh_ok(out: &Path, stream: &Path) {
+    let run = mesh(&kitten(), out, stream);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
 }
 
 /// Exit 1, one line naming the directory and `needle`, nothing written to `out`.
@@ -79,12 +93,7 @@ fn empty_directory_is_claimed_and_rerun_keeps_user_files() {
     let stream = dir.path().join("tiles");
     fs::create_dir(&stream).unwrap();
     let out = dir.path().join("out.ply");
-    let run = mesh(&kitten(), &out, &stream);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    mesh_ok(&out, &stream);
     assert!(stream.join(MARKER).is_file(), "the marker makes it ours");
     let first = names(&stream);
     assert!(first.iter().any(|n| n == "tile-00000.ply"), "{first:?}");
@@ -93,18 +102,7 @@ fn empty_directory_is_claimed_and_rerun_keeps_user_files() {
     fs::write(stream.join("tile-scan.ply"), b"user data").unwrap();
     fs::create_dir_all(stream.join(".state")).unwrap();
     fs::write(stream.join(".state/keep.txt"), b"keep").unwrap();
-    let run = Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args([
-            "mesh",
-            kitten().to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-        ])
-        .args(["--tile-points", "4000", "--backend", "cpu", "-q"])
-        .args(["--stream", stream.to_str().unwrap()])
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .unwrap();
+    let run = mesh_tiles(&kitten(), &out, &stream, "4000");
     assert!(
         run.status.success(),
         "{}",
@@ -139,12 +137,7 @@ fn second_run_on_a_locked_directory_fails_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let stream = dir.path().join("tiles");
     let out = dir.path().join("out.ply");
-    let run = mesh(&kitten(), &out, &stream);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    mesh_ok(&out, &stream);
     let before: Vec<(String, Vec<u8>)> = names(&stream)
         .into_iter()
         .map(|n| (n.clone(), fs::read(stream.join(&n)).unwrap()))

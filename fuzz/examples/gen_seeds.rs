@@ -184,11 +184,12 @@ fn readers() {
     }
     put(
         "ply",
-        "ascii-multiline-records.ply",
+        // one record per line (the reader refuses records split over lines), CRLF, blank lines
+        "ascii-crlf-records.ply",
         b"ply\r\nformat ascii 1.0\r\nobj_info x\r\nelement camera 1\r\nproperty float f\r\n\
           element vertex 3\r\nproperty float64 x\r\nproperty float32 y\r\nproperty int8 z\r\n\
           element face 1\r\nproperty list uint8 uint32 vertex_index\r\nend_header\r\n\
-          1.5\r\n0 0 1\r\n1e3 -2.5e-1\r\n3 0 0 -1\r\n3\r\n0 1\r\n2\r\n",
+          1.5\r\n0 0 1\r\n\r\n1e3 -2.5e-1 3\r\n0 0 -1\r\n3 0 1 2\r\n",
     );
 
     let mut xyz = String::new();
