@@ -151,3 +151,37 @@ fn model_that_is_a_device_or_too_large_is_refused_before_reading() {
     assert_one_line(&run, &["big.onnx", "at most 256 MB"]);
     assert!(!out.exists());
 }
+
+#[test]
+fn ply_declaring_more_points_than_fit_in_memory_goes_out_of_core() {
+    // the hidden --spill-above lowers "too many for memory" from 1M points to 1000 for the test
+    let dir = tempfile::tempdir().unwrap();
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
+    let out = dir.path().join("out.ply");
+    let run = circmesh(&[
+        "mesh",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--spill-above",
+        "1000",
+    ]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    assert!(err.contains(" tiles"), "meshed in tiles: {err}");
+    let mesh = circmesh::io::read_mesh(&out).unwrap();
+    assert!(circmesh::mesh::check_mesh(&mesh).is_manifold());
+    assert!(mesh.faces.len() > 9000, "{} faces", mesh.faces.len());
+    // without the lowered limit the same cloud is meshed in memory, untiled
+    let run = circmesh(&[
+        "mesh",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+    ]);
+    assert!(!String::from_utf8_lossy(&run.stderr).contains(" tiles"));
+}
