@@ -20,6 +20,12 @@ pub fn canonical_frame(rows: &[[f64; 3]]) -> [[f64; 3]; 3] {
     [e1, e2, nrm]
 }
 
+/// Unit normal of a point set: the smallest principal axis of its covariance (the normal of
+/// the least-squares plane), with the sign rule of the canonical frame.
+pub fn plane_normal(points: &[[f64; 3]]) -> [f64; 3] {
+    smallest_axis(&covariance(points))
+}
+
 /// `x' = R x`.
 #[inline]
 pub fn rotate(r: &[[f64; 3]; 3], x: [f64; 3]) -> [f64; 3] {

@@ -16,6 +16,10 @@ use std::time::Instant;
 pub struct MeshOptions {
     /// Cell confidence threshold; `None` uses the model's default.
     pub threshold: Option<f32>,
+    /// Cells down to this confidence (below `threshold`) are kept as second-chance candidates,
+    /// offered to the selection after the confident ones, where the mesh is still open.
+    /// `None` keeps only the confident cells.
+    pub second_chance: Option<f32>,
     /// Points whose patches are detected together (bounds activation memory).
     pub batch_points: usize,
     /// Mark NaN/Inf points unusable instead of refusing the cloud.
@@ -29,12 +33,15 @@ impl MeshOptions {
     pub const DEFAULT_MAX_HOLE: usize = 20;
     /// Default detection batch: ~8k patches keep the CPU backend's buffers near 100 MB.
     pub const DEFAULT_BATCH_POINTS: usize = 8192;
+    /// Lowest confidence of a second-chance cell (see bench/results/cracks.md).
+    pub const DEFAULT_SECOND_CHANCE: f32 = 0.4;
 }
 
 impl Default for MeshOptions {
     fn default() -> Self {
         MeshOptions {
             threshold: None,
+            second_chance: Some(Self::DEFAULT_SECOND_CHANCE),
             batch_points: Self::DEFAULT_BATCH_POINTS,
             drop_invalid: false,
             assemble: AssembleOptions {
@@ -155,27 +162,41 @@ pub fn mesh_cloud(
     // copy (same faces as at unit scale) and write the input points.
     let rescaled = crate::cloud::rescaled_pow2(&cloud.points, &validated.bbox);
     let points = rescaled.as_deref().unwrap_or(&cloud.points);
+    // second-chance cells: detected with the lower threshold, split again by confidence
+    let low = opts.second_chance.filter(|&t| t > 0.0 && t < threshold);
     let found = detect_candidates(
         points,
         &validated.usable,
         detector,
-        threshold,
+        low.unwrap_or(threshold),
         opts.batch_points,
         progress,
         &mut times,
     )?;
-    let (mut mesh, stats) = times.time("assemble", || assemble(points, &found, &opts.assemble));
+    let mut aopts = opts.assemble.clone();
+    if low.is_some() {
+        aopts.confident_threshold = Some(threshold);
+    }
+    let (mut mesh, stats) = times.time("assemble", || assemble(points, &found, &aopts));
     if rescaled.is_some() {
         mesh.vertices.clone_from(&cloud.points);
     }
     progress.detail(&format!(
-        "assembly: {} candidates, {} soup triangles\n  selection: {:?}\n  holes: {:?}\n  seconds: {:?}",
-        stats.candidates, stats.soup_triangles, stats.manifold, stats.holes, stats.seconds
+        "assembly: {} candidates, {} soup triangles\n  faces by source: {}\n  selection: {:?}\n  \
+         completion: {:?}\n  holes: {:?}\n  crack holes: {:?}\n  seconds: {:?}",
+        stats.candidates,
+        stats.soup_triangles,
+        stats.sources,
+        stats.manifold,
+        stats.complete,
+        stats.holes,
+        stats.crack_holes,
+        stats.seconds
     ));
     let summary = MeshSummary {
         points: cloud.points.len(),
         usable_points: validated.usable_count,
-        candidates: found.len(),
+        candidates: found.iter().filter(|c| c.confidence >= threshold).count(),
         report: stats.report.clone(),
         filled_holes: stats.holes.filled,
         backend: detector.name().to_string(),

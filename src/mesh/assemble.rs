@@ -1,9 +1,13 @@
-//! The assembly pipeline: soup → manifold selection → hole filling → orientation.
+//! The assembly pipeline: soup → manifold selection of the confident candidates → second
+//! chance → geometric proposals → cracks → hole filling → orientation (see [`super::complete`]).
 
 use super::checks::{check_faces, MeshReport};
-use super::holes::{fill_holes, HoleOptions, HoleStats};
+use super::complete::{cut_cracks, geometric, long_loops, second_chance};
+use super::complete::{CompleteOptions, CompleteStats};
+use super::holes::{fill_holes, fill_holes_where, HoleOptions, HoleStats};
 use super::manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
 use super::orient::{orient_faces, OrientStats};
+use super::proposals::PointIndex;
 use super::soup::TriangleSoup;
 use super::{Candidate, Mesh};
 use std::time::Instant;
@@ -22,6 +26,11 @@ pub struct AssembleOptions {
     pub repair_pinches: bool,
     /// Turn closed components so that their normals point outwards.
     pub orient_outward: bool,
+    /// Candidates below this confidence are *second chance*: offered only after the confident
+    /// ones are selected, where the mesh is still open. `None`: every candidate is confident.
+    pub confident_threshold: Option<f32>,
+    /// Geometric proposals and crack closing.
+    pub complete: CompleteOptions,
 }
 
 impl Default for AssembleOptions {
@@ -32,6 +41,8 @@ impl Default for AssembleOptions {
             min_quality: 0.0,
             repair_pinches: true,
             orient_outward: true,
+            confident_threshold: None,
+            complete: CompleteOptions::default(),
         }
     }
 }
@@ -41,6 +52,8 @@ impl Default for AssembleOptions {
 pub struct StageSeconds {
     pub soup: f64,
     pub select: f64,
+    /// Second chance, geometric proposals and crack cuts.
+    pub complete: f64,
     pub holes: f64,
     pub orient: f64,
     pub check: f64,
@@ -56,11 +69,68 @@ pub struct AssembleStats {
     pub soup_triangles: usize,
     pub manifold: ManifoldStats,
     pub holes: HoleStats,
+    /// Long loops closed because they are cracks (after `holes`).
+    pub crack_holes: HoleStats,
+    pub complete: CompleteStats,
+    pub sources: FaceSources,
     /// Faces removed by the final safety net (expected 0).
     pub safety_removed: usize,
     pub orient: OrientStats,
     pub report: MeshReport,
     pub seconds: StageSeconds,
+}
+
+/// How many output faces came from each source (before the safety net, expected to remove
+/// none).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FaceSources {
+    /// Selected from the candidates at or above the threshold (pinch repairs included).
+    pub confident: usize,
+    /// Candidates below the threshold, accepted where the mesh was open.
+    pub second_chance: usize,
+    /// Geometric proposals (crack cuts included).
+    pub geometric: usize,
+    /// Hole filling (small loops and cracks).
+    pub hole_filling: usize,
+}
+
+impl std::fmt::Display for FaceSources {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "confident {}, second chance {}, geometric {}, hole filling {}",
+            self.confident, self.second_chance, self.geometric, self.hole_filling
+        )
+    }
+}
+
+/// Candidates split by `threshold` into the confident soup and the second-chance soup (the
+/// triangles predicted only below it).
+fn split_soups(
+    candidates: &[Candidate],
+    threshold: Option<f32>,
+) -> (TriangleSoup, Option<TriangleSoup>) {
+    let Some(t) = threshold else {
+        return (TriangleSoup::from_candidates(candidates), None);
+    };
+    let (hi, lo): (Vec<Candidate>, Vec<Candidate>) =
+        candidates.iter().partition(|c| c.confidence >= t);
+    let conf = TriangleSoup::from_candidates(&hi);
+    let mut low = TriangleSoup::from_candidates(&lo);
+    low.dropped = 0;
+    // both sorted by key: drop from `low` what the confident soup holds
+    let mut j = 0;
+    low.triangles.retain(|t| {
+        while j < conf.triangles.len() && conf.triangles[j].key < t.key {
+            j += 1;
+        }
+        !(j < conf.triangles.len() && conf.triangles[j].key == t.key)
+    });
+    (conf, Some(low))
+}
+
+fn distinct(t: [u32; 3]) -> bool {
+    t[0] != t[1] && t[1] != t[2] && t[0] != t[2]
 }
 
 /// Builds an edge- and vertex-manifold mesh whose vertices are `vertices` (in order) from
@@ -75,9 +145,10 @@ pub fn assemble(
         candidates: candidates.len(),
         ..Default::default()
     };
-    let soup = TriangleSoup::from_candidates(candidates);
-    stats.dropped_candidates = soup.dropped;
-    stats.soup_triangles = soup.len();
+    let (soup, low) = split_soups(candidates, opts.confident_threshold);
+    stats.dropped_candidates =
+        candidates.len() - candidates.iter().filter(|c| distinct(c.tri)).count();
+    stats.soup_triangles = soup.len() + low.as_ref().map_or(0, |l| l.len());
     let t1 = Instant::now();
     let mopts = ManifoldOptions {
         min_dihedral_deg: opts.min_dihedral_deg,
@@ -88,13 +159,57 @@ pub fn assemble(
     let (mut faces, mstats) = select_manifold(vertices, &soup, &mopts);
     drop(soup);
     stats.manifold = mstats;
+    stats.sources.confident = faces.len();
     let t2 = Instant::now();
+    let c = &opts.complete;
+    if let Some(low) = low {
+        second_chance(vertices, &mut faces, low, &mopts, &mut stats.complete);
+    }
+    let index = (c.proposals || c.close_cracks).then(|| PointIndex::new(vertices));
+    if let (true, Some(index)) = (c.proposals, &index) {
+        geometric(vertices, &mut faces, index, c, &mopts, &mut stats.complete);
+    }
+    if let (true, Some(index)) = (c.close_cracks, &index) {
+        cut_cracks(
+            vertices,
+            &mut faces,
+            index,
+            opts.max_hole,
+            c,
+            &mopts,
+            &mut stats.complete,
+        );
+    }
+    stats.sources.second_chance = stats.complete.second_faces;
+    stats.sources.geometric = stats.complete.geometric_faces;
+    let t2b = Instant::now();
     let hopts = HoleOptions {
         max_hole: opts.max_hole,
         min_dihedral_deg: opts.min_dihedral_deg,
         ..Default::default()
     };
     stats.holes = fill_holes(vertices, &mut faces, &hopts);
+    if let (true, Some(index)) = (c.close_cracks, &index) {
+        // what is left of the cracks, whatever its length, when one normal fits it
+        let mut closable: Vec<u32> = long_loops(vertices, &faces, index, opts.max_hole, &c.crack)
+            .into_iter()
+            .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
+            .filter_map(|(lp, _)| lp.iter().min().copied())
+            .collect();
+        closable.sort_unstable();
+        if !closable.is_empty() {
+            let all = HoleOptions {
+                max_hole: usize::MAX,
+                ..hopts.clone()
+            };
+            stats.crack_holes = fill_holes_where(vertices, &mut faces, &all, |lp| {
+                lp.iter()
+                    .min()
+                    .is_some_and(|v| closable.binary_search(v).is_ok())
+            });
+        }
+    }
+    stats.sources.hole_filling = stats.holes.faces_added + stats.crack_holes.faces_added;
     let t3 = Instant::now();
     stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
     let t4 = Instant::now();
@@ -124,7 +239,8 @@ pub fn assemble(
     stats.seconds = StageSeconds {
         soup: (t1 - t0).as_secs_f64(),
         select: (t2 - t1).as_secs_f64(),
-        holes: (t3 - t2).as_secs_f64(),
+        complete: (t2b - t2).as_secs_f64(),
+        holes: (t3 - t2b).as_secs_f64(),
         orient: (t4 - t3).as_secs_f64(),
         check: (t5 - t4).as_secs_f64(),
         total: (t5 - t0).as_secs_f64(),

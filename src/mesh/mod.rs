@@ -18,15 +18,20 @@ pub struct Candidate {
 
 pub mod assemble;
 pub mod checks;
+pub mod complete;
+pub mod cracks;
+pub mod extend;
 mod geom;
 pub mod holes;
 pub mod manifold;
 pub mod orient;
+pub mod proposals;
 pub mod soup;
 pub(crate) mod topo;
 
-pub use assemble::{assemble, AssembleOptions, AssembleStats, StageSeconds};
+pub use assemble::{assemble, AssembleOptions, AssembleStats, FaceSources, StageSeconds};
 pub use checks::{check_faces, check_faces_streamed, check_mesh, MeshReport};
+pub use complete::{CompleteOptions, CompleteStats};
 pub use holes::{boundary_loops, fill_holes, fill_holes_where, HoleOptions, HoleStats};
 pub use manifold::{
     enforce_manifold, enforce_manifold_keep, select_manifold, select_manifold_free_winding,

@@ -1,0 +1,129 @@
+//! Extension passes: a manifold mesh grown by a further, lower-ranked soup of triangles under
+//! the same rules as the first selection (edge- and vertex-manifold, orientable, no folds).
+//!
+//! The faces already selected are passed to [`select_manifold_free_winding`] as fixed faces,
+//! but only those touching a vertex of the new soup: their vertices' stars are then complete,
+//! every other vertex is frozen (takes no new face, not even a pinch repair), so the pass costs
+//! in proportion to the open region, not to the mesh. Each fixed face's orientation group is
+//! its connected component in the whole mesh, so a new face that would make a component
+//! non-orientable through a path outside the open region is still refused.
+
+use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
+use super::soup::TriangleSoup;
+use super::topo::UnionFind;
+use rayon::prelude::*;
+
+/// `true` for every vertex that can still take a face: it has no face, or one of its edges has
+/// a single face (its fan is open). `faces` must be edge- and vertex-manifold.
+pub fn open_vertices(n_vertices: usize, faces: &[[u32; 3]]) -> Vec<bool> {
+    let mut edges: Vec<u64> = faces
+        .par_iter()
+        .flat_map_iter(|t| (0..3).map(move |i| super::topo::ekey(t[i], t[(i + 1) % 3])))
+        .collect();
+    edges.par_sort_unstable();
+    let mut used = vec![false; n_vertices];
+    for t in faces {
+        for &v in t {
+            if let Some(u) = used.get_mut(v as usize) {
+                *u = true;
+            }
+        }
+    }
+    let mut open: Vec<bool> = used.iter().map(|&u| !u).collect();
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i + 1;
+        while j < edges.len() && edges[j] == edges[i] {
+            j += 1;
+        }
+        if j - i == 1 {
+            for v in [(edges[i] >> 32) as usize, edges[i] as u32 as usize] {
+                if let Some(o) = open.get_mut(v) {
+                    *o = true;
+                }
+            }
+        }
+        i = j;
+    }
+    open
+}
+
+/// Keeps the soup triangles whose three vertices are all open (`open[v]`): any other one would
+/// be refused by the selection anyway (a closed fan takes no more faces).
+pub fn retain_open(soup: &mut TriangleSoup, open: &[bool]) {
+    soup.triangles.retain(|t| {
+        t.key
+            .iter()
+            .all(|&v| open.get(v as usize).copied().unwrap_or(false))
+    });
+}
+
+/// Grows `faces` (edge- and vertex-manifold, consistently wound within each connected
+/// component) by the triangles of `extra` that the selection rules accept, in `extra`'s
+/// priority order, after all of `faces`. `faces` stays manifold and consistently wound (whole
+/// components may be flipped). Returns the selection counters; `faces` counts the faces added.
+pub fn extend_manifold(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    extra: &TriangleSoup,
+    opts: &ManifoldOptions,
+) -> ManifoldStats {
+    let nv = vertices.len();
+    if extra.is_empty() {
+        return ManifoldStats::default();
+    }
+    let mut in_soup = vec![false; nv];
+    for t in &extra.triangles {
+        for &v in &t.key {
+            if let Some(x) = in_soup.get_mut(v as usize) {
+                *x = true;
+            }
+        }
+    }
+    // connected components of the whole mesh (vertex-connected = edge-connected on a
+    // vertex-manifold mesh)
+    let mut uf = UnionFind::new(nv);
+    for t in faces.iter() {
+        if t.iter().all(|&v| (v as usize) < nv) {
+            uf.union(t[0], t[1]);
+            uf.union(t[0], t[2]);
+        }
+    }
+    let touching: Vec<u32> = faces
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| {
+            t.iter()
+                .any(|&v| in_soup.get(v as usize).copied().unwrap_or(false))
+        })
+        .map(|(f, _)| f as u32)
+        .collect();
+    let fixed: Vec<[u32; 3]> = touching.iter().map(|&f| faces[f as usize]).collect();
+    let group: Vec<u32> = fixed.iter().map(|t| uf.find(t[0])).collect();
+    let frozen: Vec<bool> = in_soup.iter().map(|&s| !s).collect();
+    let (sel, stats) = select_manifold_free_winding(vertices, extra, &fixed, &group, &frozen, opts);
+    // components whose fixed faces came back reversed are flipped as a whole
+    let mut flip_root = vec![false; 0];
+    for f in &sel.faces {
+        if let (Some(i), true) = (f.fixed, f.flipped) {
+            if flip_root.is_empty() {
+                flip_root = vec![false; nv];
+            }
+            flip_root[group[i as usize] as usize] = true;
+        }
+    }
+    if !flip_root.is_empty() {
+        for t in faces.iter_mut() {
+            if (t[0] as usize) < nv && flip_root[uf.find(t[0]) as usize] {
+                t.swap(1, 2);
+            }
+        }
+    }
+    faces.extend(
+        sel.faces
+            .iter()
+            .filter(|f| f.fixed.is_none())
+            .map(|f| f.tri),
+    );
+    stats
+}
