@@ -5,7 +5,7 @@
 #[path = "mesh_util.rs"]
 mod mesh_util;
 
-use circmesh::mesh::{assemble, check_mesh, AssembleOptions, Candidate, Mesh};
+use circmesh::mesh::{assemble, check_mesh, AssembleOptions, Candidate, CompleteOptions, Mesh};
 use mesh_util::*;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -96,11 +96,48 @@ fn check_result(
         .iter()
         .filter(|t| !cand_keys.contains(&key(**t)))
         .count();
+    // (second-chance faces are candidates; geometric proposals are not)
     assert!(
-        foreign <= stats.holes.faces_added + stats.manifold.pinch_faces,
+        foreign
+            <= stats.holes.faces_added
+                + stats.crack_holes.faces_added
+                + stats.manifold.pinch_faces
+                + stats.complete.pinch_faces
+                + stats.sources.geometric,
         "{name}: {foreign} faces from nowhere"
     );
+    let s = &stats.sources;
+    assert_eq!(
+        s.confident + s.second_chance + s.geometric + s.hole_filling,
+        mesh.faces.len(),
+        "{name}: faces by source {s:?}"
+    );
+    if opts.confident_threshold.is_none() {
+        assert_eq!(s.second_chance, 0, "{name}");
+    }
+    if !opts.complete.proposals && !opts.complete.close_cracks {
+        assert_eq!(s.geometric, 0, "{name}");
+    }
     mesh
+}
+
+/// Completion stages on, off, or with wide proposals (cracks up to 8 spacings).
+fn completion(seed: u64) -> CompleteOptions {
+    let mut c = CompleteOptions::default();
+    match seed % 4 {
+        0 => {}
+        1 => {
+            c.proposals = false;
+            c.close_cracks = false;
+        }
+        2 => {
+            c.proposal.max_radius = 4.0;
+            c.proposal.min_quality = 0.05;
+            c.crack.max_width = 8.0;
+        }
+        _ => c.close_cracks = false,
+    }
+    c
 }
 
 #[test]
@@ -116,6 +153,8 @@ fn random_knn_soups() {
             max_hole: [0, 3, 8, 20, 60][seed as usize % 5],
             min_dihedral_deg: [20.0, 0.0, 10.0][seed as usize % 3],
             repair_pinches: seed % 7 != 0,
+            confident_threshold: [None, Some(0.5), Some(0.8)][seed as usize % 3],
+            complete: completion(seed),
             ..Default::default()
         };
         let name = format!("knn seed {seed}");
@@ -149,6 +188,8 @@ fn dense_random_triples() {
         let opts = AssembleOptions {
             max_hole: [0, 5, 30][seed as usize % 3],
             min_dihedral_deg: [20.0, 0.0][seed as usize % 2],
+            confident_threshold: [None, Some(0.3), Some(0.7)][seed as usize % 3],
+            complete: completion(seed / 3),
             ..Default::default()
         };
         check_result(&format!("dense seed {seed}"), &pts, &cands, &opts);
@@ -178,6 +219,8 @@ fn corrupted_tori() {
         ));
         let opts = AssembleOptions {
             max_hole: [0, 4, 12, 40][seed as usize % 4],
+            confident_threshold: [None, Some(0.6)][seed as usize % 2],
+            complete: completion(seed / 2),
             ..Default::default()
         };
         check_result(&format!("torus seed {seed}"), &t.vertices, &cands, &opts);

@@ -62,6 +62,8 @@ pub struct CompleteStats {
     pub refused_vertex: usize,
     pub refused_fold: usize,
     pub refused_orientation: usize,
+    /// Pinch-repair faces of these passes (part of `second_faces` / `geometric_faces`).
+    pub pinch_faces: usize,
 }
 
 impl CompleteStats {
@@ -70,6 +72,7 @@ impl CompleteStats {
         self.refused_vertex += m.refused_vertex;
         self.refused_fold += m.refused_fold;
         self.refused_orientation += m.refused_orientation;
+        self.pinch_faces += m.pinch_faces;
     }
 }
 

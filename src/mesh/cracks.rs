@@ -1,9 +1,11 @@
 //! Cracks versus openings: which boundary loops longer than `max_hole` are closed.
 //!
 //! A loop is measured, never judged by its length:
-//! - *width*: for each loop vertex, the distance to the nearest vertex of the same loop that is
-//!   at least [`CrackOptions::min_steps`] loop steps away (across the loop, not along it),
-//!   relative to the loop's spacing `s` (median boundary edge length);
+//! - *width*: for each loop vertex, the distance to the nearest vertex of the same loop that
+//!   lies *across* it: at least [`CrackOptions::min_steps`] loop steps away and at least
+//!   [`CrackOptions::min_detour`] times farther along the loop than in space (a straight or
+//!   gently curved border, a corner, a round hole are never across themselves; the two sides
+//!   of a crack are), relative to the loop's spacing `s` (median boundary edge length);
 //! - *planarity*: RMS distance of the loop vertices to their least-squares plane, relative to
 //!   the loop's radius (RMS distance to its centroid);
 //! - *points inside*: points used by no face among the loop vertices' nearest neighbours.
@@ -30,6 +32,8 @@ pub struct CrackOptions {
     pub min_across: f64,
     /// Loop steps that separate "across" from "along".
     pub min_steps: usize,
+    /// Along-the-loop distance over straight distance that makes two loop vertices "across".
+    pub min_detour: f64,
     /// One point inside per this many loop edges makes the loop a crack.
     pub inside_per_edges: usize,
     /// Share of vertices with a vertex across that suffices when there are points inside.
@@ -45,7 +49,8 @@ impl Default for CrackOptions {
         Self {
             max_width: 4.0,
             min_across: 0.75,
-            min_steps: 4,
+            min_steps: 3,
+            min_detour: 3.0,
             inside_per_edges: 8,
             min_across_inside: 0.4,
             max_planarity: 0.35,
@@ -82,9 +87,17 @@ pub fn classify_loop(
 ) -> LoopGeometry {
     let n = lp.len();
     let p = |v: u32| vertices[v as usize];
-    let mut lens: Vec<f64> = (0..n)
+    let edge_len: Vec<f64> = (0..n)
         .map(|i| norm2(sub(p(lp[i]), p(lp[(i + 1) % n]))).sqrt())
         .collect();
+    // arc length from lp[0] to lp[i]
+    let mut arc = Vec::with_capacity(n + 1);
+    arc.push(0.0);
+    for l in &edge_len {
+        arc.push(arc[arc.len() - 1] + l);
+    }
+    let total = arc[n];
+    let mut lens = edge_len;
     lens.sort_unstable_by(f64::total_cmp);
     let spacing = lens.get(n / 2).copied().unwrap_or(0.0);
     let pos: FxMap<u32, usize> = {
@@ -104,8 +117,11 @@ pub fn classify_loop(
         for &(d2, w) in &nb {
             if let Some(&j) = pos.get(&w) {
                 let steps = i.abs_diff(j).min(n - i.abs_diff(j));
-                if steps >= opts.min_steps {
-                    best = best.min(d2.sqrt());
+                let along = (arc[i] - arc[j]).abs();
+                let along = along.min(total - along);
+                let d = d2.sqrt();
+                if steps >= opts.min_steps && along >= opts.min_detour * d {
+                    best = best.min(d);
                 }
             } else if !used.get(w as usize).copied().unwrap_or(true) {
                 inside.insert(w, ());

@@ -1,0 +1,291 @@
+//! Meshes without cracks (issue 12): what the detector left open is finished by second-chance
+//! candidates and geometric proposals, cracks of any length are closed, openings keep their
+//! borders, and the mesh stays edge- and vertex-manifold throughout.
+
+#[path = "mesh_util.rs"]
+mod mesh_util;
+
+use circmesh::cloud::PointCloud;
+use circmesh::detect::CpuDetector;
+use circmesh::mesh::{
+    assemble, boundary_loops, check_mesh, AssembleOptions, CompleteOptions, Mesh,
+};
+use circmesh::progress::Progress;
+use circmesh::{mesh_cloud, MeshOptions};
+use mesh_util::*;
+use rand::Rng;
+use std::f64::consts::{PI, TAU};
+
+fn assert_manifold(name: &str, mesh: &Mesh) -> circmesh::mesh::MeshReport {
+    let rep = check_mesh(mesh);
+    assert_eq!(rep.non_manifold_edges, 0, "{name}: {rep:?}");
+    assert_eq!(rep.non_manifold_vertices, 0, "{name}: {rep:?}");
+    assert_eq!(rep.degenerate_faces, 0, "{name}: {rep:?}");
+    assert_eq!(rep.duplicate_faces, 0, "{name}: {rep:?}");
+    assert_eq!(rep.inconsistent_edges, 0, "{name}: {rep:?}");
+    rep
+}
+
+fn without_completion() -> AssembleOptions {
+    AssembleOptions {
+        complete: CompleteOptions {
+            proposals: false,
+            close_cracks: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// A torus grid whose faces across two full rings of columns are missing: two cracks, each
+/// one or two spacings wide and as long as the torus is round (far longer than `max_hole`).
+#[test]
+fn long_cracks_of_a_torus_are_closed() {
+    let t = torus(60, 24, 3);
+    let nv = 24;
+    let cracked: Vec<[u32; 3]> = t
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(f, _)| {
+            let column = f / (2 * nv);
+            column != 10 && column != 40 && column != 41
+        })
+        .map(|(_, t)| *t)
+        .collect();
+    let mut r = rng(8);
+    let cands = candidates_from_faces(&cracked, &mut r, (0.85, 1.0));
+    let (before, _) = assemble(&t.vertices, &cands, &without_completion());
+    let rb = assert_manifold("before", &before);
+    assert!(rb.boundary_edges >= 4 * 24, "{rb:?}");
+    let (after, stats) = assemble(&t.vertices, &cands, &AssembleOptions::default());
+    let ra = assert_manifold("after", &after);
+    eprintln!(
+        "torus cracks: boundary edges {} -> {}; {}",
+        rb.boundary_edges, ra.boundary_edges, stats.sources
+    );
+    assert_eq!(ra.boundary_edges, 0, "{ra:?} {:?}", stats.complete);
+    assert!(stats.sources.geometric > 0);
+    assert_eq!(ra.faces, t.faces.len());
+}
+
+/// A square grid with a round hole of radius 6 spacings, and the grid's outer border: both are
+/// openings and stay open however many proposals are made; nothing is bridged over the hole.
+#[test]
+fn openings_keep_their_borders() {
+    let n = 40usize;
+    let mut r = rng(4);
+    let mut vertices = Vec::new();
+    let mut index = vec![u32::MAX; n * n];
+    let (cx, cy, rad) = (20.0, 20.0, 6.0);
+    for i in 0..n {
+        for j in 0..n {
+            let (x, y) = (i as f64, j as f64);
+            if (x - cx).hypot(y - cy) < rad {
+                continue;
+            }
+            index[i * n + j] = vertices.len() as u32;
+            vertices.push([
+                x + r.random_range(-0.1..0.1),
+                y + r.random_range(-0.1..0.1),
+                0.0,
+            ]);
+        }
+    }
+    let mut faces = Vec::new();
+    for i in 0..n - 1 {
+        for j in 0..n - 1 {
+            let q = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(a, b)| index[a * n + b]);
+            if q.contains(&u32::MAX) {
+                continue;
+            }
+            faces.push([q[0], q[1], q[2]]);
+            faces.push([q[0], q[2], q[3]]);
+        }
+    }
+    let truth = check_mesh(&Mesh {
+        vertices: vertices.clone(),
+        faces: faces.clone(),
+    });
+    // the detector misses a few faces here and there
+    let kept: Vec<[u32; 3]> = faces
+        .iter()
+        .copied()
+        .filter(|_| r.random_bool(0.9))
+        .collect();
+    let cands = candidates_from_faces(&kept, &mut r, (0.85, 1.0));
+    let (mesh, stats) = assemble(&vertices, &cands, &AssembleOptions::default());
+    let rep = assert_manifold("grid", &mesh);
+    eprintln!(
+        "open grid: {} boundary edges (truth {}); {}; {:?}",
+        rep.boundary_edges, truth.boundary_edges, stats.sources, stats.complete
+    );
+    // the two borders are still there (a proposal may cut off a border vertex whose faces
+    // were missed), the holes the detector left inside are closed
+    let loops = boundary_loops(vertices.len(), &mesh.faces);
+    assert_eq!(loops.len(), 2, "{loops:?}");
+    assert!(stats.complete.long_loops == 2 && stats.complete.crack_loops == 0);
+    assert!(rep.boundary_edges <= truth.boundary_edges, "{rep:?}");
+    assert!(rep.boundary_edges * 100 >= truth.boundary_edges * 90, "{rep:?}");
+    assert!(rep.faces * 100 >= faces.len() * 99, "{} of {}", rep.faces, faces.len());
+    // no face over the hole
+    for t in &mesh.faces {
+        let c = t.iter().fold([0.0; 2], |a, &v| {
+            let p = vertices[v as usize];
+            [a[0] + p[0] / 3.0, a[1] + p[1] / 3.0]
+        });
+        assert!((c[0] - cx).hypot(c[1] - cy) > rad - 1.0, "face {t:?} over the hole");
+    }
+}
+
+/// The same rules hold for second-chance and proposed faces on random, conflicting soups over
+/// surfaces with holes: 0 non-manifold edges and vertices, consistent windings.
+#[test]
+fn new_candidates_stay_manifold_on_holed_tori() {
+    for seed in 0..40u64 {
+        let mut r = rng(9000 + seed);
+        let t = torus(r.random_range(8..40), r.random_range(6..20), seed);
+        // holes: faces around a few random vertices dropped
+        let mut faces = t.faces.clone();
+        for _ in 0..r.random_range(1..6) {
+            let v = r.random_range(0..t.vertices.len()) as u32;
+            let around: Vec<u32> = faces
+                .iter()
+                .filter(|f| f.contains(&v))
+                .flat_map(|f| f.iter().copied())
+                .collect();
+            faces.retain(|f| !f.iter().any(|w| around.contains(w)));
+        }
+        let mut cands = candidates_from_faces(&faces, &mut r, (0.0, 1.0));
+        cands.retain(|_| r.random_bool(0.8));
+        let n_noise = r.random_range(0..t.faces.len());
+        cands.extend(noise_candidates(
+            t.vertices.len(),
+            &t.faces,
+            n_noise,
+            &mut r,
+            (0.0, 0.9),
+        ));
+        let mut opts = AssembleOptions {
+            max_hole: [0, 6, 20][seed as usize % 3],
+            confident_threshold: Some(0.5),
+            ..Default::default()
+        };
+        if seed % 2 == 1 {
+            opts.complete.proposal.max_radius = 5.0;
+            opts.complete.proposal.min_quality = 0.0;
+            opts.complete.proposal.max_tilt_deg = 90.0;
+        }
+        let (mesh, stats) = assemble(&t.vertices, &cands, &opts);
+        let name = format!("holed torus {seed}");
+        assert_manifold(&name, &mesh);
+        assert_eq!(stats.safety_removed, 0, "{name}: {stats:?}");
+        assert_eq!(stats.orient.non_orientable, 0, "{name}");
+    }
+}
+
+fn sphere_white_noise(n: usize, seed: u64) -> PointCloud {
+    let mut r = rng(seed);
+    let points = (0..n)
+        .map(|_| {
+            let z: f64 = r.random_range(-1.0..1.0);
+            let phi: f64 = r.random_range(0.0..TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    PointCloud { points }
+}
+
+fn v1_options(complete: bool) -> MeshOptions {
+    let mut o = MeshOptions::default();
+    if !complete {
+        o.second_chance = None;
+        o.assemble = without_completion();
+    }
+    o
+}
+
+/// A sphere sampled by white noise (uniform random points): the shipped detector leaves holes
+/// and cracks; finishing the surface leaves far fewer boundary edges.
+#[test]
+fn white_noise_sphere_ends_with_far_fewer_boundary_edges() {
+    let det = CpuDetector::new(circmesh::shipped::shipped_model().unwrap());
+    let cloud = sphere_white_noise(4000, 21);
+    let hidden = Progress::hidden();
+    let (m0, s0) = mesh_cloud(&cloud, &det, &v1_options(false), &hidden).unwrap();
+    let (m1, s1) = mesh_cloud(&cloud, &det, &v1_options(true), &hidden).unwrap();
+    let r0 = assert_manifold("v1", &m0);
+    let r1 = assert_manifold("finished", &m1);
+    eprintln!(
+        "white-noise sphere: boundary edges {} -> {}, faces {} -> {}",
+        r0.boundary_edges, r1.boundary_edges, r0.faces, r1.faces
+    );
+    assert_eq!(s0.report, r0);
+    assert_eq!(s1.report, r1);
+    assert!(r0.boundary_edges > 100, "{r0:?}");
+    assert!(
+        r1.boundary_edges * 4 <= r0.boundary_edges,
+        "{} -> {}",
+        r0.boundary_edges,
+        r1.boundary_edges
+    );
+    // a sphere: Euler characteristic 2 when closed; at least far closer to it
+    assert!(r1.faces > r0.faces);
+}
+
+/// A spherical cap (an open surface, 120 degrees wide) sampled by white noise keeps its rim:
+/// one long boundary loop remains, near the rim, and no face leaves the cap.
+#[test]
+fn open_cap_keeps_its_rim() {
+    let det = CpuDetector::new(circmesh::shipped::shipped_model().unwrap());
+    let mut r = rng(33);
+    let zmin = (PI / 3.0).cos();
+    let points: Vec<[f64; 3]> = (0..3000)
+        .map(|_| {
+            let z: f64 = r.random_range(zmin..1.0);
+            let phi: f64 = r.random_range(0.0..TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    let cloud = PointCloud {
+        points: points.clone(),
+    };
+    let (m, _) = mesh_cloud(&cloud, &det, &v1_options(true), &Progress::hidden()).unwrap();
+    assert_manifold("cap", &m);
+    let loops = boundary_loops(m.vertices.len(), &m.faces);
+    let rim_len = TAU * (1.0 - zmin * zmin).sqrt();
+    let longest = loops
+        .iter()
+        .max_by_key(|l| l.len())
+        .expect("the rim is a boundary loop");
+    // the longest loop runs along the rim, all around it
+    let near_rim = longest
+        .iter()
+        .filter(|&&v| points[v as usize][2] < zmin + 0.08)
+        .count();
+    assert!(
+        near_rim * 10 >= longest.len() * 8,
+        "{near_rim} of {}",
+        longest.len()
+    );
+    // nothing bridges the rim: every face lies on the sphere (a lid would cut inside it)
+    for t in &m.faces {
+        let c = t.iter().fold([0.0; 3], |a, &v| {
+            let p = points[v as usize];
+            [a[0] + p[0] / 3.0, a[1] + p[1] / 3.0, a[2] + p[2] / 3.0]
+        });
+        let r = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+        assert!(r > 0.97, "face {t:?} off the cap (centroid radius {r})");
+    }
+    let mut length = 0.0;
+    for i in 0..longest.len() {
+        let (a, b) = (
+            points[longest[i] as usize],
+            points[longest[(i + 1) % longest.len()] as usize],
+        );
+        length += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    }
+    assert!(length >= rim_len * 0.9, "rim loop {length} of {rim_len}");
+}
