@@ -163,7 +163,10 @@ pub fn mesh_cloud(
     let rescaled = crate::cloud::rescaled_pow2(&cloud.points, &validated.bbox);
     let points = rescaled.as_deref().unwrap_or(&cloud.points);
     // second-chance cells: detected with the lower threshold, split again by confidence
-    let sc = std::env::var("CM_SC").ok().map(|v| v.parse::<f32>().unwrap()).or(opts.second_chance);
+    let sc = std::env::var("CM_SC")
+        .ok()
+        .map(|v| v.parse::<f32>().unwrap())
+        .or(opts.second_chance);
     let low = sc.filter(|&t| t > 0.0 && t < threshold);
     let found = detect_candidates(
         points,
@@ -176,12 +179,25 @@ pub fn mesh_cloud(
     )?;
     let mut aopts = opts.assemble.clone();
     // TUNING-HACK
-    if let Ok(v) = std::env::var("CM_ROUNDS") { aopts.complete.rounds = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("CM_RADIUS") { aopts.complete.proposal.max_radius = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("CM_Q") { aopts.complete.proposal.min_quality = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("CM_TILT") { aopts.complete.proposal.max_tilt_deg = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("CM_K") { aopts.complete.proposal.k = v.parse().unwrap(); }
-    if std::env::var("CM_OFF").is_ok() { aopts.complete.proposals = false; aopts.complete.close_cracks = false; }
+    if let Ok(v) = std::env::var("CM_ROUNDS") {
+        aopts.complete.rounds = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("CM_RADIUS") {
+        aopts.complete.proposal.max_radius = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("CM_Q") {
+        aopts.complete.proposal.min_quality = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("CM_TILT") {
+        aopts.complete.proposal.max_tilt_deg = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("CM_K") {
+        aopts.complete.proposal.k = v.parse().unwrap();
+    }
+    if std::env::var("CM_OFF").is_ok() {
+        aopts.complete.proposals = false;
+        aopts.complete.close_cracks = false;
+    }
     if low.is_some() {
         aopts.confident_threshold = Some(threshold);
     }

@@ -126,15 +126,26 @@ fn openings_keep_their_borders() {
     assert_eq!(loops.len(), 2, "{loops:?}");
     assert!(stats.complete.long_loops == 2 && stats.complete.crack_loops == 0);
     assert!(rep.boundary_edges <= truth.boundary_edges, "{rep:?}");
-    assert!(rep.boundary_edges * 100 >= truth.boundary_edges * 90, "{rep:?}");
-    assert!(rep.faces * 100 >= faces.len() * 99, "{} of {}", rep.faces, faces.len());
+    assert!(
+        rep.boundary_edges * 100 >= truth.boundary_edges * 90,
+        "{rep:?}"
+    );
+    assert!(
+        rep.faces * 100 >= faces.len() * 99,
+        "{} of {}",
+        rep.faces,
+        faces.len()
+    );
     // no face over the hole
     for t in &mesh.faces {
         let c = t.iter().fold([0.0; 2], |a, &v| {
             let p = vertices[v as usize];
             [a[0] + p[0] / 3.0, a[1] + p[1] / 3.0]
         });
-        assert!((c[0] - cx).hypot(c[1] - cy) > rad - 1.0, "face {t:?} over the hole");
+        assert!(
+            (c[0] - cx).hypot(c[1] - cy) > rad - 1.0,
+            "face {t:?} over the hole"
+        );
     }
 }
 

@@ -191,10 +191,11 @@ pub fn assemble(
     stats.holes = fill_holes(vertices, &mut faces, &hopts);
     if let (true, Some(index)) = (c.close_cracks, &index) {
         // what is left of the cracks, whatever its length, when one normal fits it
-        let mut closable: Vec<u32> = long_loops(vertices, &faces, index, opts.max_hole, &c.crack)
+        let (boundary, _, long) = long_loops(vertices, &faces, index, opts.max_hole, &c.crack);
+        let mut closable: Vec<u32> = long
             .into_iter()
             .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
-            .filter_map(|(lp, _)| lp.iter().min().copied())
+            .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
             .collect();
         closable.sort_unstable();
         if !closable.is_empty() {

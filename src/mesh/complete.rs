@@ -10,7 +10,7 @@
 //! Every stage adds faces through [`extend_manifold`] (the selection's rules: edge- and
 //! vertex-manifold, orientable, no folds) and never removes one, so each face has one source.
 
-use super::cracks::{classify_loop, CrackOptions, LoopGeometry};
+use super::cracks::{classify_loop, zipper_candidates, Boundary, CrackOptions, LoopGeometry};
 use super::extend::{extend_manifold, open_vertices, retain_open};
 use super::holes::boundary_loops;
 use super::manifold::{ManifoldOptions, ManifoldStats};
@@ -150,14 +150,15 @@ pub fn geometric(
     }
 }
 
-/// The loops longer than `max_hole` with their geometry.
+/// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
+/// than `max_hole` (by loop index).
 pub fn long_loops(
     vertices: &[[f64; 3]],
     faces: &[[u32; 3]],
     index: &PointIndex,
     max_hole: usize,
     copts: &CrackOptions,
-) -> Vec<(Vec<u32>, LoopGeometry)> {
+) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
     let nv = vertices.len();
     let mut used = vec![false; nv];
     for t in faces {
@@ -167,14 +168,17 @@ pub fn long_loops(
             }
         }
     }
-    boundary_loops(nv, faces)
-        .into_iter()
-        .filter(|lp| lp.len() > max_hole)
-        .map(|lp| {
-            let g = classify_loop(vertices, index, &used, &lp, copts);
-            (lp, g)
+    let boundary = Boundary::new(vertices, boundary_loops(nv, faces));
+    let long = (0..boundary.loops.len())
+        .filter(|&l| boundary.loops[l].len() > max_hole)
+        .map(|l| {
+            (
+                l,
+                classify_loop(vertices, index, &used, &boundary, l, copts),
+            )
         })
-        .collect()
+        .collect();
+    (boundary, used, long)
 }
 
 /// Crack stage, first half: proposals across every crack (wider radius: up to the crack
@@ -188,7 +192,7 @@ pub fn cut_cracks(
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
 ) {
-    let loops = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
     stats.long_loops = loops.len();
     stats.crack_loops = loops.iter().filter(|(_, g)| g.crack).count();
     if stats.crack_loops == 0 {
@@ -197,8 +201,8 @@ pub fn cut_cracks(
     let open = open_vertices(vertices.len(), faces);
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
-    for (lp, _) in loops.iter().filter(|(_, g)| g.crack) {
-        for &v in lp {
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        for &v in &boundary.loops[*l] {
             seeds.push(v);
             index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
             seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
@@ -212,6 +216,19 @@ pub fn cut_cracks(
         ..opts.proposal.clone()
     };
     let before = stats.geometric_faces;
+    // zip along each crack first, then what proposals across it still find
+    let mut zip = Vec::new();
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        zipper_candidates(vertices, index, &used, &boundary, *l, &opts.crack, &mut zip);
+    }
+    let zip = TriangleSoup::from_candidates(&zip);
+    stats.geometric_offered += zip.len();
+    let n0 = faces.len();
+    let m = extend_manifold(vertices, faces, &zip, mopts);
+    stats.count(&m);
+    stats.geometric_faces += faces.len() - n0;
+    let open = open_vertices(vertices.len(), faces);
+    seeds.retain(|&v| open[v as usize]);
     proposal_round(vertices, faces, index, &open, &seeds, &popts, mopts, stats);
     stats.crack_cut_faces = stats.geometric_faces - before;
 }

@@ -1,11 +1,13 @@
 //! Cracks versus openings: which boundary loops longer than `max_hole` are closed.
 //!
 //! A loop is measured, never judged by its length:
-//! - *width*: for each loop vertex, the distance to the nearest vertex of the same loop that
-//!   lies *across* it: at least [`CrackOptions::min_steps`] loop steps away and at least
-//!   [`CrackOptions::min_detour`] times farther along the loop than in space (a straight or
-//!   gently curved border, a corner, a round hole are never across themselves; the two sides
-//!   of a crack are), relative to the loop's spacing `s` (median boundary edge length);
+//! - *width*: for each loop vertex, the distance to the nearest boundary vertex *across* it,
+//!   relative to the loop's spacing `s` (median boundary edge length): a vertex of another
+//!   boundary loop (a crack that runs all around a part, e.g. the missing rim of a blade
+//!   thinner than the spacing, leaves one loop on each side), or of the same loop at least
+//!   [`CrackOptions::min_steps`] loop steps away and at least [`CrackOptions::min_detour`]
+//!   times farther along the loop than in space (a straight or gently curved border, a corner,
+//!   a round hole are never across themselves; the two sides of a crack are);
 //! - *planarity*: RMS distance of the loop vertices to their least-squares plane, relative to
 //!   the loop's radius (RMS distance to its centroid);
 //! - *points inside*: points used by no face among the loop vertices' nearest neighbours.
@@ -19,9 +21,10 @@
 //! cut by proposals across it, then what is left is triangulated as a whole only when it is
 //! near-planar (at most `max_planarity`), since ear clipping needs one normal for the loop.
 
-use super::geom::{norm2, sub, P3};
-use super::proposals::PointIndex;
+use super::geom::{norm2, sub, triangle_quality, P3};
+use super::proposals::{circumradius, PointIndex};
 use super::topo::{fx_map_with_capacity, FxMap};
+use super::Candidate;
 
 /// Options of [`classify_loop`].
 #[derive(Debug, Clone, PartialEq)]
@@ -76,67 +79,114 @@ pub struct LoopGeometry {
     pub crack: bool,
 }
 
-/// Measures loop `lp` (vertex sequence of a boundary loop) and decides crack or opening.
-/// `used[v]`: vertex `v` has a face.
+/// The boundary loops of a mesh, with each loop vertex's loop and position.
+pub struct Boundary {
+    pub loops: Vec<Vec<u32>>,
+    at: FxMap<u32, (u32, u32)>,
+    /// Arc length along each loop from its first vertex (one more entry than the loop).
+    arcs: Vec<Vec<f64>>,
+    /// Median edge length of each loop.
+    pub spacing: Vec<f64>,
+}
+
+impl Boundary {
+    pub fn new(vertices: &[[f64; 3]], loops: Vec<Vec<u32>>) -> Self {
+        let mut at = fx_map_with_capacity(loops.iter().map(Vec::len).sum());
+        let mut arcs = Vec::with_capacity(loops.len());
+        let mut spacing = Vec::with_capacity(loops.len());
+        for (l, lp) in loops.iter().enumerate() {
+            let n = lp.len();
+            let p = |v: u32| vertices[v as usize];
+            let mut lens: Vec<f64> = (0..n)
+                .map(|i| norm2(sub(p(lp[i]), p(lp[(i + 1) % n]))).sqrt())
+                .collect();
+            let mut arc = Vec::with_capacity(n + 1);
+            arc.push(0.0);
+            for x in &lens {
+                arc.push(arc[arc.len() - 1] + x);
+            }
+            lens.sort_unstable_by(f64::total_cmp);
+            spacing.push(lens.get(n / 2).copied().unwrap_or(0.0));
+            arcs.push(arc);
+            for (i, &v) in lp.iter().enumerate() {
+                at.insert(v, (l as u32, i as u32));
+            }
+        }
+        Boundary {
+            loops,
+            at,
+            arcs,
+            spacing,
+        }
+    }
+
+    /// For each vertex of loop `l`, up to `keep` boundary vertices across from it within
+    /// `max_width` spacings, nearest first; also the unused points among their neighbours.
+    fn across(
+        &self,
+        vertices: &[[f64; 3]],
+        index: &PointIndex,
+        used: &[bool],
+        l: usize,
+        opts: &CrackOptions,
+        keep: usize,
+    ) -> (Vec<Vec<(f64, u32)>>, usize) {
+        let lp = &self.loops[l];
+        let (n, arc, s) = (lp.len(), &self.arcs[l], self.spacing[l]);
+        let total = arc[n];
+        let mut nb = Vec::with_capacity(opts.k + 1);
+        let mut out = vec![Vec::new(); n];
+        let mut inside: FxMap<u32, ()> = fx_map_with_capacity(16);
+        for (i, &v) in lp.iter().enumerate() {
+            index.nearest(vertices, vertices[v as usize], opts.k + 1, &mut nb);
+            for &(d2, w) in &nb {
+                let d = d2.sqrt();
+                let ok = match self.at.get(&w) {
+                    Some(&(lw, j)) if lw as usize == l => {
+                        let j = j as usize;
+                        let steps = i.abs_diff(j).min(n - i.abs_diff(j));
+                        let along = (arc[i] - arc[j]).abs();
+                        steps >= opts.min_steps && along.min(total - along) >= opts.min_detour * d
+                    }
+                    Some(_) => true,
+                    None => {
+                        if !used.get(w as usize).copied().unwrap_or(true) {
+                            inside.insert(w, ());
+                        }
+                        false
+                    }
+                };
+                if ok && d <= opts.max_width * s && out[i].len() < keep {
+                    out[i].push((d, w));
+                }
+            }
+        }
+        (out, inside.len())
+    }
+}
+
+/// Measures loop `l` of `boundary` and decides crack or opening. `used[v]`: vertex `v` has a
+/// face.
 pub fn classify_loop(
     vertices: &[[f64; 3]],
     index: &PointIndex,
     used: &[bool],
-    lp: &[u32],
+    boundary: &Boundary,
+    l: usize,
     opts: &CrackOptions,
 ) -> LoopGeometry {
+    let lp = &boundary.loops[l];
     let n = lp.len();
-    let p = |v: u32| vertices[v as usize];
-    let edge_len: Vec<f64> = (0..n)
-        .map(|i| norm2(sub(p(lp[i]), p(lp[(i + 1) % n]))).sqrt())
+    let spacing = boundary.spacing[l];
+    let (across, inside) = boundary.across(vertices, index, used, l, opts, 1);
+    let near = across.iter().filter(|a| !a.is_empty()).count();
+    let mut widths: Vec<f64> = across
+        .iter()
+        .map(|a| a.first().map_or(f64::INFINITY, |x| x.0 / spacing))
         .collect();
-    // arc length from lp[0] to lp[i]
-    let mut arc = Vec::with_capacity(n + 1);
-    arc.push(0.0);
-    for l in &edge_len {
-        arc.push(arc[arc.len() - 1] + l);
-    }
-    let total = arc[n];
-    let mut lens = edge_len;
-    lens.sort_unstable_by(f64::total_cmp);
-    let spacing = lens.get(n / 2).copied().unwrap_or(0.0);
-    let pos: FxMap<u32, usize> = {
-        let mut m = fx_map_with_capacity(n);
-        for (i, &v) in lp.iter().enumerate() {
-            m.insert(v, i);
-        }
-        m
-    };
-    let mut nb = Vec::with_capacity(opts.k + 1);
-    let mut widths = Vec::with_capacity(n);
-    let mut inside: FxMap<u32, ()> = fx_map_with_capacity(16);
-    let mut near = 0usize;
-    for (i, &v) in lp.iter().enumerate() {
-        index.nearest(vertices, p(v), opts.k + 1, &mut nb);
-        let mut best = f64::INFINITY;
-        for &(d2, w) in &nb {
-            if let Some(&j) = pos.get(&w) {
-                let steps = i.abs_diff(j).min(n - i.abs_diff(j));
-                let along = (arc[i] - arc[j]).abs();
-                let along = along.min(total - along);
-                let d = d2.sqrt();
-                if steps >= opts.min_steps && along >= opts.min_detour * d {
-                    best = best.min(d);
-                }
-            } else if !used.get(w as usize).copied().unwrap_or(true) {
-                inside.insert(w, ());
-            }
-        }
-        let wr = best / spacing;
-        if wr <= opts.max_width {
-            near += 1;
-        }
-        widths.push(wr);
-    }
     widths.sort_unstable_by(f64::total_cmp);
     let across = if n > 0 { near as f64 / n as f64 } else { 0.0 };
-    let planarity = planarity(&lp.iter().map(|&v| p(v)).collect::<Vec<_>>());
-    let inside = inside.len();
+    let planarity = planarity(&lp.iter().map(|&v| vertices[v as usize]).collect::<Vec<_>>());
     let crack = spacing > 0.0
         && (across >= opts.min_across
             || (across >= opts.min_across_inside && inside * opts.inside_per_edges.max(1) >= n));
@@ -148,6 +198,61 @@ pub fn classify_loop(
         planarity,
         inside,
         crack,
+    }
+}
+
+/// Triangles that zip a crack shut: for each edge `(a, b)` of loop `l`, the triangles
+/// `(a, b, c)` with `c` a boundary vertex across from `a` or `b` (see [`classify_loop`]). The
+/// triangle counts as predicted by `a` when `c` is across from `a`, and by `b` when across from
+/// `b`, so one confirmed by both ends of the edge has two votes. Unlike proposals on a fitted
+/// plane these also close the rim of a part thinner than the spacing (two sheets meeting at a
+/// knife edge), whose triangles stand across the sheets.
+pub fn zipper_candidates(
+    vertices: &[[f64; 3]],
+    index: &PointIndex,
+    used: &[bool],
+    boundary: &Boundary,
+    l: usize,
+    opts: &CrackOptions,
+    out: &mut Vec<Candidate>,
+) {
+    let lp = &boundary.loops[l];
+    let n = lp.len();
+    if n < 3 {
+        return;
+    }
+    let (across, _) = boundary.across(vertices, index, used, l, opts, 3);
+    let spacing = boundary.spacing[l];
+    let p = |v: u32| vertices[v as usize];
+    let has = |i: usize, c: u32| across[i].iter().any(|x| x.1 == c);
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let (a, b) = (lp[i], lp[j]);
+        let mut cs: Vec<u32> = across[i].iter().chain(&across[j]).map(|x| x.1).collect();
+        cs.sort_unstable();
+        cs.dedup();
+        for c in cs {
+            if c == a || c == b {
+                continue;
+            }
+            let (pa, pb, pc) = (p(a), p(b), p(c));
+            let q = triangle_quality(pa, pb, pc);
+            if q < 0.1 || circumradius(pa, pb, pc) > 0.5 * opts.max_width * spacing {
+                continue;
+            }
+            if has(i, c) {
+                out.push(Candidate {
+                    tri: [a, b, c],
+                    confidence: q as f32,
+                });
+            }
+            if has(j, c) {
+                out.push(Candidate {
+                    tri: [b, c, a],
+                    confidence: q as f32,
+                });
+            }
+        }
     }
 }
 
