@@ -178,23 +178,6 @@ pub fn mesh_cloud(
         &mut times,
     )?;
     let mut aopts = opts.assemble.clone();
-    // TUNING-HACK
-    if let Ok(v) = std::env::var("CM_ROUNDS") {
-        aopts.complete.rounds = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CM_RADIUS") {
-        aopts.complete.proposal.max_radius = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CM_Q") {
-        aopts.complete.proposal.min_quality = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CM_TILT") {
-        aopts.complete.proposal.max_tilt_deg = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CM_K") {
-        aopts.complete.proposal.k = v.parse().unwrap();
-    }
-    if std::env::var("CM_OFF").is_ok() {
         aopts.complete.proposals = false;
         aopts.complete.close_cracks = false;
     }

@@ -4,6 +4,7 @@
 use super::checks::{check_faces, MeshReport};
 use super::complete::{cut_cracks, geometric, long_loops, second_chance};
 use super::complete::{CompleteOptions, CompleteStats};
+use super::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
 use super::holes::{fill_holes, fill_holes_where, HoleOptions, HoleStats};
 use super::manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
 use super::orient::{orient_faces, OrientStats};
@@ -80,8 +81,7 @@ pub struct AssembleStats {
     pub seconds: StageSeconds,
 }
 
-/// How many output faces came from each source (before the safety net, expected to remove
-/// none).
+/// How many output faces came from each source.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct FaceSources {
     /// Selected from the candidates at or above the threshold (pinch repairs included).
@@ -159,20 +159,23 @@ pub fn assemble(
     let (mut faces, mstats) = select_manifold(vertices, &soup, &mopts);
     drop(soup);
     stats.manifold = mstats;
-    stats.sources.confident = faces.len();
+    let mut tags = vec![CONFIDENT; faces.len()];
     let t2 = Instant::now();
     let c = &opts.complete;
     if let Some(low) = low {
         second_chance(vertices, &mut faces, low, &mopts, &mut stats.complete);
+        tags.resize(faces.len(), SECOND_CHANCE);
     }
     let index = (c.proposals || c.close_cracks).then(|| PointIndex::new(vertices));
     if let (true, Some(index)) = (c.proposals, &index) {
         geometric(vertices, &mut faces, index, c, &mopts, &mut stats.complete);
+        tags.resize(faces.len(), GEOMETRIC);
     }
     if let (true, Some(index)) = (c.close_cracks, &index) {
         cut_cracks(
             vertices,
             &mut faces,
+            &mut tags,
             index,
             opts.max_hole,
             c,
@@ -180,8 +183,6 @@ pub fn assemble(
             &mut stats.complete,
         );
     }
-    stats.sources.second_chance = stats.complete.second_faces;
-    stats.sources.geometric = stats.complete.geometric_faces;
     let t2b = Instant::now();
     let hopts = HoleOptions {
         max_hole: opts.max_hole,
@@ -210,7 +211,7 @@ pub fn assemble(
             });
         }
     }
-    stats.sources.hole_filling = stats.holes.faces_added + stats.crack_holes.faces_added;
+    tags.resize(faces.len(), HOLE_FILLING);
     let t3 = Instant::now();
     stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
     let t4 = Instant::now();
@@ -220,22 +221,36 @@ pub fn assemble(
         let rank: Vec<u32> = (0..faces.len() as u32).collect();
         let mut alive = vec![true; faces.len()];
         stats.safety_removed = enforce_manifold(vertices.len(), &faces, &rank, &mut alive);
+        // remove exact duplicates too (they are manifold-legal but meaningless)
+        let mut seen = std::collections::HashSet::with_capacity(faces.len());
+        for (f, t) in faces.iter().enumerate() {
+            let mut s = *t;
+            s.sort_unstable();
+            alive[f] &= seen.insert(s);
+        }
         let mut k = 0;
         faces.retain(|_| {
             k += 1;
             alive[k - 1]
         });
-        // remove exact duplicates (they are manifold-legal but meaningless)
-        let mut seen = std::collections::HashSet::with_capacity(faces.len());
-        faces.retain(|t| {
-            let mut s = *t;
-            s.sort_unstable();
-            seen.insert(s)
+        let mut k = 0;
+        tags.retain(|_| {
+            k += 1;
+            alive[k - 1]
         });
         stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
         report = check_faces(vertices.len(), &faces);
     }
     stats.report = report;
+    for &t in &tags {
+        let n = match t {
+            CONFIDENT => &mut stats.sources.confident,
+            SECOND_CHANCE => &mut stats.sources.second_chance,
+            GEOMETRIC => &mut stats.sources.geometric,
+            _ => &mut stats.sources.hole_filling,
+        };
+        *n += 1;
+    }
     let t5 = Instant::now();
     stats.seconds = StageSeconds {
         soup: (t1 - t0).as_secs_f64(),

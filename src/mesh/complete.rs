@@ -17,6 +17,12 @@ use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
 use super::soup::TriangleSoup;
 
+/// Source tags of faces (see [`super::FaceSources`]).
+pub const CONFIDENT: u8 = 0;
+pub const SECOND_CHANCE: u8 = 1;
+pub const GEOMETRIC: u8 = 2;
+pub const HOLE_FILLING: u8 = 3;
+
 /// Options of the finishing stages.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompleteOptions {
@@ -27,6 +33,11 @@ pub struct CompleteOptions {
     pub proposal: ProposalOptions,
     /// Close long loops that are cracks (see [`super::cracks`]).
     pub close_cracks: bool,
+    /// Most rounds of crack cutting.
+    pub crack_rounds: usize,
+    /// Most rounds of removing the faces around cracks whose sides overlap and meshing the
+    /// region again (kept only when the boundary shrinks).
+    pub erode_rounds: usize,
     pub crack: CrackOptions,
 }
 
@@ -37,6 +48,8 @@ impl Default for CompleteOptions {
             rounds: 3,
             proposal: ProposalOptions::default(),
             close_cracks: true,
+            crack_rounds: 3,
+            erode_rounds: 4,
             crack: CrackOptions::default(),
         }
     }
@@ -62,6 +75,8 @@ pub struct CompleteStats {
     pub refused_vertex: usize,
     pub refused_fold: usize,
     pub refused_orientation: usize,
+    /// Faces removed around overlapping cracks before meshing them again.
+    pub eroded_faces: usize,
     /// Pinch-repair faces of these passes (part of `second_faces` / `geometric_faces`).
     pub pinch_faces: usize,
 }
@@ -181,9 +196,157 @@ pub fn long_loops(
     (boundary, used, long)
 }
 
-/// Crack stage, first half: proposals across every crack (wider radius: up to the crack
-/// width), seeded at its vertices and the open points around them.
+/// Crack stage, first half: the cracks zipped, then proposals across them (wider radius: up
+/// to the crack width) seeded at their vertices and the open points around them; in up to
+/// `crack_rounds` rounds (what one round leaves is measured again). `stats.long_loops` and
+/// `stats.crack_loops` describe the loops before the first round.
+#[allow(clippy::too_many_arguments)]
 pub fn cut_cracks(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) {
+    for round in 0..opts.crack_rounds {
+        let before = faces.len();
+        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+        if round == 0 {
+            (stats.long_loops, stats.crack_loops) = cracks;
+        }
+        if faces.len() == before {
+            break;
+        }
+    }
+    tags.resize(faces.len(), GEOMETRIC);
+    for _ in 0..opts.erode_rounds {
+        if !erode_cracks(vertices, faces, tags, index, max_hole, opts, mopts, stats) {
+            break;
+        }
+    }
+}
+
+/// Edges with one face.
+fn boundary_edge_count(faces: &[[u32; 3]]) -> usize {
+    let mut e: Vec<u64> = faces
+        .iter()
+        .flat_map(|t| (0..3).map(move |i| super::topo::ekey(t[i], t[(i + 1) % 3])))
+        .collect();
+    e.sort_unstable();
+    let mut n = 0;
+    let mut i = 0;
+    while i < e.len() {
+        let mut j = i + 1;
+        while j < e.len() && e[j] == e[i] {
+            j += 1;
+        }
+        n += (j - i == 1) as usize;
+        i = j;
+    }
+    n
+}
+
+/// Where the two sides of a crack overlap (folds: nothing can be added between them), the
+/// faces around the crack are removed and the region is triangulated again from scratch by
+/// proposals and the zipper. Kept only when the crack's boundary shrinks; returns whether it
+/// was kept. Faces removed come off the face list (and `tags`, the source of each face, in
+/// step; new faces are tagged [`GEOMETRIC`]).
+#[allow(clippy::too_many_arguments)]
+fn erode_cracks(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) -> bool {
+    let nv = vertices.len();
+    let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let mut on_crack = vec![false; nv];
+    let mut any = false;
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        for &v in &boundary.loops[*l] {
+            on_crack[v as usize] = true;
+            any = true;
+        }
+    }
+    if !any {
+        return false;
+    }
+    let saved = (faces.clone(), tags.clone(), stats.clone());
+    let b0 = boundary_edge_count(faces);
+    let n_before = faces.len();
+    let mut alive: Vec<bool> = faces
+        .iter()
+        .map(|t| !t.iter().any(|&v| on_crack[v as usize]))
+        .collect();
+    // removing faces can pinch a vertex: keep its largest fan
+    let rank: Vec<u32> = (0..faces.len() as u32).collect();
+    let dead: Vec<[u32; 3]> = faces
+        .iter()
+        .zip(&alive)
+        .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
+        .collect();
+    super::manifold::enforce_manifold(nv, &dead, &rank, &mut alive);
+    let mut k = 0;
+    faces.retain(|_| {
+        k += 1;
+        alive[k - 1]
+    });
+    let mut k = 0;
+    tags.retain(|_| {
+        k += 1;
+        alive[k - 1]
+    });
+    let removed = n_before - faces.len();
+    let mut seeds: Vec<u32> = Vec::new();
+    let mut nb = Vec::new();
+    let open = open_vertices(nv, faces);
+    for v in 0..nv as u32 {
+        if on_crack[v as usize] {
+            seeds.push(v);
+            index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
+            seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
+        }
+    }
+    seeds.sort_unstable();
+    seeds.dedup();
+    seeds.retain(|&v| index.contains(v) && open[v as usize]);
+    for _ in 0..opts.rounds {
+        let open = open_vertices(nv, faces);
+        seeds.retain(|&v| open[v as usize]);
+        let added = proposal_round(
+            vertices,
+            faces,
+            index,
+            &open,
+            &seeds,
+            &opts.proposal,
+            mopts,
+            stats,
+        );
+        if added == 0 {
+            break;
+        }
+    }
+    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+    tags.resize(faces.len(), GEOMETRIC);
+    if boundary_edge_count(faces) < b0 {
+        stats.eroded_faces += removed;
+        true
+    } else {
+        (*faces, *tags, *stats) = saved;
+        false
+    }
+}
+
+/// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.
+fn cut_cracks_once(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
     index: &PointIndex,
@@ -191,12 +354,11 @@ pub fn cut_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
-) {
+) -> (usize, usize) {
     let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
-    stats.long_loops = loops.len();
-    stats.crack_loops = loops.iter().filter(|(_, g)| g.crack).count();
-    if stats.crack_loops == 0 {
-        return;
+    let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
+    if counts.1 == 0 {
+        return counts;
     }
     let open = open_vertices(vertices.len(), faces);
     let mut seeds: Vec<u32> = Vec::new();
@@ -230,5 +392,6 @@ pub fn cut_cracks(
     let open = open_vertices(vertices.len(), faces);
     seeds.retain(|&v| open[v as usize]);
     proposal_round(vertices, faces, index, &open, &seeds, &popts, mopts, stats);
-    stats.crack_cut_faces = stats.geometric_faces - before;
+    stats.crack_cut_faces += stats.geometric_faces - before;
+    counts
 }
