@@ -163,11 +163,7 @@ pub fn mesh_cloud(
     let rescaled = crate::cloud::rescaled_pow2(&cloud.points, &validated.bbox);
     let points = rescaled.as_deref().unwrap_or(&cloud.points);
     // second-chance cells: detected with the lower threshold, split again by confidence
-    let sc = std::env::var("CM_SC")
-        .ok()
-        .map(|v| v.parse::<f32>().unwrap())
-        .or(opts.second_chance);
-    let low = sc.filter(|&t| t > 0.0 && t < threshold);
+    let low = opts.second_chance.filter(|&t| t > 0.0 && t < threshold);
     let found = detect_candidates(
         points,
         &validated.usable,
@@ -178,9 +174,6 @@ pub fn mesh_cloud(
         &mut times,
     )?;
     let mut aopts = opts.assemble.clone();
-        aopts.complete.proposals = false;
-        aopts.complete.close_cracks = false;
-    }
     if low.is_some() {
         aopts.confident_threshold = Some(threshold);
     }
