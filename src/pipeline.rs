@@ -34,7 +34,7 @@ impl MeshOptions {
     /// Default detection batch: ~8k patches keep the CPU backend's buffers near 100 MB.
     pub const DEFAULT_BATCH_POINTS: usize = 8192;
     /// Lowest confidence of a second-chance cell (see bench/results/cracks.md).
-    pub const DEFAULT_SECOND_CHANCE: f32 = 0.4;
+    pub const DEFAULT_SECOND_CHANCE: f32 = 0.6;
 }
 
 impl Default for MeshOptions {

@@ -254,8 +254,22 @@ fn hostile_inputs_do_not_panic() {
     // empty inputs
     let (m, s) = assemble(&[], &[], &AssembleOptions::default());
     assert!(m.faces.is_empty() && s.report.is_manifold());
-    let (m, _) = assemble(&pts, &[], &AssembleOptions::default());
+    // no candidates: no face from the detector; proposals alone still give a manifold mesh
+    let off = AssembleOptions {
+        complete: CompleteOptions {
+            proposals: false,
+            close_cracks: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (m, s) = assemble(&pts, &[], &off);
     assert!(m.faces.is_empty());
+    assert_eq!(s.sources, Default::default());
+    let m = check_result("no candidates", &pts, &[], &AssembleOptions::default());
+    for t in &m.faces {
+        assert!(!t.contains(&3) && !t.contains(&4) && !t.contains(&6));
+    }
 }
 
 #[test]

@@ -126,8 +126,14 @@ fn noisy(
     let got = face_set(&mesh.faces);
     let kept_rec = kept_set.iter().filter(|k| got.contains(*k)).count();
     let total_rec = truth.iter().filter(|k| got.contains(*k)).count();
+    // neither hole filling nor the geometric completion (which closes these small holes too)
     let no_holes = AssembleOptions {
         max_hole: 0,
+        complete: circmesh::mesh::CompleteOptions {
+            proposals: false,
+            close_cracks: false,
+            ..Default::default()
+        },
         ..opts
     };
     let (mesh0, _) = assemble(&m.vertices, &cands, &no_holes);
@@ -236,9 +242,15 @@ fn open_mesh_keeps_its_border() {
     let mut r = rng(5);
     let cands: Vec<Candidate> = candidates_from_faces(&m.faces, &mut r, (0.9, 1.0));
     let truth = face_set(&m.faces);
-    // without the fold test: exactly the input faces
+    // without the fold test and the geometric completion: exactly the input faces
+    let plain = circmesh::mesh::CompleteOptions {
+        proposals: false,
+        close_cracks: false,
+        ..Default::default()
+    };
     let no_fold = AssembleOptions {
         min_dihedral_deg: 0.0,
+        complete: plain.clone(),
         ..Default::default()
     };
     let (mesh, stats) = assemble(&m.vertices, &cands, &no_fold);
@@ -249,7 +261,11 @@ fn open_mesh_keeps_its_border() {
     assert_eq!(stats.holes.too_large, 4);
     assert_eq!(rep.inconsistent_edges, 0);
     // with it: two sliver flaps on the border fold back by < 20 degrees and are refused
-    let (mesh, stats) = assemble(&m.vertices, &cands, &AssembleOptions::default());
+    let folds = AssembleOptions {
+        complete: plain,
+        ..Default::default()
+    };
+    let (mesh, stats) = assemble(&m.vertices, &cands, &folds);
     let rep = check_mesh(&mesh);
     assert!(rep.is_manifold());
     let got = face_set(&mesh.faces);
@@ -257,6 +273,28 @@ fn open_mesh_keeps_its_border() {
     assert_eq!(missing, stats.manifold.refused_fold);
     assert!(missing <= 2, "missing {missing}");
     assert!(got.is_subset(&truth));
+    // with the completion: the four openings are measured as openings and stay open loops;
+    // proposals may only fill dents of their rims (an angle of at most 100 degrees: here the
+    // corners of the CAD holes, one triangle each, 10% of the border edges)
+    let (mesh, stats) = assemble(&m.vertices, &cands, &AssembleOptions::default());
+    let rep = check_mesh(&mesh);
+    assert!(rep.is_manifold());
+    assert_eq!(rep.non_manifold_vertices, 0);
+    assert_eq!(stats.complete.long_loops, 4);
+    assert_eq!(stats.complete.crack_loops, 0);
+    let long = circmesh::mesh::boundary_loops(mesh.vertices.len(), &mesh.faces)
+        .iter()
+        .filter(|l| l.len() > 20)
+        .count();
+    assert_eq!(long, 4);
+    assert!(
+        rep.boundary_edges * 100 >= orig.boundary_edges * 85,
+        "{} of {}",
+        rep.boundary_edges,
+        orig.boundary_edges
+    );
+    let got = face_set(&mesh.faces);
+    assert!(truth.iter().filter(|k| !got.contains(*k)).count() <= 2);
 }
 
 /// Survey over every CGAL sample mesh that is manifold: how many faces exact recovery loses.

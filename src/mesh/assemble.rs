@@ -168,7 +168,15 @@ pub fn assemble(
     }
     let index = (c.proposals || c.close_cracks).then(|| PointIndex::new(vertices));
     if let (true, Some(index)) = (c.proposals, &index) {
-        geometric(vertices, &mut faces, index, c, &mopts, &mut stats.complete);
+        geometric(
+            vertices,
+            &mut faces,
+            index,
+            opts.max_hole,
+            c,
+            &mopts,
+            &mut stats.complete,
+        );
         tags.resize(faces.len(), GEOMETRIC);
     }
     if let (true, Some(index)) = (c.close_cracks, &index) {

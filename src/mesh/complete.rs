@@ -12,6 +12,7 @@
 
 use super::cracks::{classify_loop, zipper_candidates, Boundary, CrackOptions, LoopGeometry};
 use super::extend::{extend_manifold, open_vertices, retain_open};
+use super::geom::{dot, sub};
 use super::holes::boundary_loops;
 use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
@@ -120,8 +121,14 @@ fn proposal_round(
     popts: &ProposalOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    rims: Option<&Boundary>,
 ) -> usize {
-    let soup = propose(vertices, index, open, seeds, popts);
+    let mut soup = propose(vertices, index, open, seeds, popts);
+    if let Some(b) = rims {
+        soup.triangles.retain(|t| {
+            !b.on_rim(t.key, RIM_SPAN) || max_angle_cos(vertices, t.key) > RIM_MAX_ANGLE_COS
+        });
+    }
     stats.geometric_offered += soup.len();
     let before = faces.len();
     let m = extend_manifold(vertices, faces, &soup, mopts);
@@ -131,11 +138,33 @@ fn proposal_round(
     added
 }
 
-/// Geometric stage: proposal rounds around every open vertex.
+/// Loop steps within which a proposal on one long loop is a bite of its rim.
+const RIM_SPAN: usize = 8;
+/// cos(100 degrees): a triangle on the rim with a wider angle shaves the rim; one without
+/// fills a dent (a face the detector missed at the border).
+const RIM_MAX_ANGLE_COS: f64 = -0.173_648_177_666_930_3;
+
+/// Cosine of the largest angle of a triangle.
+fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
+    let p = t.map(|v| vertices[v as usize]);
+    (0..3)
+        .map(|i| {
+            let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
+            let (u, w) = (sub(b, a), sub(c, a));
+            dot(u, w) / (dot(u, u) * dot(w, w)).sqrt()
+        })
+        .fold(1.0, f64::min)
+}
+
+/// Geometric stage: proposal rounds around every open vertex. Proposals that only shave the
+/// rim of a loop longer than `max_hole` (all three vertices within a few steps along it, an
+/// angle over 100 degrees) are left out: that is where openings would be eaten one sliver at
+/// a time; cracks are closed by the crack stage instead.
 pub fn geometric(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
     index: &PointIndex,
+    max_hole: usize,
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
@@ -149,6 +178,7 @@ pub fn geometric(
             break;
         }
         stats.rounds += 1;
+        let rims = Boundary::new(vertices, boundary_loops(vertices.len(), faces), max_hole);
         let added = proposal_round(
             vertices,
             faces,
@@ -158,6 +188,7 @@ pub fn geometric(
             &opts.proposal,
             mopts,
             stats,
+            Some(&rims),
         );
         if added == 0 {
             break;
@@ -183,9 +214,8 @@ pub fn long_loops(
             }
         }
     }
-    let boundary = Boundary::new(vertices, boundary_loops(nv, faces));
+    let boundary = Boundary::new(vertices, boundary_loops(nv, faces), max_hole);
     let long = (0..boundary.loops.len())
-        .filter(|&l| boundary.loops[l].len() > max_hole)
         .map(|l| {
             (
                 l,
@@ -329,6 +359,7 @@ fn erode_cracks(
             &opts.proposal,
             mopts,
             stats,
+            None,
         );
         if added == 0 {
             break;
@@ -391,7 +422,9 @@ fn cut_cracks_once(
     stats.geometric_faces += faces.len() - n0;
     let open = open_vertices(vertices.len(), faces);
     seeds.retain(|&v| open[v as usize]);
-    proposal_round(vertices, faces, index, &open, &seeds, &popts, mopts, stats);
+    proposal_round(
+        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None,
+    );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts
 }

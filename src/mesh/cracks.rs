@@ -90,7 +90,10 @@ pub struct Boundary {
 }
 
 impl Boundary {
-    pub fn new(vertices: &[[f64; 3]], loops: Vec<Vec<u32>>) -> Self {
+    /// `loops`: the boundary loops; only those longer than `min_len` edges are partners across
+    /// from other loops (a small hole beside a border does not make the border a crack).
+    pub fn new(vertices: &[[f64; 3]], loops: Vec<Vec<u32>>, min_len: usize) -> Self {
+        let loops: Vec<Vec<u32>> = loops.into_iter().filter(|l| l.len() > min_len).collect();
         let mut at = fx_map_with_capacity(loops.iter().map(Vec::len).sum());
         let mut arcs = Vec::with_capacity(loops.len());
         let mut spacing = Vec::with_capacity(loops.len());
@@ -118,6 +121,26 @@ impl Boundary {
             arcs,
             spacing,
         }
+    }
+
+    /// Whether the triangle's three vertices lie on one loop within `max_span` loop steps: an
+    /// ear (or a bite) of the loop's rim, which only closes the loop further.
+    pub fn on_rim(&self, t: [u32; 3], max_span: usize) -> bool {
+        let mut pos = [0usize; 3];
+        let mut lp = u32::MAX;
+        for (k, v) in t.iter().enumerate() {
+            match self.at.get(v) {
+                Some(&(l, i)) if lp == u32::MAX || lp == l => {
+                    lp = l;
+                    pos[k] = i as usize;
+                }
+                _ => return false,
+            }
+        }
+        let n = self.loops[lp as usize].len();
+        pos.sort_unstable();
+        let gaps = [pos[1] - pos[0], pos[2] - pos[1], n + pos[0] - pos[2]];
+        n - gaps.iter().max().copied().unwrap_or(0) <= max_span
     }
 
     /// For each vertex of loop `l`, up to `keep` boundary vertices across from it within

@@ -214,7 +214,7 @@ fn propose_at(
         }
         let n = cross(sub(pb, pa), sub(pc, pa));
         let ln = norm2(n).sqrt();
-        if !(ln > 0.0) || dot(n, nrm).abs() < cos_tilt * ln {
+        if ln.is_nan() || ln <= 0.0 || dot(n, nrm).abs() < cos_tilt * ln {
             continue;
         }
         // the seed first: it is the predicting vertex
