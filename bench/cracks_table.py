@@ -62,8 +62,8 @@ def main() -> None:
             if not (b and f):
                 continue
 
-            def trio(key, nd):
-                return " / ".join("-" if r.get(key) is None else f"{r[key]:.{nd}f}" for r in (b, a, f))
+            def trio(key, nd, rs=(b, a, f)):
+                return " / ".join("-" if r.get(key) is None else f"{r[key]:.{nd}f}" for r in rs)
             print(f"| {kind} | {mesh} | {trio('boundary_edges_pct', 3)} | {trio('f1', 4)} | {trio('cd1', 4)} |")
 
 
