@@ -1,0 +1,430 @@
+//! Finishing the surface where the detector left it open, after the confident selection:
+//! 1. *second chance*: the detector's triangles below the confidence threshold, offered for
+//!    the open region only (all three vertices open);
+//! 2. *geometric proposals* ([`super::proposals`]) around every vertex whose fan is not closed,
+//!    in rounds until a round adds nothing;
+//! 3. *cracks* ([`super::cracks`]): long boundary loops whose sides lie close are cut by
+//!    proposals across them with a wider radius; hole filling then closes what is left of them
+//!    whatever its length (near-planar ones), while openings keep their borders.
+//!
+//! Every stage adds faces through [`extend_manifold`] (the selection's rules: edge- and
+//! vertex-manifold, orientable, no folds) and never removes one, so each face has one source.
+
+use super::cracks::{classify_loop, zipper_candidates, Boundary, CrackOptions, LoopGeometry};
+use super::extend::{extend_manifold, open_vertices, retain_open};
+use super::geom::{dot, sub};
+use super::holes::boundary_loops;
+use super::manifold::{ManifoldOptions, ManifoldStats};
+use super::proposals::{propose, PointIndex, ProposalOptions};
+use super::soup::TriangleSoup;
+
+/// Source tags of faces (see [`super::FaceSources`]).
+pub const CONFIDENT: u8 = 0;
+pub const SECOND_CHANCE: u8 = 1;
+pub const GEOMETRIC: u8 = 2;
+pub const HOLE_FILLING: u8 = 3;
+
+/// Options of the finishing stages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompleteOptions {
+    /// Offer geometric proposals.
+    pub proposals: bool,
+    /// Most proposal rounds (each seeds at the vertices left open by the previous one).
+    pub rounds: usize,
+    pub proposal: ProposalOptions,
+    /// Close long loops that are cracks (see [`super::cracks`]).
+    pub close_cracks: bool,
+    /// Most rounds of crack cutting.
+    pub crack_rounds: usize,
+    /// Most rounds of removing the faces around cracks whose sides overlap and meshing the
+    /// region again (kept only when the boundary shrinks).
+    pub erode_rounds: usize,
+    pub crack: CrackOptions,
+}
+
+impl Default for CompleteOptions {
+    fn default() -> Self {
+        Self {
+            proposals: true,
+            rounds: 3,
+            proposal: ProposalOptions::default(),
+            close_cracks: true,
+            crack_rounds: 3,
+            erode_rounds: 4,
+            crack: CrackOptions::default(),
+        }
+    }
+}
+
+/// Counters of the finishing stages.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CompleteStats {
+    /// Second-chance triangles offered (all vertices open) and accepted.
+    pub second_offered: usize,
+    pub second_faces: usize,
+    /// Geometric proposals offered and accepted over all rounds (crack cuts included).
+    pub geometric_offered: usize,
+    pub geometric_faces: usize,
+    pub rounds: usize,
+    /// Long loops (> max_hole edges) measured, and how many were cracks.
+    pub long_loops: usize,
+    pub crack_loops: usize,
+    /// Faces of proposals across cracks (part of `geometric_faces`).
+    pub crack_cut_faces: usize,
+    /// Why offered triangles were refused (second chance and geometric, summed).
+    pub refused_edge: usize,
+    pub refused_vertex: usize,
+    pub refused_fold: usize,
+    pub refused_orientation: usize,
+    /// Faces removed around overlapping cracks before meshing them again.
+    pub eroded_faces: usize,
+    /// Pinch-repair faces of these passes (part of `second_faces` / `geometric_faces`).
+    pub pinch_faces: usize,
+}
+
+impl CompleteStats {
+    fn count(&mut self, m: &ManifoldStats) {
+        self.refused_edge += m.refused_edge;
+        self.refused_vertex += m.refused_vertex;
+        self.refused_fold += m.refused_fold;
+        self.refused_orientation += m.refused_orientation;
+        self.pinch_faces += m.pinch_faces;
+    }
+}
+
+/// Second-chance stage: `second` (triangles below the threshold) offered where the mesh is
+/// open. Returns faces added.
+pub fn second_chance(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    mut second: TriangleSoup,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) {
+    let open = open_vertices(vertices.len(), faces);
+    retain_open(&mut second, &open);
+    stats.second_offered = second.len();
+    let before = faces.len();
+    let m = extend_manifold(vertices, faces, &second, mopts);
+    stats.count(&m);
+    stats.second_faces = faces.len() - before;
+}
+
+/// One proposal round at `seeds` (open, indexed vertices); returns faces added.
+#[allow(clippy::too_many_arguments)]
+fn proposal_round(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    index: &PointIndex,
+    open: &[bool],
+    seeds: &[u32],
+    popts: &ProposalOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+    rims: Option<&Boundary>,
+) -> usize {
+    let mut soup = propose(vertices, index, open, seeds, popts);
+    if let Some(b) = rims {
+        soup.triangles.retain(|t| {
+            !b.on_rim(t.key, RIM_SPAN) || max_angle_cos(vertices, t.key) > RIM_MAX_ANGLE_COS
+        });
+    }
+    stats.geometric_offered += soup.len();
+    let before = faces.len();
+    let m = extend_manifold(vertices, faces, &soup, mopts);
+    stats.count(&m);
+    let added = faces.len() - before;
+    stats.geometric_faces += added;
+    added
+}
+
+/// Loop steps within which a proposal on one long loop is a bite of its rim.
+const RIM_SPAN: usize = 8;
+/// cos(100 degrees): a triangle on the rim with a wider angle shaves the rim; one without
+/// fills a dent (a face the detector missed at the border).
+const RIM_MAX_ANGLE_COS: f64 = -0.173_648_177_666_930_3;
+
+/// Cosine of the largest angle of a triangle.
+fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
+    let p = t.map(|v| vertices[v as usize]);
+    (0..3)
+        .map(|i| {
+            let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
+            let (u, w) = (sub(b, a), sub(c, a));
+            dot(u, w) / (dot(u, u) * dot(w, w)).sqrt()
+        })
+        .fold(1.0, f64::min)
+}
+
+/// Geometric stage: proposal rounds around every open vertex. Proposals that only shave the
+/// rim of a loop longer than `max_hole` (all three vertices within a few steps along it, an
+/// angle over 100 degrees) are left out: that is where openings would be eaten one sliver at
+/// a time; cracks are closed by the crack stage instead.
+pub fn geometric(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) {
+    for _ in 0..opts.rounds {
+        let open = open_vertices(vertices.len(), faces);
+        let seeds: Vec<u32> = (0..vertices.len() as u32)
+            .filter(|&v| open[v as usize] && index.contains(v))
+            .collect();
+        if seeds.is_empty() {
+            break;
+        }
+        stats.rounds += 1;
+        let rims = Boundary::new(vertices, boundary_loops(vertices.len(), faces), max_hole);
+        let added = proposal_round(
+            vertices,
+            faces,
+            index,
+            &open,
+            &seeds,
+            &opts.proposal,
+            mopts,
+            stats,
+            Some(&rims),
+        );
+        if added == 0 {
+            break;
+        }
+    }
+}
+
+/// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
+/// than `max_hole` (by loop index).
+pub fn long_loops(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    index: &PointIndex,
+    max_hole: usize,
+    copts: &CrackOptions,
+) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
+    let nv = vertices.len();
+    let mut used = vec![false; nv];
+    for t in faces {
+        for &v in t {
+            if let Some(u) = used.get_mut(v as usize) {
+                *u = true;
+            }
+        }
+    }
+    let boundary = Boundary::new(vertices, boundary_loops(nv, faces), max_hole);
+    let long = (0..boundary.loops.len())
+        .map(|l| {
+            (
+                l,
+                classify_loop(vertices, index, &used, &boundary, l, copts),
+            )
+        })
+        .collect();
+    (boundary, used, long)
+}
+
+/// Crack stage, first half: the cracks zipped, then proposals across them (wider radius: up
+/// to the crack width) seeded at their vertices and the open points around them; in up to
+/// `crack_rounds` rounds (what one round leaves is measured again). `stats.long_loops` and
+/// `stats.crack_loops` describe the loops before the first round.
+#[allow(clippy::too_many_arguments)]
+pub fn cut_cracks(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) {
+    for round in 0..opts.crack_rounds {
+        let before = faces.len();
+        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+        if round == 0 {
+            (stats.long_loops, stats.crack_loops) = cracks;
+        }
+        if faces.len() == before {
+            break;
+        }
+    }
+    tags.resize(faces.len(), GEOMETRIC);
+    for _ in 0..opts.erode_rounds {
+        if !erode_cracks(vertices, faces, tags, index, max_hole, opts, mopts, stats) {
+            break;
+        }
+    }
+}
+
+/// Edges with one face.
+fn boundary_edge_count(faces: &[[u32; 3]]) -> usize {
+    let mut e: Vec<u64> = faces
+        .iter()
+        .flat_map(|t| (0..3).map(move |i| super::topo::ekey(t[i], t[(i + 1) % 3])))
+        .collect();
+    e.sort_unstable();
+    let mut n = 0;
+    let mut i = 0;
+    while i < e.len() {
+        let mut j = i + 1;
+        while j < e.len() && e[j] == e[i] {
+            j += 1;
+        }
+        n += (j - i == 1) as usize;
+        i = j;
+    }
+    n
+}
+
+/// Where the two sides of a crack overlap (folds: nothing can be added between them), the
+/// faces around the crack are removed and the region is triangulated again from scratch by
+/// proposals and the zipper. Kept only when the crack's boundary shrinks; returns whether it
+/// was kept. Faces removed come off the face list (and `tags`, the source of each face, in
+/// step; new faces are tagged [`GEOMETRIC`]).
+#[allow(clippy::too_many_arguments)]
+fn erode_cracks(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) -> bool {
+    let nv = vertices.len();
+    let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let mut on_crack = vec![false; nv];
+    let mut any = false;
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        for &v in &boundary.loops[*l] {
+            on_crack[v as usize] = true;
+            any = true;
+        }
+    }
+    if !any {
+        return false;
+    }
+    let saved = (faces.clone(), tags.clone(), stats.clone());
+    let b0 = boundary_edge_count(faces);
+    let n_before = faces.len();
+    let mut alive: Vec<bool> = faces
+        .iter()
+        .map(|t| !t.iter().any(|&v| on_crack[v as usize]))
+        .collect();
+    // removing faces can pinch a vertex: keep its largest fan
+    let rank: Vec<u32> = (0..faces.len() as u32).collect();
+    let dead: Vec<[u32; 3]> = faces
+        .iter()
+        .zip(&alive)
+        .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
+        .collect();
+    super::manifold::enforce_manifold(nv, &dead, &rank, &mut alive);
+    let mut k = 0;
+    faces.retain(|_| {
+        k += 1;
+        alive[k - 1]
+    });
+    let mut k = 0;
+    tags.retain(|_| {
+        k += 1;
+        alive[k - 1]
+    });
+    let removed = n_before - faces.len();
+    let mut seeds: Vec<u32> = Vec::new();
+    let mut nb = Vec::new();
+    let open = open_vertices(nv, faces);
+    for v in 0..nv as u32 {
+        if on_crack[v as usize] {
+            seeds.push(v);
+            index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
+            seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
+        }
+    }
+    seeds.sort_unstable();
+    seeds.dedup();
+    seeds.retain(|&v| index.contains(v) && open[v as usize]);
+    for _ in 0..opts.rounds {
+        let open = open_vertices(nv, faces);
+        seeds.retain(|&v| open[v as usize]);
+        let added = proposal_round(
+            vertices,
+            faces,
+            index,
+            &open,
+            &seeds,
+            &opts.proposal,
+            mopts,
+            stats,
+            None,
+        );
+        if added == 0 {
+            break;
+        }
+    }
+    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+    tags.resize(faces.len(), GEOMETRIC);
+    if boundary_edge_count(faces) < b0 {
+        stats.eroded_faces += removed;
+        true
+    } else {
+        (*faces, *tags, *stats) = saved;
+        false
+    }
+}
+
+/// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.
+fn cut_cracks_once(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    index: &PointIndex,
+    max_hole: usize,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+) -> (usize, usize) {
+    let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
+    if counts.1 == 0 {
+        return counts;
+    }
+    let open = open_vertices(vertices.len(), faces);
+    let mut seeds: Vec<u32> = Vec::new();
+    let mut nb = Vec::new();
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        for &v in &boundary.loops[*l] {
+            seeds.push(v);
+            index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
+            seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
+        }
+    }
+    seeds.sort_unstable();
+    seeds.dedup();
+    seeds.retain(|&v| index.contains(v));
+    let popts = ProposalOptions {
+        max_radius: opts.proposal.max_radius.max(opts.crack.max_width / 2.0),
+        ..opts.proposal.clone()
+    };
+    let before = stats.geometric_faces;
+    // zip along each crack first, then what proposals across it still find
+    let mut zip = Vec::new();
+    for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
+        zipper_candidates(vertices, index, &used, &boundary, *l, &opts.crack, &mut zip);
+    }
+    let zip = TriangleSoup::from_candidates(&zip);
+    stats.geometric_offered += zip.len();
+    let n0 = faces.len();
+    let m = extend_manifold(vertices, faces, &zip, mopts);
+    stats.count(&m);
+    stats.geometric_faces += faces.len() - n0;
+    let open = open_vertices(vertices.len(), faces);
+    seeds.retain(|&v| open[v as usize]);
+    proposal_round(
+        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None,
+    );
+    stats.crack_cut_faces += stats.geometric_faces - before;
+    counts
+}

@@ -1,0 +1,307 @@
+//! Cracks versus openings: which boundary loops longer than `max_hole` are closed.
+//!
+//! A loop is measured, never judged by its length:
+//! - *width*: for each loop vertex, the distance to the nearest boundary vertex *across* it,
+//!   relative to the loop's spacing `s` (median boundary edge length): a vertex of another
+//!   boundary loop (a crack that runs all around a part, e.g. the missing rim of a blade
+//!   thinner than the spacing, leaves one loop on each side), or of the same loop at least
+//!   [`CrackOptions::min_steps`] loop steps away and at least [`CrackOptions::min_detour`]
+//!   times farther along the loop than in space (a straight or gently curved border, a corner,
+//!   a round hole are never across themselves; the two sides of a crack are);
+//! - *planarity*: RMS distance of the loop vertices to their least-squares plane, relative to
+//!   the loop's radius (RMS distance to its centroid);
+//! - *points inside*: points used by no face among the loop vertices' nearest neighbours.
+//!
+//! Rule: a loop is a **crack** when at least `min_across` of its vertices have a vertex across
+//! within `max_width * s` (its two sides lie a few spacings apart all along it, whatever its
+//! length), or when at least `min_across_inside` of them do and it holds points inside (at
+//! least one per `inside_per_edges` loop edges: the surface is sampled there, the detector
+//! just missed it). Every other long loop is an **opening** (the border of an open surface, a
+//! hole in it, an occlusion) and stays open. Planarity decides how a crack is closed: first
+//! cut by proposals across it, then what is left is triangulated as a whole only when it is
+//! near-planar (at most `max_planarity`), since ear clipping needs one normal for the loop.
+
+use super::geom::{norm2, sub, triangle_quality, P3};
+use super::proposals::{circumradius, PointIndex};
+use super::topo::{fx_map_with_capacity, FxMap};
+use super::Candidate;
+
+/// Options of [`classify_loop`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrackOptions {
+    /// Largest width of a crack, in loop spacings.
+    pub max_width: f64,
+    /// Share of the loop's vertices that must have a vertex across within `max_width`.
+    pub min_across: f64,
+    /// Loop steps that separate "across" from "along".
+    pub min_steps: usize,
+    /// Along-the-loop distance over straight distance that makes two loop vertices "across".
+    pub min_detour: f64,
+    /// One point inside per this many loop edges makes the loop a crack.
+    pub inside_per_edges: usize,
+    /// Share of vertices with a vertex across that suffices when there are points inside.
+    pub min_across_inside: f64,
+    /// Largest planarity of a crack that is triangulated as a whole.
+    pub max_planarity: f64,
+    /// Neighbours searched around each loop vertex.
+    pub k: usize,
+}
+
+impl Default for CrackOptions {
+    fn default() -> Self {
+        Self {
+            max_width: 4.0,
+            min_across: 0.75,
+            min_steps: 3,
+            min_detour: 3.0,
+            inside_per_edges: 8,
+            min_across_inside: 0.4,
+            max_planarity: 0.35,
+            k: 32,
+        }
+    }
+}
+
+/// What was measured on one loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopGeometry {
+    pub edges: usize,
+    /// Median boundary edge length.
+    pub spacing: f64,
+    /// Share of vertices with a vertex across within `max_width` spacings.
+    pub across: f64,
+    /// Median width (distance across) in spacings; infinite when no vertex has one nearby.
+    pub width: f64,
+    /// RMS distance to the fitted plane relative to the loop's radius (0 = planar).
+    pub planarity: f64,
+    /// Unused points among the loop vertices' neighbours.
+    pub inside: usize,
+    pub crack: bool,
+}
+
+/// The boundary loops of a mesh, with each loop vertex's loop and position.
+pub struct Boundary {
+    pub loops: Vec<Vec<u32>>,
+    at: FxMap<u32, (u32, u32)>,
+    /// Arc length along each loop from its first vertex (one more entry than the loop).
+    arcs: Vec<Vec<f64>>,
+    /// Median edge length of each loop.
+    pub spacing: Vec<f64>,
+}
+
+impl Boundary {
+    /// `loops`: the boundary loops; only those longer than `min_len` edges are partners across
+    /// from other loops (a small hole beside a border does not make the border a crack).
+    pub fn new(vertices: &[[f64; 3]], loops: Vec<Vec<u32>>, min_len: usize) -> Self {
+        let loops: Vec<Vec<u32>> = loops.into_iter().filter(|l| l.len() > min_len).collect();
+        let mut at = fx_map_with_capacity(loops.iter().map(Vec::len).sum());
+        let mut arcs = Vec::with_capacity(loops.len());
+        let mut spacing = Vec::with_capacity(loops.len());
+        for (l, lp) in loops.iter().enumerate() {
+            let n = lp.len();
+            let p = |v: u32| vertices[v as usize];
+            let mut lens: Vec<f64> = (0..n)
+                .map(|i| norm2(sub(p(lp[i]), p(lp[(i + 1) % n]))).sqrt())
+                .collect();
+            let mut arc = Vec::with_capacity(n + 1);
+            arc.push(0.0);
+            for x in &lens {
+                arc.push(arc[arc.len() - 1] + x);
+            }
+            lens.sort_unstable_by(f64::total_cmp);
+            spacing.push(lens.get(n / 2).copied().unwrap_or(0.0));
+            arcs.push(arc);
+            for (i, &v) in lp.iter().enumerate() {
+                at.insert(v, (l as u32, i as u32));
+            }
+        }
+        Boundary {
+            loops,
+            at,
+            arcs,
+            spacing,
+        }
+    }
+
+    /// Whether the triangle's three vertices lie on one loop within `max_span` loop steps: an
+    /// ear (or a bite) of the loop's rim, which only closes the loop further.
+    pub fn on_rim(&self, t: [u32; 3], max_span: usize) -> bool {
+        let mut pos = [0usize; 3];
+        let mut lp = u32::MAX;
+        for (k, v) in t.iter().enumerate() {
+            match self.at.get(v) {
+                Some(&(l, i)) if lp == u32::MAX || lp == l => {
+                    lp = l;
+                    pos[k] = i as usize;
+                }
+                _ => return false,
+            }
+        }
+        let n = self.loops[lp as usize].len();
+        pos.sort_unstable();
+        let gaps = [pos[1] - pos[0], pos[2] - pos[1], n + pos[0] - pos[2]];
+        n - gaps.iter().max().copied().unwrap_or(0) <= max_span
+    }
+
+    /// For each vertex of loop `l`, up to `keep` boundary vertices across from it within
+    /// `max_width` spacings, nearest first; also the unused points among their neighbours.
+    fn across(
+        &self,
+        vertices: &[[f64; 3]],
+        index: &PointIndex,
+        used: &[bool],
+        l: usize,
+        opts: &CrackOptions,
+        keep: usize,
+    ) -> (Vec<Vec<(f64, u32)>>, usize) {
+        let lp = &self.loops[l];
+        let (n, arc, s) = (lp.len(), &self.arcs[l], self.spacing[l]);
+        let total = arc[n];
+        let mut nb = Vec::with_capacity(opts.k + 1);
+        let mut out = vec![Vec::new(); n];
+        let mut inside: FxMap<u32, ()> = fx_map_with_capacity(16);
+        for (i, &v) in lp.iter().enumerate() {
+            index.nearest(vertices, vertices[v as usize], opts.k + 1, &mut nb);
+            for &(d2, w) in &nb {
+                let d = d2.sqrt();
+                let ok = match self.at.get(&w) {
+                    Some(&(lw, j)) if lw as usize == l => {
+                        let j = j as usize;
+                        let steps = i.abs_diff(j).min(n - i.abs_diff(j));
+                        let along = (arc[i] - arc[j]).abs();
+                        steps >= opts.min_steps && along.min(total - along) >= opts.min_detour * d
+                    }
+                    Some(_) => true,
+                    None => {
+                        if !used.get(w as usize).copied().unwrap_or(true) {
+                            inside.insert(w, ());
+                        }
+                        false
+                    }
+                };
+                if ok && d <= opts.max_width * s && out[i].len() < keep {
+                    out[i].push((d, w));
+                }
+            }
+        }
+        (out, inside.len())
+    }
+}
+
+/// Measures loop `l` of `boundary` and decides crack or opening. `used[v]`: vertex `v` has a
+/// face.
+pub fn classify_loop(
+    vertices: &[[f64; 3]],
+    index: &PointIndex,
+    used: &[bool],
+    boundary: &Boundary,
+    l: usize,
+    opts: &CrackOptions,
+) -> LoopGeometry {
+    let lp = &boundary.loops[l];
+    let n = lp.len();
+    let spacing = boundary.spacing[l];
+    let (across, inside) = boundary.across(vertices, index, used, l, opts, 1);
+    let near = across.iter().filter(|a| !a.is_empty()).count();
+    let mut widths: Vec<f64> = across
+        .iter()
+        .map(|a| a.first().map_or(f64::INFINITY, |x| x.0 / spacing))
+        .collect();
+    widths.sort_unstable_by(f64::total_cmp);
+    let across = if n > 0 { near as f64 / n as f64 } else { 0.0 };
+    let planarity = planarity(&lp.iter().map(|&v| vertices[v as usize]).collect::<Vec<_>>());
+    let crack = spacing > 0.0
+        && (across >= opts.min_across
+            || (across >= opts.min_across_inside && inside * opts.inside_per_edges.max(1) >= n));
+    LoopGeometry {
+        edges: n,
+        spacing,
+        across,
+        width: widths.get(n / 2).copied().unwrap_or(f64::INFINITY),
+        planarity,
+        inside,
+        crack,
+    }
+}
+
+/// Triangles that zip a crack shut: for each edge `(a, b)` of loop `l`, the triangles
+/// `(a, b, c)` with `c` a boundary vertex across from `a` or `b` (see [`classify_loop`]). The
+/// triangle counts as predicted by `a` when `c` is across from `a`, and by `b` when across from
+/// `b`, so one confirmed by both ends of the edge has two votes. Unlike proposals on a fitted
+/// plane these also close the rim of a part thinner than the spacing (two sheets meeting at a
+/// knife edge), whose triangles stand across the sheets.
+pub fn zipper_candidates(
+    vertices: &[[f64; 3]],
+    index: &PointIndex,
+    used: &[bool],
+    boundary: &Boundary,
+    l: usize,
+    opts: &CrackOptions,
+    out: &mut Vec<Candidate>,
+) {
+    let lp = &boundary.loops[l];
+    let n = lp.len();
+    if n < 3 {
+        return;
+    }
+    let (across, _) = boundary.across(vertices, index, used, l, opts, 3);
+    let spacing = boundary.spacing[l];
+    let p = |v: u32| vertices[v as usize];
+    let has = |i: usize, c: u32| across[i].iter().any(|x| x.1 == c);
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let (a, b) = (lp[i], lp[j]);
+        let mut cs: Vec<u32> = across[i].iter().chain(&across[j]).map(|x| x.1).collect();
+        cs.sort_unstable();
+        cs.dedup();
+        for c in cs {
+            if c == a || c == b {
+                continue;
+            }
+            let (pa, pb, pc) = (p(a), p(b), p(c));
+            let q = triangle_quality(pa, pb, pc);
+            if q < 0.1 || circumradius(pa, pb, pc) > 0.5 * opts.max_width * spacing {
+                continue;
+            }
+            if has(i, c) {
+                out.push(Candidate {
+                    tri: [a, b, c],
+                    confidence: q as f32,
+                });
+            }
+            if has(j, c) {
+                out.push(Candidate {
+                    tri: [b, c, a],
+                    confidence: q as f32,
+                });
+            }
+        }
+    }
+}
+
+/// RMS distance to the least-squares plane over RMS distance to the centroid.
+fn planarity(pts: &[P3]) -> f64 {
+    if pts.len() < 3 {
+        return 0.0;
+    }
+    let nrm = crate::patch_frame::plane_normal(pts);
+    let m = pts.len() as f64;
+    let mut c = [0.0; 3];
+    for q in pts {
+        for k in 0..3 {
+            c[k] += q[k] / m;
+        }
+    }
+    let (mut off, mut rad) = (0.0, 0.0);
+    for q in pts {
+        let d = sub(*q, c);
+        let h = d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2];
+        off += h * h;
+        rad += norm2(d);
+    }
+    if rad > 0.0 {
+        (off / rad).sqrt()
+    } else {
+        0.0
+    }
+}
