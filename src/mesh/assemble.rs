@@ -236,16 +236,7 @@ pub fn assemble(
             s.sort_unstable();
             alive[f] &= seen.insert(s);
         }
-        let mut k = 0;
-        faces.retain(|_| {
-            k += 1;
-            alive[k - 1]
-        });
-        let mut k = 0;
-        tags.retain(|_| {
-            k += 1;
-            alive[k - 1]
-        });
+        super::complete::retain_alive(&mut faces, &mut tags, &alive);
         stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
         report = check_faces(vertices.len(), &faces);
     }

@@ -323,16 +323,7 @@ fn erode_cracks(
         .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
         .collect();
     super::manifold::enforce_manifold(nv, &dead, &rank, &mut alive);
-    let mut k = 0;
-    faces.retain(|_| {
-        k += 1;
-        alive[k - 1]
-    });
-    let mut k = 0;
-    tags.retain(|_| {
-        k += 1;
-        alive[k - 1]
-    });
+    retain_alive(faces, tags, &alive);
     let removed = n_before - faces.len();
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
@@ -427,4 +418,12 @@ fn cut_cracks_once(
     );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts
+}
+
+/// Keeps the faces (and their per-face tags) whose `alive` entry is set.
+pub(crate) fn retain_alive<T, U>(faces: &mut Vec<T>, tags: &mut Vec<U>, alive: &[bool]) {
+    let mut keep = alive.iter();
+    faces.retain(|_| *keep.next().unwrap_or(&false));
+    let mut keep = alive.iter();
+    tags.retain(|_| *keep.next().unwrap_or(&false));
 }
