@@ -36,11 +36,16 @@ impl Bbox {
             .into_iter()
             .filter(|p| p.iter().all(|c| c.is_finite()))
         {
-            let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
-            b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
-            b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
+            Bbox::grow(&mut bbox, p);
         }
         bbox
+    }
+
+    /// Grows `bbox` (started when `None`) to hold `p`; for passes that stream the points.
+    pub fn grow(bbox: &mut Option<Bbox>, p: &[f64; 3]) {
+        let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
+        b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
+        b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
     }
 
     /// Centre, computed without overflow even for extents near f64::MAX.

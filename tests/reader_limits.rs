@@ -158,30 +158,21 @@ fn ply_declaring_more_points_than_fit_in_memory_goes_out_of_core() {
     let dir = tempfile::tempdir().unwrap();
     let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
     let out = dir.path().join("out.ply");
-    let run = circmesh(&[
-        "mesh",
-        input.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--spill-above",
-        "1000",
-    ]);
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "{err}");
+    let summary = |extra: &[&str]| {
+        let mut args = vec!["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        args.extend_from_slice(&["--backend", "cpu"]);
+        args.extend_from_slice(extra);
+        let run = circmesh(&args);
+        let err = String::from_utf8_lossy(&run.stderr).into_owned();
+        assert!(run.status.success(), "{err}");
+        err
+    };
+    let err = summary(&["--spill-above", "1000"]);
     assert!(err.contains(" tiles"), "meshed in tiles: {err}");
     let mesh = circmesh::io::read_mesh(&out).unwrap();
     assert!(circmesh::mesh::check_mesh(&mesh).is_manifold());
     assert!(mesh.faces.len() > 9000, "{} faces", mesh.faces.len());
     // without the lowered limit the same cloud is meshed in memory, untiled
-    let run = circmesh(&[
-        "mesh",
-        input.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-    ]);
-    assert!(!String::from_utf8_lossy(&run.stderr).contains(" tiles"));
+    let err = summary(&[]);
+    assert!(!err.contains(" tiles"), "{err}");
 }

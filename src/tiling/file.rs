@@ -41,9 +41,7 @@ fn far_outliers(
                     first = if count == 0 { i } else { first };
                     count += 1;
                 } else {
-                    let b = rest.get_or_insert(Bbox { min: *p, max: *p });
-                    b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
-                    b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
+                    Bbox::grow(&mut rest, p);
                 }
             }
             i += 1;
@@ -78,9 +76,7 @@ pub fn mesh_file_tiled(
         for p in chunk {
             if p.iter().all(|c| c.is_finite()) {
                 sample.push(p);
-                let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
-                b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
-                b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
+                Bbox::grow(&mut bbox, p);
                 fits_f32 &= p.iter().all(|&c| io::fits_f32(c));
             } else {
                 non_finite += 1;
