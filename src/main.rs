@@ -162,16 +162,9 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         ..Default::default()
     };
     let no_tiles = args.tile_points == Some(0);
-    // A cloud too large to read whole (by its header, before reading it) goes out of core,
-    // and one beyond the u32 index range is refused at once.
+    // A cloud too large to read whole (by its header, before reading it) goes out of core;
+    // the header check also refuses one beyond the u32 index range at once.
     let declared = io::declared_points(&args.input)?;
-    if let Some(n) = declared.filter(|&n| n > u32::MAX as u64) {
-        return Err(format!(
-            "{}: {n} points exceed the u32 index range of a mesh",
-            args.input.display()
-        )
-        .into());
-    }
     let large = declared.is_some_and(|n| n > topts.spill_above as u64);
     let mut over_budget = false;
     if let Some(budget) = args.max_memory {

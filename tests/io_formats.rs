@@ -322,12 +322,18 @@ fn ply_error_cases() {
             vertices: 1
         }
     );
-    // A header claiming a huge count must not allocate it up front: refused from the header.
+    // A header claiming a huge count must not allocate it up front: refused from the header
+    // (beyond u32 indices; below that, against the file size).
     let p = write(dir.path(), "huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0");
+    assert_eq!(
+        format_error(read_points(&p)),
+        FormatError::TooManyPoints { count: u64::MAX }
+    );
+    let p = write(dir.path(), "big.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0");
     assert!(matches!(
         format_error(read_points(&p)),
         FormatError::DeclaredTooLarge {
-            count: u64::MAX,
+            count: 4000000000,
             ..
         }
     ));

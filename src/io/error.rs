@@ -88,6 +88,8 @@ pub enum FormatError {
         needed: u128,
         file_bytes: u64,
     },
+    #[error("{count} points exceed the u32 index range of a mesh")]
+    TooManyPoints { count: u64 },
     #[error("no '{0}' element")]
     MissingElement(&'static str),
     #[error("'{element}' element lacks property '{property}'")]

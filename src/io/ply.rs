@@ -78,10 +78,17 @@ pub fn declared_vertices<R: BufRead>(mut r: R, file_bytes: Option<u64>) -> Resul
     Ok(vertex.count)
 }
 
-/// Refuses a header whose element counts need more bytes than the whole file has (each binary
+/// Refuses a header declaring more vertices than u32 indices reach, or whose element counts
+/// need more bytes than the whole file has (each binary
 /// record at least its scalars and list counts, each ASCII record at least two characters
 /// per property), before anything is read or allocated for them.
 fn check_declared(header: &Header, file_bytes: Option<u64>) -> Result<(), Fail> {
+    if let Some((_, v)) = header.element("vertex") {
+        // faces index vertices with u32: more cannot be meshed, whatever the file holds
+        if v.count > u32::MAX as u64 {
+            return Err(Fail::Format(FormatError::TooManyPoints { count: v.count }));
+        }
+    }
     let Some(file_bytes) = file_bytes else {
         return Ok(());
     };
