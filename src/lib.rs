@@ -6,7 +6,6 @@
 
 pub mod cleanup;
 pub mod cloud;
-pub mod decode;
 pub mod detect;
 pub mod gpu;
 pub mod io;

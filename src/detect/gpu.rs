@@ -30,7 +30,7 @@ use super::{
     check_call, logit_threshold, sigmoid, DetectError, DetectOptions, Detections, Detector,
     Selected,
 };
-use crate::decode::decode_patch;
+use crate::detect::decode::decode_patch;
 use crate::gpu::{bind, bytes_of, AdapterSummary, GpuContext, GpuError};
 use crate::knn::Patches;
 use crate::mesh::Candidate;

@@ -8,6 +8,7 @@
 //! → `star_conv` → `dense` (global MLP) → `cell_logits` → `select` → `offsets` → `decode`.
 
 pub mod cpu;
+pub mod decode;
 pub mod fallback;
 pub mod gpu;
 
@@ -107,7 +108,7 @@ pub trait Detector: Send + Sync {
     fn candidates(&self, patches: &Patches, threshold: f32) -> Result<Vec<Candidate>, DetectError> {
         let det = self.detect(patches, &DetectOptions::new(threshold))?;
         let model = self.model();
-        Ok(crate::decode::decode_detections(
+        Ok(decode::decode_detections(
             patches,
             &det,
             &model.anchors,

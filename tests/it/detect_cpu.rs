@@ -1,11 +1,9 @@
 //! CPU detector behaviour beyond parity: chunking, thresholds, argument checks.
 
-mod detect_support;
-
+use crate::common::detect::{close, data, read_ply_xyz};
 use circmesh::detect::{CpuDetector, DetectError, DetectOptions, Detector};
 use circmesh::knn::{KnnIndex, PatchParams, Patches};
 use circmesh::model::Model;
-use detect_support::{close, data, read_ply_xyz};
 
 fn setup() -> (Model, Patches) {
     let model = Model::load(data("random-model.onnx")).unwrap();

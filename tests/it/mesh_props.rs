@@ -2,11 +2,8 @@
 //! vertex-manifold, keeps the input vertices, is deterministic and independent of the
 //! candidate order.
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::mesh::{assemble, check_mesh, AssembleOptions, Candidate, CompleteOptions, Mesh};
-use mesh_util::*;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use rand_pcg::Pcg64;

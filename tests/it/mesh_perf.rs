@@ -1,11 +1,8 @@
 //! Timing of the whole assembly on ~1M candidates over 100k points (not a timed assertion).
-//! Run: cargo test --release --test mesh_perf -- --ignored --nocapture
+//! Run: cargo test --release --test it mesh_perf -- --ignored --nocapture
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::mesh::{assemble, AssembleOptions};
-use mesh_util::*;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use std::time::Instant;

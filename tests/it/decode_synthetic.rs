@@ -1,6 +1,6 @@
 //! Decoding circumcentres into triangles on synthetic patches.
 
-use circmesh::decode::{decode_patch, decode_rows, Reject};
+use circmesh::detect::decode::{decode_patch, decode_rows, Reject};
 use circmesh::knn::Patches;
 use circmesh::model::AnchorGrid;
 use std::f64::consts::PI;

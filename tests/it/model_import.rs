@@ -1,12 +1,10 @@
 //! Importer: accepts the training side's random model, refuses anything else with one clear line.
 
-mod detect_support;
-
+use crate::common::detect::data;
 use circmesh::model::config::{ARCHITECTURE, CONFIG_KEY};
 use circmesh::model::onnx::ModelProto;
 use circmesh::model::weights::expected_pe_freq;
 use circmesh::model::{Model, ModelError};
-use detect_support::data;
 use prost::Message;
 
 fn bytes() -> Vec<u8> {

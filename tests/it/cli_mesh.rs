@@ -1,18 +1,11 @@
 //! End-to-end CLI tests on the shipped example scan with the shipped model: mesh invariants,
 //! exit codes, one-line errors, and nothing half-written.
 
+use crate::common::cli::run as circmesh;
 use circmesh::io::{read_mesh, read_points};
 use circmesh::mesh::check_mesh;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn circmesh(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .expect("run circmesh")
-}
 
 fn example() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply")
@@ -126,7 +119,7 @@ fn bad_input_and_bad_model_are_one_line_errors() {
             "--model".into(),
             garbage_model.display().to_string(),
         ],
-        // (an out-of-range --threshold is a usage error, exit 2: tests/process_exits.rs)
+        // (an out-of-range --threshold is a usage error, exit 2: tests/it/process_exits.rs)
     ];
     for mut args in cases {
         args.extend(["-o".to_string(), out_path.display().to_string()]);

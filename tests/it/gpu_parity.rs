@@ -8,17 +8,15 @@
 //! Without an adapter the tests print why they were skipped; with CIRCMESH_REQUIRE_GPU=1 (CI)
 //! a missing adapter fails them.
 
-mod detect_support;
-
 use std::collections::HashMap;
 
-use circmesh::decode::{decode_rows, Reject};
+use crate::common::detect::{data, read_ply_xyz, repo};
+use circmesh::detect::decode::{decode_rows, Reject};
 use circmesh::detect::gpu::{status, GpuDetector, GpuOptions};
 use circmesh::detect::{cpu, logit_threshold, CpuDetector, Selected};
 use circmesh::knn::{KnnIndex, PatchParams, Patches};
 use circmesh::mesh::Candidate;
 use circmesh::model::Model;
-use detect_support::{data, read_ply_xyz, repo};
 
 fn gpu(test: &str, model: &Model, opts: GpuOptions) -> Option<GpuDetector> {
     std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
@@ -247,7 +245,7 @@ fn stage_parity(
         &circmesh::detect::DetectOptions::new(threshold),
     )
     .unwrap();
-    let want = circmesh::decode::decode_detections(patches, &det, &model.anchors, fit_tol);
+    let want = circmesh::detect::decode::decode_detections(patches, &det, &model.anchors, fit_tol);
     assert_eq!(
         got, want,
         "gpu candidates != CPU decode of the GPU detections"

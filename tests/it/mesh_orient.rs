@@ -1,10 +1,7 @@
 //! Orientation: randomly flipped faces come out consistently oriented (and outward).
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::mesh::{assemble, check_faces, orient_faces, AssembleOptions, Candidate};
-use mesh_util::*;
 use rand::Rng;
 use std::collections::HashMap;
 

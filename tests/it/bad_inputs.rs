@@ -3,18 +3,11 @@
 //! line on stderr that names the problem, no panic text, and no output (nor temporary) file; a
 //! "works" row compares the faces with those of the same cloud in its plain form.
 
+use crate::common::cli::run as circmesh;
 use circmesh::io::{read_mesh, read_points};
 use circmesh::mesh::check_mesh;
 use std::path::{Path, PathBuf};
 use std::process::Output;
-
-fn circmesh(args: &[&str]) -> Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .expect("run circmesh")
-}
 
 fn kitten() -> Vec<[f64; 3]> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
@@ -113,7 +106,7 @@ fn faces_of(input: &Path, out: &Path, extra: &[&str], n_points: usize) -> Vec<[u
     m.faces
 }
 
-/// n points on a wavy grid patch (not coplanar), the shape of tests/cloud_validate.rs.
+/// n points on a wavy grid patch (not coplanar), the shape of tests/it/cloud_validate.rs.
 fn patch(n: usize) -> Vec<[f64; 3]> {
     let side = (n as f64).sqrt().ceil() as usize;
     (0..n)

@@ -1,17 +1,12 @@
 //! How the process ends: a closed stdout or stderr ends a command quietly (no panic, the exit
 //! code of the work itself); every usage error, values out of range included, exits 2.
 
+use crate::common::cli::command as circmesh;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
 fn kitten() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply")
-}
-
-fn circmesh() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_circmesh"));
-    c.env("XDG_RUNTIME_DIR", "/tmp");
-    c
 }
 
 /// A pipe whose reading end is already closed: every write to it fails with EPIPE.

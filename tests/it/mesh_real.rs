@@ -1,10 +1,7 @@
 //! Assembly on real meshes (CGAL sample data): exact recovery and recovery under noise.
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::mesh::{assemble, check_mesh, AssembleOptions, Candidate};
-use mesh_util::*;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use std::collections::HashSet;

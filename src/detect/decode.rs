@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::detect::Detections;
+use super::Detections;
 use crate::knn::Patches;
 use crate::mesh::Candidate;
 use crate::model::AnchorGrid;

@@ -1,10 +1,7 @@
 //! Hole filling on hand-built and real meshes.
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::mesh::{boundary_loops, check_faces, fill_holes, HoleOptions};
-use mesh_util::*;
 use rand::seq::SliceRandom;
 use std::collections::HashSet;
 

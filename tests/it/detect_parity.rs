@@ -1,15 +1,13 @@
 //! Parity of the Rust patches, CPU detector and decoder with the golden vectors written by
 //! training/circmesh_train/golden.py through onnxruntime.
 
-mod detect_support;
-
 use std::collections::HashSet;
 use std::path::Path;
 
+use crate::common::detect::{close, data, read_ply_xyz, repo};
 use circmesh::detect::{CpuDetector, DetectOptions, Detector};
 use circmesh::knn::{KnnIndex, PatchParams};
 use circmesh::model::Model;
-use detect_support::{close, data, read_ply_xyz, repo};
 use serde_json::Value;
 
 fn f64s(v: &Value) -> Vec<f64> {

@@ -3,18 +3,11 @@
 //! hold, or more points than a mesh can index, is refused before anything is allocated; a
 //! model path that is a device or a huge file is refused before it is read.
 
+use crate::common::cli::run as circmesh;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
-
-fn circmesh(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .unwrap()
-}
 
 fn mesh(input: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()];

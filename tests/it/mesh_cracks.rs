@@ -2,9 +2,7 @@
 //! candidates and geometric proposals, cracks of any length are closed, openings keep their
 //! borders, and the mesh stays edge- and vertex-manifold throughout.
 
-#[path = "mesh_util.rs"]
-mod mesh_util;
-
+use crate::common::mesh::*;
 use circmesh::cloud::PointCloud;
 use circmesh::detect::CpuDetector;
 use circmesh::mesh::{
@@ -12,7 +10,6 @@ use circmesh::mesh::{
 };
 use circmesh::progress::Progress;
 use circmesh::{mesh_cloud, MeshOptions};
-use mesh_util::*;
 use rand::Rng;
 use std::f64::consts::{PI, TAU};
 
