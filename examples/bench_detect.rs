@@ -119,7 +119,7 @@ fn main() {
     }
 
     let t2 = Instant::now();
-    let cands = circmesh::decode::decode_detections(&patches, &d, &grid, fit_tol);
+    let cands = circmesh::detect::decode::decode_detections(&patches, &d, &grid, fit_tol);
     let t_dec = t2.elapsed().as_secs_f64();
 
     println!(
