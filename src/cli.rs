@@ -1,5 +1,9 @@
-//! Command-line surface (clap). Converts arguments into the library's options; no logic here.
+//! Command-line surface (clap). Converts arguments into the library's options and adds, to a
+//! library error, the flag that changes its outcome; no meshing logic here.
 
+use circmesh::cloud::CloudError;
+use circmesh::detect::backend::BackendChoice;
+use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -51,7 +55,7 @@ pub struct MeshArgs {
     #[arg(long, value_parser = parse_threshold)]
     pub threshold: Option<f32>,
     /// Fill boundary loops of at most this many edges.
-    #[arg(long, default_value_t = circmesh::MeshOptions::DEFAULT_MAX_HOLE)]
+    #[arg(long, default_value_t = MeshOptions::DEFAULT_MAX_HOLE)]
     pub max_hole: usize,
     /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched;
     /// clouds over 1M points are spilled to temporary files). 0: all in memory. Default: tiled
@@ -131,5 +135,69 @@ fn parse_samples(s: &str) -> Result<usize, String> {
         Ok(n)
     } else {
         Err(format!("{n} is not in 1..=100000000"))
+    }
+}
+
+impl From<BackendArg> for BackendChoice {
+    fn from(b: BackendArg) -> BackendChoice {
+        match b {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Gpu => BackendChoice::Gpu,
+        }
+    }
+}
+
+impl MeshArgs {
+    /// The library's options for these arguments: `--tile-points 0` meshes in one piece,
+    /// `--tile-points N` in tiles of N read from the file, no value lets the library choose.
+    pub fn run_options(&self) -> RunOptions {
+        let mut mesh = MeshOptions {
+            threshold: self.threshold,
+            drop_invalid: self.drop_invalid,
+            drop_outliers: self.drop_outliers,
+            ..MeshOptions::default()
+        };
+        mesh.assemble.max_hole = self.max_hole;
+        let tiles = TileOptions {
+            tile_points: match self.tile_points {
+                Some(n) if n > 0 => n as usize,
+                _ => TileOptions::DEFAULT_TILE_POINTS,
+            },
+            stream_dir: self.stream.clone(),
+            resume: self.resume,
+            spill_above: self
+                .spill_above
+                .map_or(TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
+            max_memory: self.max_memory,
+            ..TileOptions::default()
+        };
+        let decomposition = match self.tile_points {
+            Some(0) => Decomposition::Whole,
+            Some(_) => Decomposition::Tiles,
+            None => Decomposition::Auto,
+        };
+        RunOptions {
+            mesh,
+            tiles,
+            decomposition,
+        }
+    }
+}
+
+/// The flag that changes the outcome of `e`, for the end of its line.
+pub fn hint(e: &MeshError) -> Option<&'static str> {
+    match e {
+        MeshError::Cloud(CloudError::NonFinite { .. }) => Some("--drop-invalid ignores them"),
+        MeshError::Cloud(CloudError::FarOutliers { .. }) => {
+            Some("--drop-outliers meshes without them")
+        }
+        MeshError::Cloud(CloudError::ScaleUnsupported { .. }) => {
+            Some("--tile-points 0 meshes in memory")
+        }
+        MeshError::OverBudget { .. } => {
+            Some("raise --max-memory, or drop --tile-points 0 to mesh in tiles")
+        }
+        _ => None,
     }
 }

@@ -13,15 +13,14 @@ pub mod knn;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
-pub mod outliers;
-pub mod patch_frame;
 pub mod pipeline;
 pub mod progress;
-pub mod shipped;
+pub mod run;
 pub mod tiling;
 pub mod vec3;
 
 pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
+pub use run::{mesh_file, Decomposition, RunOptions, RunSummary};
 pub use tiling::{mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
 
 /// A few lines describing a model file (`circmesh info model.onnx`).

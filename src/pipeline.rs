@@ -2,7 +2,7 @@
 //! decode → mesh assembly. Patches are built and detected in batches so that memory for the
 //! network's activations stays bounded whatever the cloud size.
 
-use crate::cloud::{PointCloud, ValidateOptions};
+use crate::cloud::{CloudError, PointCloud, ValidateOptions};
 use crate::detect::{candidates, DetectError, Detector};
 use crate::io::InputError;
 use crate::knn::{KnnError, KnnIndex, PatchParams};
@@ -24,7 +24,7 @@ pub struct MeshOptions {
     pub batch_points: usize,
     /// Mark NaN/Inf points unusable instead of refusing the cloud.
     pub drop_invalid: bool,
-    /// Leave far outliers ([`crate::outliers`]) out of meshing instead of refusing the cloud.
+    /// Leave far outliers ([`crate::cloud::outliers`]) out of meshing instead of refusing the cloud.
     pub drop_outliers: bool,
     /// Mesh assembly (manifold selection, hole filling, orientation).
     pub assemble: AssembleOptions,
@@ -61,6 +61,8 @@ pub enum MeshError {
     #[error("{0}")]
     Input(#[from] InputError),
     #[error("{0}")]
+    Cloud(#[from] CloudError),
+    #[error("{0}")]
     Knn(#[from] KnnError),
     #[error("{0}")]
     Detect(#[from] DetectError),
@@ -71,6 +73,17 @@ pub enum MeshError {
     Stream(String),
     #[error("{0}")]
     Output(#[from] crate::io::OutputError),
+    /// Meshing in one piece was asked for, but the cloud does not fit the memory budget.
+    #[error(
+        "meshing {points} points in one piece needs about {} MB, more than the {} MB budget",
+        needed >> 20,
+        budget >> 20
+    )]
+    OverBudget {
+        points: u64,
+        needed: u64,
+        budget: u64,
+    },
 }
 
 /// What a run produced, for the end-of-run summary line.

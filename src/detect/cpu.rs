@@ -65,12 +65,6 @@ struct ChunkOut {
 
 impl CpuDetector {
     pub fn new(model: impl Into<Arc<Model>>) -> Self {
-        // sgemm is called from many rayon workers at once and must stay single-threaded
-        // (matrixmultiply's "threading" feature is on in Cargo.toml). Its thread count is read
-        // once from this variable, on the first sgemm call.
-        if std::env::var_os("MATMUL_NUM_THREADS").is_none() {
-            std::env::set_var("MATMUL_NUM_THREADS", "1");
-        }
         let model = model.into();
         let cfg = &model.config;
         let (t_cells, s3, g) = (cfg.n_cells(), cfg.s * 3, cfg.global_width());

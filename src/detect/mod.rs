@@ -7,6 +7,7 @@
 //! Stages (same names in the CPU backend and the WGSL kernels): `encode` → `dense` (point MLP)
 //! → `star_conv` → `dense` (global MLP) → `cell_logits` → `select` → `offsets` → `decode`.
 
+pub mod backend;
 pub mod cpu;
 pub mod decode;
 pub mod fallback;

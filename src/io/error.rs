@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-/// Anything that makes an input unusable: unreadable or malformed files, and clouds that cannot
-/// be meshed (see [`crate::cloud::PointCloud::validate`]).
+/// An input file that cannot be used: unreadable, malformed, or changed while it was read.
+/// (A cloud that was read but cannot be meshed is a [`crate::cloud::CloudError`].)
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     /// The operating system refused to open or read the file.
@@ -13,18 +13,6 @@ pub enum InputError {
     /// The file was read but its contents are not a valid input.
     #[error("{}: {error}", path.display())]
     Format { path: PathBuf, error: FormatError },
-    /// Some points have NaN or infinite coordinates and dropping them was not requested.
-    #[error(
-        "{count} point(s) have NaN or infinite coordinates (first at index {first}); \
-         --drop-invalid ignores them"
-    )]
-    NonFinite { count: usize, first: usize },
-    /// After removing invalid points and duplicates, too few points remain.
-    #[error("needs at least K+1 = {needed} distinct points, got {got}")]
-    TooFewPoints { needed: usize, got: usize },
-    /// Every usable point has the same coordinates.
-    #[error("all {count} points are identical")]
-    AllIdentical { count: usize },
     /// A later pass over the input read other points than the first one: the file was
     /// changed while circmesh was meshing it.
     #[error(
@@ -37,30 +25,6 @@ pub enum InputError {
         before: u64,
         after: u64,
     },
-    /// Some points lie so far from the rest that they would wreck the geometry (see
-    /// [`crate::outliers`]).
-    #[error(
-        "{count} point(s) lie more than {factor} times the cloud's size away from it (first at \
-         index {first}); --drop-outliers meshes without them"
-    )]
-    FarOutliers {
-        count: usize,
-        first: usize,
-        factor: f64,
-    },
-    /// The usable points lie on one line, so no surface passes through them.
-    #[error("all {count} points are collinear; a surface needs points spanning a plane")]
-    Collinear { count: usize },
-    /// The coordinate range does not fit in f64 arithmetic (extents overflow to infinity).
-    #[error("coordinate range overflows f64 (extent {extent:e}); rescale the input")]
-    ScaleOverflow { extent: f64 },
-    /// Tiled meshing works in world units and supports a narrower range of scales than the
-    /// in-memory path (which rescales exactly by a power of two).
-    #[error(
-        "coordinate extent {extent:.3e} is outside the range tiled meshing supports \
-         ({min:.0e} to {max:.0e}); mesh in memory (--tile-points 0) or rescale the input"
-    )]
-    ScaleUnsupported { extent: f64, min: f64, max: f64 },
 }
 
 /// What is wrong inside a file whose bytes could be read.

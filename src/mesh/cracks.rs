@@ -284,7 +284,7 @@ fn planarity(pts: &[P3]) -> f64 {
     if pts.len() < 3 {
         return 0.0;
     }
-    let nrm = crate::patch_frame::plane_normal(pts);
+    let nrm = crate::knn::frame::plane_normal(pts);
     let m = pts.len() as f64;
     let mut c = [0.0; 3];
     for q in pts {

@@ -162,7 +162,7 @@ fn propose_at(
         return;
     }
     let pts: Vec<P3> = nb.iter().map(|&(_, v)| vertices[v as usize]).collect();
-    let nrm = crate::patch_frame::plane_normal(&pts);
+    let nrm = crate::knn::frame::plane_normal(&pts);
     // in-plane basis
     let helper = if nrm[0].abs() < 0.6 {
         [1.0, 0.0, 0.0]

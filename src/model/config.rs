@@ -8,7 +8,7 @@ pub const CONFIG_KEY: &str = "circmesh.config";
 pub const FORMAT_VERSION: u32 = 2;
 /// The only architecture this importer implements.
 pub const ARCHITECTURE: &str = "circnet-star-v1";
-/// The only canonical patch frame implemented (`crate::patch_frame`).
+/// The only canonical patch frame implemented (`crate::knn::frame`).
 pub const FRAME: &str = "pca-nn-v1";
 /// Largest neighbourhood accepted (the contract uses 50); bounds per-patch buffers.
 pub const MAX_K: usize = 1 << 16;

@@ -7,6 +7,7 @@ pub mod anchors;
 pub mod config;
 pub mod import;
 pub mod onnx;
+pub mod shipped;
 pub mod synthetic;
 pub mod weights;
 

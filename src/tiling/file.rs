@@ -9,11 +9,11 @@ use super::grid::Grid;
 use super::identity::{check_unchanged, run_key, PointDigest};
 use super::spill::SpillWriter;
 use super::{engine_options, target_cells, RunHooks, TileOptions, TileResult, TiledSummary};
-use crate::cloud::Bbox;
+use crate::cloud::outliers::{FarLimit, StreamSample};
+use crate::cloud::{Bbox, CloudError};
 use crate::detect::Detector;
-use crate::io::{self, InputError, OutputError};
+use crate::io::{self, OutputError};
 use crate::mesh::check_faces_streamed;
-use crate::outliers::{FarLimit, StreamSample};
 use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -87,7 +87,7 @@ pub fn mesh_file_tiled(
     })?;
     let k = detector.model().config.k;
     if let (false, Some(first)) = (opts.drop_invalid, first_non_finite) {
-        return Err(InputError::NonFinite {
+        return Err(CloudError::NonFinite {
             count: non_finite,
             first,
         }
@@ -120,10 +120,10 @@ pub fn mesh_file_tiled(
         if !limit.contains(b) {
             let (count, first, rest) = far_outliers(input, &limit, &digest)?;
             if count > 0 && !opts.drop_outliers {
-                return Err(InputError::FarOutliers {
+                return Err(CloudError::FarOutliers {
                     count,
                     first,
-                    factor: crate::outliers::FAR_FACTOR,
+                    factor: crate::cloud::outliers::FAR_FACTOR,
                 }
                 .into());
             }
@@ -134,7 +134,7 @@ pub fn mesh_file_tiled(
     let is_far = |p: &[f64; 3]| far.is_some_and(|(l, _)| l.is_far(p));
     let usable_max = n as usize - non_finite - far.map_or(0, |f| f.1);
     let Some(bbox) = bbox.filter(|_| usable_max > k) else {
-        return Err(InputError::TooFewPoints {
+        return Err(CloudError::TooFewPoints {
             needed: k + 1,
             got: usable_max,
         }

@@ -49,6 +49,11 @@ pub struct TileOptions {
     /// Memory budget in bytes (`--max-memory`): bounds the tile size and forces spilling
     /// (see [`budget`]); [`mesh_file_tiled`] refuses, before any work, a cloud it cannot fit.
     pub max_memory: Option<u64>,
+    /// Testing hook: abort the process (no cleanup, like a kill) right after this many tiles
+    /// were finalised and saved; tests `--resume` (the CLI reads
+    /// `CIRCMESH_TEST_ABORT_AFTER_TILES` into it).
+    #[doc(hidden)]
+    pub abort_after_tiles: Option<usize>,
 }
 
 impl TileOptions {
@@ -68,6 +73,7 @@ impl Default for TileOptions {
             spill_dir: None,
             resume: false,
             max_memory: None,
+            abort_after_tiles: None,
         }
     }
 }
@@ -254,8 +260,7 @@ pub(crate) struct RunHooks<'a> {
     pub usable: usize,
     streamer: Option<stream::TileStreamer>,
     pub sink: Option<&'a mut FaceSink<'a>>,
-    /// Testing hook `CIRCMESH_TEST_ABORT_AFTER_TILES=N`: abort the process (no cleanup, like a
-    /// kill) right after the N-th tile this run finalised was saved; tests `--resume`.
+    /// [`TileOptions::abort_after_tiles`].
     abort_after: Option<usize>,
     finalised_here: usize,
 }
@@ -295,9 +300,7 @@ impl<'a> RunHooks<'a> {
             usable: 0,
             streamer,
             sink: None,
-            abort_after: std::env::var("CIRCMESH_TEST_ABORT_AFTER_TILES")
-                .ok()
-                .and_then(|v| v.parse().ok()),
+            abort_after: topts.abort_after_tiles,
             finalised_here: 0,
         })
     }
@@ -325,7 +328,9 @@ impl engine::Hooks for RunHooks<'_> {
         self.bar
             .set_message(format!("tile {}/{}", self.done_tiles, self.n_tiles));
         match self.streamer.as_mut() {
-            Some(s) => s.detected(tile, det, resumed),
+            Some(s) => s
+                .detected(tile, det, resumed)
+                .map_err(|e| naming_dir(s.dir(), e)),
             None => Ok(()),
         }
     }
@@ -342,7 +347,8 @@ impl engine::Hooks for RunHooks<'_> {
             sink(r)?;
         }
         if let Some(s) = self.streamer.as_mut() {
-            s.finalised(r, rec, halo, resumed)?;
+            s.finalised(r, rec, halo, resumed)
+                .map_err(|e| naming_dir(s.dir(), e))?;
         }
         if !resumed {
             self.finalised_here += 1;
@@ -393,6 +399,15 @@ pub(crate) fn engine_options<'a>(
         batch_points: opts.batch_points,
         assemble: opts.assemble.clone(),
     }
+}
+
+/// `e` with the stream directory in its message (a file that vanished names no path itself).
+fn naming_dir(dir: &std::path::Path, e: std::io::Error) -> std::io::Error {
+    let shown = dir.display().to_string();
+    if e.to_string().contains(&shown) {
+        return e;
+    }
+    std::io::Error::new(e.kind(), format!("--stream {shown}: {e}"))
 }
 
 pub(crate) fn stream_err(dir: &std::path::Path, e: std::io::Error) -> MeshError {

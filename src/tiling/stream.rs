@@ -237,6 +237,11 @@ impl TileStreamer {
         remove_if_present(&self.det_path(tile))
     }
 
+    /// The stream directory, for messages.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
     /// Saves a tile's detection (unless it came from the saved run) and marks it detected.
     pub fn detected(&mut self, tile: usize, det: &DetectedTile, resumed: bool) -> io::Result<()> {
         if !resumed {

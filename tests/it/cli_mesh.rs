@@ -5,7 +5,7 @@ use crate::common::cli::run as circmesh;
 use circmesh::io::{read_mesh, read_points};
 use circmesh::mesh::check_mesh;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn example() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply")

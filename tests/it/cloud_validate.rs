@@ -1,7 +1,7 @@
 //! Validation of point clouds: NaN/Inf, duplicates, degenerate shapes, extreme scales.
 
+use circmesh::cloud::CloudError;
 use circmesh::cloud::{mean_spacing, PointCloud, ValidateOptions, MIN_POINTS};
-use circmesh::io::InputError;
 
 /// n points on a wavy 2-D grid patch (not coplanar), scaled by `s` and offset by `o`.
 fn patch(n: usize, s: f64, o: f64) -> PointCloud {
@@ -37,7 +37,7 @@ fn nan_and_inf_are_errors_unless_dropped() {
     c.points[7] = [f64::INFINITY, 0.0, 0.0];
     let e = c.validate(&ValidateOptions::default()).unwrap_err();
     assert!(
-        matches!(e, InputError::NonFinite { count: 2, first: 3 }),
+        matches!(e, CloudError::NonFinite { count: 2, first: 3 }),
         "{e}"
     );
     assert!(e
@@ -81,7 +81,7 @@ fn too_few_identical_and_collinear() {
     assert!(
         matches!(
             e,
-            InputError::TooFewPoints {
+            CloudError::TooFewPoints {
                 needed: 51,
                 got: 50
             }
@@ -103,7 +103,7 @@ fn too_few_identical_and_collinear() {
     for s in [1.0, 1e30, 1e-30] {
         let e = line(s).validate(&ValidateOptions::default()).unwrap_err();
         assert!(
-            matches!(e, InputError::Collinear { count: 100 }),
+            matches!(e, CloudError::Collinear { count: 100 }),
             "scale {s}: {e}"
         );
     }
@@ -121,7 +121,7 @@ fn too_few_identical_and_collinear() {
     };
     assert!(matches!(
         c.validate(&ValidateOptions::default()),
-        Err(InputError::Collinear { .. })
+        Err(CloudError::Collinear { .. })
     ));
     let e = PointCloud {
         points: vec![[f64::NAN; 3]; 100],
@@ -131,7 +131,7 @@ fn too_few_identical_and_collinear() {
         ..Default::default()
     })
     .unwrap_err();
-    assert!(matches!(e, InputError::TooFewPoints { got: 0, .. }), "{e}");
+    assert!(matches!(e, CloudError::TooFewPoints { got: 0, .. }), "{e}");
 }
 
 #[test]
@@ -184,6 +184,6 @@ fn extreme_scales_work() {
     };
     assert!(matches!(
         c.validate(&ValidateOptions::default()),
-        Err(InputError::ScaleOverflow { .. })
+        Err(CloudError::ScaleOverflow { .. })
     ));
 }

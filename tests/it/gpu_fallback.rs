@@ -26,7 +26,7 @@ fn example() -> PathBuf {
 }
 
 fn model() -> Model {
-    circmesh::shipped::shipped_model().unwrap()
+    circmesh::model::shipped::shipped_model().unwrap()
 }
 
 /// The patches of the first `n` points of the kitten scan (all 5,210: three 2,048-patch

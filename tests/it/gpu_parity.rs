@@ -367,7 +367,7 @@ fn agreement(a: &[Candidate], b: &[Candidate]) -> f64 {
 
 #[test]
 fn gpu_end_to_end_shipped_model_kitten() {
-    let model = circmesh::shipped::shipped_model().unwrap();
+    let model = circmesh::model::shipped::shipped_model().unwrap();
     let Some(g) = gpu(
         "gpu_end_to_end_shipped_model_kitten",
         &model,

@@ -243,7 +243,10 @@ fn stream_directory_removed_mid_run_fails_cleanly() {
         wait_for(&mut child, Duration::from_secs(300), || has_tile(&tiles)),
         "the run ended before its first tile"
     );
-    std::fs::remove_dir_all(&tiles).unwrap();
+    // the run keeps writing into the directory while it is removed: retry until it is gone
+    while let Err(e) = std::fs::remove_dir_all(&tiles) {
+        assert_eq!(e.kind(), std::io::ErrorKind::DirectoryNotEmpty, "{e}");
+    }
     let (code, err) = finish(child, Duration::from_secs(300));
     assert_eq!(code, Some(1), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -331,7 +334,7 @@ fn signal_handler_removes_registered_temporaries() {
             .args([
                 "--ignored",
                 "--exact",
-                "child_registers_temporaries_and_waits",
+                "interrupt::child_registers_temporaries_and_waits",
                 "--nocapture",
                 "--test-threads",
                 "1",

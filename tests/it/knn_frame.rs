@@ -1,4 +1,4 @@
-//! Patches are rotation invariant: the canonical frame (src/patch_frame.rs) undoes any rotation
+//! Patches are rotation invariant: the canonical frame (src/knn/frame.rs) undoes any rotation
 //! of the cloud, up to the mirror (x, y, z) -> (x, -y, -z) that the world-fixed normal sign
 //! allows.
 

@@ -1,7 +1,7 @@
 //! KNN patches against brute force, with ties, masks and batching.
 
+use circmesh::knn::frame::{canonical_frame, rotate};
 use circmesh::knn::{KnnError, KnnIndex, PatchParams};
-use circmesh::patch_frame::{canonical_frame, rotate};
 
 const P: PatchParams = PatchParams { k: 50, eta0: 0.01 };
 

@@ -218,7 +218,7 @@ fn v1_options(complete: bool) -> MeshOptions {
 /// and cracks; finishing the surface leaves far fewer boundary edges.
 #[test]
 fn white_noise_sphere_ends_with_far_fewer_boundary_edges() {
-    let det = CpuDetector::new(circmesh::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let cloud = sphere_white_noise(4000, 21);
     let hidden = Progress::hidden();
     let (m0, s0) = mesh_cloud(&cloud, &det, &v1_options(false), &hidden).unwrap();
@@ -246,7 +246,7 @@ fn white_noise_sphere_ends_with_far_fewer_boundary_edges() {
 /// one long boundary loop remains, near the rim, and no face leaves the cap.
 #[test]
 fn open_cap_keeps_its_rim() {
-    let det = CpuDetector::new(circmesh::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let mut r = rng(33);
     let zmin = (PI / 3.0).cos();
     let points: Vec<[f64; 3]> = (0..3000)

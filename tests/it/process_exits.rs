@@ -3,7 +3,7 @@
 
 use crate::common::cli::command as circmesh;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
 fn kitten() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply")

@@ -6,7 +6,7 @@
 use crate::common::cli::run as circmesh;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
 fn mesh(input: &Path, out: &Path, extra: &[&str]) -> Output {

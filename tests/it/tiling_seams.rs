@@ -21,7 +21,7 @@ use std::path::Path;
 fn model() -> Model {
     match std::env::var_os("CIRCMESH_TILING_TEST_MODEL") {
         Some(p) => Model::load(Path::new(&p)).expect("test model"),
-        None => circmesh::shipped::shipped_model().expect("shipped model"),
+        None => circmesh::model::shipped::shipped_model().expect("shipped model"),
     }
 }
 
@@ -262,8 +262,7 @@ fn out_of_core_file_equals_in_memory_tiling() {
         spill_above: 0,
         spill_dir: Some(dir.path().to_path_buf()),
         stream_dir: Some(dir.path().join("tiles")),
-        resume: false,
-        max_memory: None,
+        ..TileOptions::default()
     };
     let (mem, _) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
     let out = dir.path().join("out.ply");

@@ -1,151 +1,14 @@
-//! Point storage and validation (NaN/Inf, duplicates, degenerate clouds).
-//!
-//! Points are never removed: output vertex indices must equal input indices, so validation
-//! produces a `usable` mask of the points that take part in meshing instead.
+//! Validation of a cloud before meshing: NaN/Inf, exact duplicates, far outliers, too few
+//! points, degenerate (collinear) clouds. Produces the `usable` mask (points are never removed).
 
-use crate::io::InputError;
-use crate::vec3::{cross, sub};
+use super::{Bbox, CloudError, Frame, PointCloud, MIN_POINTS};
+use glam::DVec3;
 use std::collections::HashSet;
 use std::hash::{BuildHasherDefault, Hasher};
-
-/// K + 1 for the detector's K = 50 neighbours.
-pub const MIN_POINTS: usize = 51;
 
 /// Relative distance (to the largest bbox extent) under which points count as on a line/plane.
 /// Loose enough to catch lines stored in f32 (relative rounding ~6e-8).
 const FLAT_TOLERANCE: f64 = 1e-6;
-
-/// An input point cloud; coordinates are kept in f64 whatever the file precision.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PointCloud {
-    pub points: Vec<[f64; 3]>,
-}
-
-/// Axis-aligned bounding box of finite points.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Bbox {
-    pub min: [f64; 3],
-    pub max: [f64; 3],
-}
-
-impl Bbox {
-    /// Bounding box of the finite points, or `None` when there are none.
-    pub fn of<'a>(points: impl IntoIterator<Item = &'a [f64; 3]>) -> Option<Bbox> {
-        let mut bbox: Option<Bbox> = None;
-        for p in points
-            .into_iter()
-            .filter(|p| p.iter().all(|c| c.is_finite()))
-        {
-            Bbox::grow(&mut bbox, p);
-        }
-        bbox
-    }
-
-    /// Grows `bbox` (started when `None`) to hold `p`; for passes that stream the points.
-    pub fn grow(bbox: &mut Option<Bbox>, p: &[f64; 3]) {
-        let b = bbox.get_or_insert(Bbox { min: *p, max: *p });
-        b.min = std::array::from_fn(|k| b.min[k].min(p[k]));
-        b.max = std::array::from_fn(|k| b.max[k].max(p[k]));
-    }
-
-    /// Centre, computed without overflow even for extents near f64::MAX.
-    pub fn centre(&self) -> [f64; 3] {
-        std::array::from_fn(|k| self.min[k] * 0.5 + self.max[k] * 0.5)
-    }
-
-    /// Extent per axis; infinite when the range overflows f64.
-    pub fn extent(&self) -> [f64; 3] {
-        std::array::from_fn(|k| self.max[k] - self.min[k])
-    }
-
-    pub fn max_extent(&self) -> f64 {
-        self.extent().into_iter().fold(0.0, f64::max)
-    }
-
-    /// Diagonal length, scaled so that 1e-200 or 1e200 extents do not under/overflow.
-    pub fn diagonal(&self) -> f64 {
-        let m = self.max_extent();
-        if m == 0.0 || !m.is_finite() {
-            return m;
-        }
-        let e = self.extent();
-        m * e.iter().map(|x| (x / m) * (x / m)).sum::<f64>().sqrt()
-    }
-}
-
-/// A similarity frame: `local = (world - centre) / scale`. Meshing and metrics work in such
-/// frames so that 1e30 and 1e-30 coordinate scales behave like unit-sized clouds.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Frame {
-    pub centre: [f64; 3],
-    pub scale: f64,
-}
-
-impl Frame {
-    /// Frame centred on the bbox with `scale` = its largest extent (1 if the box is a point).
-    pub fn of_bbox(bbox: &Bbox) -> Frame {
-        let s = bbox.max_extent();
-        Frame {
-            centre: bbox.centre(),
-            scale: if s > 0.0 && s.is_finite() { s } else { 1.0 },
-        }
-    }
-
-    pub fn to_local(&self, p: &[f64; 3]) -> [f64; 3] {
-        std::array::from_fn(|k| (p[k] - self.centre[k]) / self.scale)
-    }
-
-    pub fn to_world(&self, p: &[f64; 3]) -> [f64; 3] {
-        std::array::from_fn(|k| p[k] * self.scale + self.centre[k])
-    }
-}
-
-/// Largest extents, as powers of two, that meshing handles in world units: squared distances
-/// and squared areas (fourth powers of the point spacing) stay inside f64's normal range.
-/// Tiled meshing refuses clouds outside it ([`check_tiled_scale`]); in-memory meshing rescales.
-pub const WORLD_EXTENT_EXP: i32 = 150;
-
-/// In-memory meshing rescales clouds whose largest extent is outside 2^±this.
-const RESCALE_EXP: i32 = 64;
-
-/// `e` with `2^e <= x < 2^(e+1)` (about; only used to pick a scale), for finite `x > 0`.
-fn exponent(x: f64) -> i32 {
-    x.log2().floor() as i32
-}
-
-/// `points` scaled by an exact power of two (only exponents change, so every comparison and
-/// ratio of distances is as before) that brings `bbox`'s largest extent to about 1, when that
-/// extent is outside 2^±64; `None` when it is inside (or zero, or not finite). Meshing the
-/// result gives the faces the same cloud gets at unit scale.
-pub fn rescaled_pow2(points: &[[f64; 3]], bbox: &Bbox) -> Option<Vec<[f64; 3]>> {
-    let extent = bbox.max_extent();
-    if !(extent > 0.0 && extent.is_finite()) {
-        return None;
-    }
-    let e = exponent(extent);
-    if e.abs() <= RESCALE_EXP {
-        return None;
-    }
-    // Two factors, each a normal power of two, so that 2^-e is reachable for any f64 extent
-    // (e from -1074 to 1023) and the intermediate stays near 2^(e/2).
-    let half = -e / 2;
-    let (f1, f2) = (2f64.powi(half), 2f64.powi(-e - half));
-    Some(points.iter().map(|p| p.map(|c| c * f1 * f2)).collect())
-}
-
-/// Fails with [`InputError::ScaleUnsupported`] when `bbox`'s largest extent is outside
-/// 2^±[`WORLD_EXTENT_EXP`] (tiled meshing does not rescale).
-pub fn check_tiled_scale(bbox: &Bbox) -> Result<(), InputError> {
-    let extent = bbox.max_extent();
-    if extent > 0.0 && extent.is_finite() && exponent(extent).abs() > WORLD_EXTENT_EXP {
-        return Err(InputError::ScaleUnsupported {
-            extent,
-            min: 2f64.powi(-WORLD_EXTENT_EXP),
-            max: 2f64.powi(WORLD_EXTENT_EXP),
-        });
-    }
-    Ok(())
-}
 
 /// Options for [`PointCloud::validate`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -154,7 +17,7 @@ pub struct ValidateOptions {
     pub drop_invalid: bool,
     /// Fewest distinct usable points accepted (K + 1).
     pub min_points: usize,
-    /// Mark far outliers ([`crate::outliers`]) unusable instead of failing.
+    /// Mark far outliers ([`super::outliers`]) unusable instead of failing.
     pub drop_outliers: bool,
 }
 
@@ -281,35 +144,35 @@ impl PointCloud {
     }
 
     /// Checks the cloud can be meshed and returns the mask of usable points.
-    pub fn validate(&self, opts: &ValidateOptions) -> Result<ValidationReport, InputError> {
+    pub fn validate(&self, opts: &ValidateOptions) -> Result<ValidationReport, CloudError> {
         let mut stats = self.stats();
         let far_outliers = self.mark_far_outliers(&mut stats, opts.drop_outliers)?;
         if let (false, Some(first)) = (opts.drop_invalid, stats.first_non_finite) {
-            return Err(InputError::NonFinite {
+            return Err(CloudError::NonFinite {
                 count: stats.non_finite,
                 first,
             });
         }
         let finite = self.points.len() - stats.non_finite;
         if stats.usable_count == 1 && finite > 1 {
-            return Err(InputError::AllIdentical { count: finite });
+            return Err(CloudError::AllIdentical { count: finite });
         }
         if stats.usable_count < opts.min_points.max(1) {
-            return Err(InputError::TooFewPoints {
+            return Err(CloudError::TooFewPoints {
                 needed: opts.min_points,
                 got: stats.usable_count,
             });
         }
         // usable_count >= 1 implies a finite point, hence a bbox.
         let Some(bbox) = stats.bbox else {
-            return Err(InputError::TooFewPoints {
+            return Err(CloudError::TooFewPoints {
                 needed: opts.min_points,
                 got: 0,
             });
         };
         let extent = bbox.max_extent();
         if !extent.is_finite() {
-            return Err(InputError::ScaleOverflow { extent });
+            return Err(CloudError::ScaleOverflow { extent });
         }
         let frame = Frame::of_bbox(&bbox);
         let usable_points = || {
@@ -321,7 +184,7 @@ impl PointCloud {
         };
         let flatness = flatness(usable_points);
         if flatness.collinear {
-            return Err(InputError::Collinear {
+            return Err(CloudError::Collinear {
                 count: stats.usable_count,
             });
         }
@@ -341,7 +204,7 @@ impl PointCloud {
 impl PointCloud {
     /// Finds the far outliers among the usable points: refuses them, or (`drop`) marks them
     /// unusable and shrinks the bounding box to the rest. Returns how many were dropped.
-    fn mark_far_outliers(&self, stats: &mut CloudStats, drop: bool) -> Result<usize, InputError> {
+    fn mark_far_outliers(&self, stats: &mut CloudStats, drop: bool) -> Result<usize, CloudError> {
         let usable = || {
             self.points
                 .iter()
@@ -349,7 +212,7 @@ impl PointCloud {
                 .filter(|(_, &u)| u)
                 .map(|(p, _)| p)
         };
-        let mut sample = crate::outliers::StreamSample::default();
+        let mut sample = super::outliers::StreamSample::default();
         usable().for_each(|p| sample.push(p));
         let Some(limit) = sample.far_limit() else {
             return Ok(0);
@@ -364,10 +227,10 @@ impl PointCloud {
             return Ok(0);
         }
         if !drop {
-            return Err(InputError::FarOutliers {
+            return Err(CloudError::FarOutliers {
                 count: far.len(),
                 first: far[0],
-                factor: crate::outliers::FAR_FACTOR,
+                factor: super::outliers::FAR_FACTOR,
             });
         }
         for &i in &far {
@@ -385,14 +248,6 @@ struct Flatness {
     coplanar: bool,
 }
 
-fn norm(a: &[f64; 3]) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-}
-
-fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
 /// Line and plane tests on points in a unit-sized local frame, in a few linear passes:
 /// a = any point, b = farthest from a, c = farthest from line ab, then distances to plane abc.
 fn flatness<I: Iterator<Item = [f64; 3]>>(points: impl Fn() -> I) -> Flatness {
@@ -400,26 +255,27 @@ fn flatness<I: Iterator<Item = [f64; 3]>>(points: impl Fn() -> I) -> Flatness {
         collinear: true,
         coplanar: true,
     };
+    let points = || points().map(DVec3::from_array);
     let Some(a) = points().next() else {
         return flat;
     };
-    let farthest = |f: &dyn Fn(&[f64; 3]) -> f64| {
+    let farthest = |f: &dyn Fn(DVec3) -> f64| {
         points()
-            .map(|p| (f(&p), p))
+            .map(|p| (f(p), p))
             .fold((0.0, a), |best, x| if x.0 > best.0 { x } else { best })
     };
-    let (dab, b) = farthest(&|p| norm(&sub(p, &a)));
+    let (dab, b) = farthest(&|p| (p - a).length());
     if dab == 0.0 {
         return flat;
     }
-    let ab = sub(&b, &a);
-    let (dline, c) = farthest(&|p| norm(&cross(&sub(p, &a), &ab)) / dab);
+    let ab = b - a;
+    let (dline, c) = farthest(&|p| (p - a).cross(ab).length() / dab);
     if dline <= FLAT_TOLERANCE {
         return flat;
     }
-    let n = cross(&ab, &sub(&c, &a));
-    let nn = norm(&n);
-    let (dplane, _) = farthest(&|p| dot(&sub(p, &a), &n).abs() / nn);
+    let n = ab.cross(c - a);
+    let nn = n.length();
+    let (dplane, _) = farthest(&|p| (p - a).dot(n).abs() / nn);
     Flatness {
         collinear: false,
         coplanar: dplane <= FLAT_TOLERANCE,

@@ -2,14 +2,14 @@
 //! the smallest principal axis of the rows, x points towards the nearest neighbour's in-plane
 //! direction. Rotating patches into it spares the network from learning rotation equivariance.
 
-use crate::vec3;
+use glam::DVec3;
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    vec3::dot(&a, &b)
+    DVec3::from(a).dot(DVec3::from(b))
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    vec3::cross(&a, &b)
+    DVec3::from(a).cross(DVec3::from(b)).to_array()
 }
 
 /// Rotation `R` with rows `(e1, e2, nrm)` for the normalised rows of one patch.

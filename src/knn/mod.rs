@@ -8,7 +8,9 @@
 use std::num::NonZeroUsize;
 use std::ops::Range;
 
-use crate::patch_frame::{canonical_frame, rotate};
+pub mod frame;
+
+use frame::{canonical_frame, rotate};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 

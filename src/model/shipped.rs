@@ -1,10 +1,11 @@
 //! The default model shipped with circmesh, embedded in the binary so meshing works out of the
 //! box: `models/circmesh-v1.onnx`, trained by `training/` (see training/REPORT.md).
 
-use crate::model::{Model, ModelError};
+use super::{Model, ModelError};
+use std::path::Path;
 
 /// Bytes of the shipped ONNX model.
-pub const SHIPPED_MODEL: &[u8] = include_bytes!("../models/circmesh-v1.onnx");
+pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../models/circmesh-v1.onnx");
 
 /// Name used for the shipped model in messages.
 pub const SHIPPED_MODEL_NAME: &str = "circmesh-v1 (shipped)";
@@ -12,4 +13,12 @@ pub const SHIPPED_MODEL_NAME: &str = "circmesh-v1 (shipped)";
 /// Loads and checks the shipped model.
 pub fn shipped_model() -> Result<Model, ModelError> {
     Model::from_bytes(SHIPPED_MODEL, SHIPPED_MODEL_NAME)
+}
+
+/// The model at `path`, or the shipped one when no path is given.
+pub fn load_or_shipped(path: Option<&Path>) -> Result<Model, ModelError> {
+    match path {
+        Some(p) => Model::load(p),
+        None => shipped_model(),
+    }
 }
