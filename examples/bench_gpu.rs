@@ -16,7 +16,7 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let cloud_path = args.get(1).cloned().unwrap_or("examples/kitten.ply".into());
     let model = match args.get(2).map(String::as_str) {
-        None | Some("shipped") => circmesh::shipped::shipped_model()?,
+        None | Some("shipped") => circmesh::model::shipped::shipped_model()?,
         Some("synthetic-v1") => synthetic_v1(&Model::load("tests/data/random-model.onnx")?),
         Some("synthetic-v1-big") => synthetic_big(&Model::load("tests/data/random-model.onnx")?),
         Some(p) => Model::load(p)?,
