@@ -1,0 +1,105 @@
+//! The fan state of one vertex during the greedy selection. A vertex's link (the edges
+//! opposite it in its faces) must stay a disjoint union of paths or one single cycle; a path
+//! is kept as its two end vertices, which is all a new face needs to know.
+
+/// The fans around one vertex.
+#[derive(Default, Clone)]
+pub(super) struct VertexFans {
+    /// Open fans as (end, end) link vertices.
+    pub(super) paths: Vec<[u32; 2]>,
+    /// One closed fan (the link is a cycle): the vertex takes no more faces.
+    pub(super) closed: bool,
+}
+
+/// How a new face with link edge (x, y) changes the fans at its vertex.
+#[derive(Clone, Copy)]
+pub(super) enum FanPlan {
+    /// Starts a new fan.
+    New(u32, u32),
+    /// Extends the fan `path` at its end `old`, which becomes `new`.
+    Extend { path: usize, old: u32, new: u32 },
+    /// Joins fan `pa` (at its end `a`) and fan `pb` (at its end `b`) into one.
+    Merge {
+        pa: usize,
+        a: u32,
+        pb: usize,
+        b: u32,
+    },
+    /// Joins the two ends of the only fan: it becomes closed.
+    Close,
+}
+
+impl VertexFans {
+    /// More than one open fan: the vertex is pinched.
+    pub(super) fn is_pinched(&self) -> bool {
+        self.paths.len() > 1
+    }
+
+    fn find_path(&self, x: u32) -> Option<usize> {
+        self.paths.iter().position(|p| p[0] == x || p[1] == x)
+    }
+
+    /// The change a face with link edge (x, y) makes here, or `None` when it would break the
+    /// link into something other than paths or one cycle. `dx`, `dy`: faces already on the
+    /// edges to `x` and `y`; `second_fan_ok`: whether a face touching no fan may start another.
+    pub(super) fn plan(
+        &self,
+        x: u32,
+        y: u32,
+        dx: u8,
+        dy: u8,
+        second_fan_ok: bool,
+    ) -> Option<FanPlan> {
+        if self.closed {
+            return None;
+        }
+        match (dx, dy) {
+            (0, 0) => (self.paths.is_empty() || second_fan_ok).then_some(FanPlan::New(x, y)),
+            (1, 0) => self.find_path(x).map(|p| FanPlan::Extend {
+                path: p,
+                old: x,
+                new: y,
+            }),
+            (0, 1) => self.find_path(y).map(|p| FanPlan::Extend {
+                path: p,
+                old: y,
+                new: x,
+            }),
+            _ => {
+                let pa = self.find_path(x)?;
+                let pb = self.find_path(y)?;
+                if pa == pb {
+                    (self.paths.len() == 1).then_some(FanPlan::Close)
+                } else {
+                    Some(FanPlan::Merge { pa, a: x, pb, b: y })
+                }
+            }
+        }
+    }
+
+    pub(super) fn apply(&mut self, plan: FanPlan) {
+        match plan {
+            FanPlan::New(x, y) => self.paths.push([x, y]),
+            FanPlan::Extend { path, old, new } => {
+                let p = &mut self.paths[path];
+                if p[0] == old {
+                    p[0] = new;
+                } else {
+                    p[1] = new;
+                }
+            }
+            FanPlan::Merge { pa, a, pb, b } => {
+                let qa = self.paths[pa];
+                let qb = self.paths[pb];
+                let oa = if qa[0] == a { qa[1] } else { qa[0] };
+                let ob = if qb[0] == b { qb[1] } else { qb[0] };
+                self.paths[pa] = [oa, ob];
+                self.paths.swap_remove(pb);
+            }
+            FanPlan::Close => {
+                self.paths.clear();
+                self.closed = true;
+            }
+        }
+    }
+}
