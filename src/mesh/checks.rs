@@ -1,4 +1,7 @@
 //! Mesh checks: manifoldness, boundary, components, orientation consistency. O(F log F).
+//!
+//! The only mesh check: assembly's reports, tiled runs (streamed) and `circmesh eval`
+//! (`metrics::mesh_checks`) all count with it.
 
 use super::topo::{ekey, fans, UnionFind};
 use super::Mesh;
@@ -21,8 +24,9 @@ pub struct MeshReport {
     pub non_manifold_edges: usize,
     /// Edges with two faces that traverse them in the same direction.
     pub inconsistent_edges: usize,
-    /// Vertices whose faces form more than one edge-connected fan, or that lie on a
-    /// non-manifold edge.
+    /// Vertices whose faces do not form exactly one fan: more than one edge-connected fan
+    /// (e.g. two cones touching at their tips), or fans branching at an edge with more than
+    /// two faces (both ends of a non-manifold edge).
     pub non_manifold_vertices: usize,
     /// Vertices referenced by no (valid) face.
     pub unused_vertices: usize,
@@ -255,6 +259,12 @@ fn check_range(
                 link.clear();
                 link.extend(star[s..e].iter().map(|x| x.1));
                 let (nf, mult) = fans(link, comp, scratch);
+                // A manifold vertex has a disk (half-disk on the boundary) around it: its
+                // link is one path or one cycle. Several fans break that (two cones touching
+                // at a tip), and so does an edge at `v` with more than two faces even when
+                // those faces are edge-connected, since the link branches there. Counting
+                // only disconnected fans (the old `eval` rule) gave 0 for both ends of three
+                // triangles sharing one edge, which is no surface.
                 (nf > 1 || mult > 2).then_some(v)
             },
         )

@@ -2,7 +2,7 @@
 //! and agreement with an independent scipy computation on a real mesh (fandisk).
 
 use circmesh::io::read_mesh;
-use circmesh::mesh::Mesh;
+use circmesh::mesh::{check_mesh, Mesh};
 use circmesh::metrics::{
     compare_samples, evaluate, mesh_checks, sample_pair, write_samples_npy, EvalOptions,
     MetricsError, Samples,
@@ -115,7 +115,8 @@ fn topology_checks() {
     let p = mesh_checks(&plate(1.0, 0.0));
     assert_eq!((p.edges, p.boundary_edges, p.vertices_used), (5, 4, 4));
     assert_eq!((p.boundary_edges_pct, p.vertices_used_pct), (80.0, 80.0));
-    // Three faces on one edge; two fans touching at vertex 0; junk faces are set aside.
+    // Three faces on one edge (both its ends are non-manifold); a second fan at vertex 0;
+    // junk faces are set aside.
     let m = Mesh {
         vertices: vec![[0.0; 3]; 7],
         faces: vec![
@@ -134,8 +135,59 @@ fn topology_checks() {
             c.non_manifold_vertices,
             c.invalid_faces
         ),
-        (1, 1, 2)
+        (1, 2, 2)
     );
+}
+
+/// Three triangles on edge 0–1 are edge-connected at both ends, but no single fan: `eval`
+/// once counted 0 non-manifold vertices here while assembly's check counted 2.
+#[test]
+fn non_manifold_edge_ends_are_non_manifold_vertices() {
+    let book = Mesh {
+        vertices: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.5, 1.0, 0.0],
+            [0.5, -1.0, 0.0],
+            [0.5, 0.0, 1.0],
+        ],
+        faces: vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+    };
+    let c = mesh_checks(&book);
+    assert_eq!((c.non_manifold_edges, c.non_manifold_vertices), (1, 2));
+    assert_eq!(
+        c.non_manifold_vertices,
+        check_mesh(&book).non_manifold_vertices
+    );
+}
+
+/// `eval` and assembly count with one check: every count agrees on random soups full of
+/// pinches, non-manifold edges, duplicates and invalid faces.
+#[test]
+fn eval_checks_match_mesh_checks_on_random_soups() {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+    for _ in 0..200 {
+        let nv = rng.random_range(3..12u32);
+        let faces = (0..rng.random_range(0..30))
+            .map(|_| std::array::from_fn(|_| rng.random_range(0..nv + 1)))
+            .collect();
+        let mesh = Mesh {
+            vertices: vec![[0.0; 3]; nv as usize],
+            faces,
+        };
+        let (c, r) = (mesh_checks(&mesh), check_mesh(&mesh));
+        assert_eq!(
+            (c.faces, c.invalid_faces, c.edges, c.boundary_edges),
+            (r.faces, r.degenerate_faces, r.edges, r.boundary_edges),
+            "{mesh:?}"
+        );
+        assert_eq!(
+            (c.non_manifold_edges, c.non_manifold_vertices),
+            (r.non_manifold_edges, r.non_manifold_vertices),
+            "{mesh:?}"
+        );
+        assert_eq!(c.vertices_used, r.vertices - r.unused_vertices, "{mesh:?}");
+    }
 }
 
 #[test]
