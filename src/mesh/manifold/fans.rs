@@ -103,3 +103,45 @@ impl VertexFans {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Walks one vertex through the four plans: two fans, a merge, then a closing face.
+    #[test]
+    fn fans_grow_merge_and_close() {
+        let mut v = VertexFans::default();
+        let new = v.plan(1, 2, 0, 0, false).expect("first fan");
+        v.apply(new);
+        // a face touching no fan is refused unless a second fan is allowed
+        assert!(v.plan(3, 4, 0, 0, false).is_none());
+        let second = v.plan(3, 4, 0, 0, true).expect("second fan");
+        v.apply(second);
+        assert!(v.is_pinched());
+        let extend = v
+            .plan(2, 5, 1, 0, false)
+            .expect("extends the first fan at 2");
+        v.apply(extend);
+        assert_eq!(v.paths, vec![[1, 5], [3, 4]]);
+        let merge = v.plan(5, 3, 1, 1, false).expect("joins the fans");
+        v.apply(merge);
+        assert_eq!((v.paths.clone(), v.is_pinched()), (vec![[1, 4]], false));
+        let close = v.plan(4, 1, 1, 1, false).expect("closes the only fan");
+        v.apply(close);
+        assert!(v.closed && v.paths.is_empty());
+        assert!(
+            v.plan(6, 7, 0, 0, true).is_none(),
+            "a closed fan takes nothing"
+        );
+    }
+
+    /// Both ends on one fan while another fan exists: closing would leave a second fan.
+    #[test]
+    fn closing_one_of_two_fans_is_refused() {
+        let mut v = VertexFans::default();
+        v.apply(FanPlan::New(1, 2));
+        v.apply(FanPlan::New(3, 4));
+        assert!(v.plan(2, 1, 1, 1, true).is_none());
+    }
+}

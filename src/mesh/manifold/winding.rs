@@ -87,3 +87,36 @@ impl WindingForest {
         self.parity[child as usize] = parity;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parities compose along the tree: joining two components through a new face fixes the
+    /// relative winding of every face in them.
+    #[test]
+    fn parities_compose_through_joins() {
+        let mut w = WindingForest::with_capacity(4);
+        w.push(&[], 0); // face 0: its own component
+        w.push(&[(0, true)], 0); // face 1: flipped relative to face 0
+        w.push(&[], 0); // face 2: a second component
+        let (r1, p1) = w.find(1);
+        let (r2, p2) = w.find(2);
+        // face 3 is wound like face 1 and like face 2, so face 2 ends up wound like face 1
+        w.push(&[(r1, p1), (r2, p2)], 0);
+        assert_eq!(w.find(3), (r1, p1));
+        assert_eq!(w.find(2).0, r1, "the components merged");
+        assert_eq!([0, 1, 2, 3].map(|f| w.flip(f)), [false, true, true, true]);
+    }
+
+    /// A component holding a fixed face flips so that the fixed face keeps its winding.
+    #[test]
+    fn fixed_code_pins_the_component_winding() {
+        let mut w = WindingForest::with_capacity(2);
+        w.push(&[], 0);
+        // a fixed face flipped relative to the root: code 1 + 1
+        w.push(&[(0, true)], 2);
+        assert_eq!(w.fixed_code(0), 2);
+        assert_eq!([w.flip(0), w.flip(1)], [true, false]);
+    }
+}
