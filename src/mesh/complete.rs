@@ -12,7 +12,7 @@
 
 use super::cracks::{classify_loop, zipper_candidates, Boundary, CrackOptions, LoopGeometry};
 use super::extend::{extend_manifold, open_vertices, retain_open};
-use super::geom::{dot, sub};
+use super::geom::point;
 use super::holes::boundary_loops;
 use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
@@ -146,12 +146,12 @@ const RIM_MAX_ANGLE_COS: f64 = -0.173_648_177_666_930_3;
 
 /// Cosine of the largest angle of a triangle.
 fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
-    let p = t.map(|v| vertices[v as usize]);
+    let p = t.map(|v| point(vertices, v));
     (0..3)
         .map(|i| {
             let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
-            let (u, w) = (sub(b, a), sub(c, a));
-            dot(u, w) / (dot(u, u) * dot(w, w)).sqrt()
+            let (u, w) = (b - a, c - a);
+            u.dot(w) / (u.dot(u) * w.dot(w)).sqrt()
         })
         .fold(1.0, f64::min)
 }

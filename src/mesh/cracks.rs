@@ -21,10 +21,11 @@
 //! cut by proposals across it, then what is left is triangulated as a whole only when it is
 //! near-planar (at most `max_planarity`), since ear clipping needs one normal for the loop.
 
-use super::geom::{norm2, sub, triangle_quality, P3};
+use super::geom::{point, triangle_quality};
 use super::proposals::{circumradius, PointIndex};
 use super::topo::{fx_map_with_capacity, FxMap};
 use super::Candidate;
+use glam::DVec3;
 
 /// Options of [`classify_loop`].
 #[derive(Debug, Clone, PartialEq)]
@@ -99,9 +100,9 @@ impl Boundary {
         let mut spacing = Vec::with_capacity(loops.len());
         for (l, lp) in loops.iter().enumerate() {
             let n = lp.len();
-            let p = |v: u32| vertices[v as usize];
+            let p = |v: u32| point(vertices, v);
             let mut lens: Vec<f64> = (0..n)
-                .map(|i| norm2(sub(p(lp[i]), p(lp[(i + 1) % n]))).sqrt())
+                .map(|i| (p(lp[i]) - p(lp[(i + 1) % n])).length())
                 .collect();
             let mut arc = Vec::with_capacity(n + 1);
             arc.push(0.0);
@@ -246,7 +247,7 @@ pub fn zipper_candidates(
     }
     let (across, _) = boundary.across(vertices, index, used, l, opts, 3);
     let spacing = boundary.spacing[l];
-    let p = |v: u32| vertices[v as usize];
+    let p = |v: u32| point(vertices, v);
     let has = |i: usize, c: u32| across[i].iter().any(|x| x.1 == c);
     for i in 0..n {
         let j = (i + 1) % n;
@@ -280,24 +281,22 @@ pub fn zipper_candidates(
 }
 
 /// RMS distance to the least-squares plane over RMS distance to the centroid.
-fn planarity(pts: &[P3]) -> f64 {
+fn planarity(pts: &[[f64; 3]]) -> f64 {
     if pts.len() < 3 {
         return 0.0;
     }
-    let nrm = crate::patch_frame::plane_normal(pts);
+    let nrm = DVec3::from_array(crate::patch_frame::plane_normal(pts));
     let m = pts.len() as f64;
-    let mut c = [0.0; 3];
-    for q in pts {
-        for k in 0..3 {
-            c[k] += q[k] / m;
-        }
+    let mut c = DVec3::ZERO;
+    for &q in pts {
+        c += DVec3::from_array(q) / m;
     }
     let (mut off, mut rad) = (0.0, 0.0);
-    for q in pts {
-        let d = sub(*q, c);
-        let h = d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2];
+    for &q in pts {
+        let d = DVec3::from_array(q) - c;
+        let h = d.dot(nrm);
         off += h * h;
-        rad += norm2(d);
+        rad += d.length_squared();
     }
     if rad > 0.0 {
         (off / rad).sqrt()

@@ -1,37 +1,21 @@
-//! Small geometric helpers on `[f64; 3]` shared by the assembly stages.
+//! Small geometric helpers shared by the assembly stages, on glam's `DVec3`. The public APIs
+//! hold points as `[f64; 3]`; [`point`] converts at that boundary (a copy, no arithmetic, so
+//! results are bit-identical to the hand-written helpers this replaced).
 
-pub(crate) type P3 = [f64; 3];
+use glam::DVec3;
 
+/// Vertex `v` of `vertices`.
 #[inline]
-pub(crate) fn sub(a: P3, b: P3) -> P3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-#[inline]
-pub(crate) fn dot(a: P3, b: P3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-pub(crate) fn cross(a: P3, b: P3) -> P3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline]
-pub(crate) fn norm2(a: P3) -> f64 {
-    dot(a, a)
+pub(crate) fn point(vertices: &[[f64; 3]], v: u32) -> DVec3 {
+    DVec3::from_array(vertices[v as usize])
 }
 
 /// Radius ratio `2r/R` in [0, 1] (1 = equilateral, 0 = degenerate). Non-finite input gives 0.
-pub(crate) fn triangle_quality(p0: P3, p1: P3, p2: P3) -> f64 {
-    let a = norm2(sub(p1, p2)).sqrt();
-    let b = norm2(sub(p0, p2)).sqrt();
-    let c = norm2(sub(p0, p1)).sqrt();
-    let area2 = norm2(cross(sub(p1, p0), sub(p2, p0))); // (2A)^2
+pub(crate) fn triangle_quality(p0: DVec3, p1: DVec3, p2: DVec3) -> f64 {
+    let a = (p1 - p2).length();
+    let b = (p0 - p2).length();
+    let c = (p0 - p1).length();
+    let area2 = (p1 - p0).cross(p2 - p0).length_squared(); // (2A)^2
     let den = (a + b + c) * a * b * c;
     // 16 A^2 / ((a+b+c) abc) = 4 (2A)^2 / ((a+b+c) abc)
     let q = 4.0 * area2 / den;
@@ -43,29 +27,29 @@ pub(crate) fn triangle_quality(p0: P3, p1: P3, p2: P3) -> f64 {
 }
 
 /// Sum of squared edge lengths (>= 4*sqrt(3)*area, equality for equilateral triangles).
-pub(crate) fn sum_sq_edges(p0: P3, p1: P3, p2: P3) -> f64 {
-    norm2(sub(p1, p0)) + norm2(sub(p2, p1)) + norm2(sub(p0, p2))
+pub(crate) fn sum_sq_edges(p0: DVec3, p1: DVec3, p2: DVec3) -> f64 {
+    (p1 - p0).length_squared() + (p2 - p1).length_squared() + (p0 - p2).length_squared()
 }
 
 /// Cosine of the opening (dihedral) angle at edge `ab` between triangles `abc` and `abd`:
 /// 1 means the two triangles fold flat onto each other, -1 means they are coplanar and on
 /// opposite sides (a flat surface). NaN when degenerate.
-pub(crate) fn opening_cos(pa: P3, pb: P3, pc: P3, pd: P3) -> f64 {
-    let e = sub(pb, pa);
-    let el2 = norm2(e);
-    let vc = sub(pc, pa);
-    let vd = sub(pd, pa);
-    let tc = dot(vc, e) / el2;
-    let td = dot(vd, e) / el2;
-    let u = [vc[0] - e[0] * tc, vc[1] - e[1] * tc, vc[2] - e[2] * tc];
-    let w = [vd[0] - e[0] * td, vd[1] - e[1] * td, vd[2] - e[2] * td];
-    dot(u, w) / (norm2(u) * norm2(w)).sqrt()
+pub(crate) fn opening_cos(pa: DVec3, pb: DVec3, pc: DVec3, pd: DVec3) -> f64 {
+    let e = pb - pa;
+    let el2 = e.length_squared();
+    let vc = pc - pa;
+    let vd = pd - pa;
+    let tc = vc.dot(e) / el2;
+    let td = vd.dot(e) / el2;
+    let u = vc - e * tc;
+    let w = vd - e * td;
+    u.dot(w) / (u.length_squared() * w.length_squared()).sqrt()
 }
 
 /// True when the opening angle at a shared edge is acceptable (not a fold).
 /// `cos_limit` = cos(min opening angle); `None` disables the test. Degenerate → refused.
 #[inline]
-pub(crate) fn fold_ok(cos_limit: Option<f64>, pa: P3, pb: P3, pc: P3, pd: P3) -> bool {
+pub(crate) fn fold_ok(cos_limit: Option<f64>, pa: DVec3, pb: DVec3, pc: DVec3, pd: DVec3) -> bool {
     match cos_limit {
         None => true,
         Some(lim) => {

@@ -8,8 +8,9 @@
 //! squared edge lengths, which favours small, well-shaped triangles); longer ones (up to
 //! `max_hole`) use greedy ear clipping, which stays manifold even when it stops early.
 
-use super::geom::{cos_limit_from_deg, cross, dot, fold_ok, norm2, sub, sum_sq_edges, P3};
+use super::geom::{cos_limit_from_deg, fold_ok, point, sum_sq_edges};
 use super::topo::{ekey, fx_map_with_capacity, FxMap};
+use glam::DVec3;
 
 /// Options of [`fill_holes`].
 #[derive(Debug, Clone, PartialEq)]
@@ -137,14 +138,14 @@ fn loops_from_map(n_vertices: usize, em: &FxMap<u64, EInfo>) -> Vec<Vec<u32>> {
 }
 
 struct Filler<'a> {
-    pos: &'a [P3],
+    pos: &'a [[f64; 3]],
     em: FxMap<u64, EInfo>,
     cos_fold: Option<f64>,
 }
 
 impl Filler<'_> {
-    fn p(&self, v: u32) -> P3 {
-        self.pos[v as usize]
+    fn p(&self, v: u32) -> DVec3 {
+        point(self.pos, v)
     }
 
     /// A loop edge (x, y) may receive a new face with third vertex z.
@@ -172,7 +173,7 @@ impl Filler<'_> {
     fn weight(&self, a: u32, b: u32, c: u32) -> f64 {
         let (pa, pb, pc) = (self.p(a), self.p(b), self.p(c));
         let s = sum_sq_edges(pa, pb, pc);
-        let ar = norm2(cross(sub(pb, pa), sub(pc, pa)));
+        let ar = (pb - pa).cross(pc - pa).length_squared();
         if !(s.is_finite() && ar.is_finite()) || ar <= 1e-14 * s * s {
             return f64::INFINITY;
         }
@@ -258,13 +259,13 @@ impl Filler<'_> {
     fn ears(&self, lp: &[u32]) -> (Vec<[u32; 3]>, bool) {
         let mut cur: Vec<u32> = lp.to_vec();
         // Newell normal of the loop
-        let mut nrm = [0.0f64; 3];
+        let mut nrm = DVec3::ZERO;
         for i in 0..cur.len() {
             let a = self.p(cur[i]);
             let b = self.p(cur[(i + 1) % cur.len()]);
-            nrm[0] += (a[1] - b[1]) * (a[2] + b[2]);
-            nrm[1] += (a[2] - b[2]) * (a[0] + b[0]);
-            nrm[2] += (a[0] - b[0]) * (a[1] + b[1]);
+            nrm.x += (a.y - b.y) * (a.z + b.z);
+            nrm.y += (a.z - b.z) * (a.x + b.x);
+            nrm.z += (a.x - b.x) * (a.y + b.y);
         }
         let mut out = Vec::new();
         // faces added in this fill, edge -> third vertex (to check folds between new faces)
@@ -278,7 +279,7 @@ impl Filler<'_> {
                 let v = cur[i];
                 let b = cur[(i + 1) % m];
                 let (pa, pv, pb) = (self.p(a), self.p(v), self.p(b));
-                let turn = dot(cross(sub(pv, pa), sub(pb, pv)), nrm);
+                let turn = (pv - pa).cross(pb - pv).dot(nrm);
                 if turn.is_nan() || turn <= 0.0 {
                     continue;
                 }
@@ -288,9 +289,9 @@ impl Filler<'_> {
                 if !self.side_ok(&local, a, v, b) || !self.side_ok(&local, v, b, a) {
                     continue;
                 }
-                let u = sub(pa, pv);
-                let w = sub(pb, pv);
-                let cosang = dot(u, w) / (norm2(u) * norm2(w)).sqrt();
+                let u = pa - pv;
+                let w = pb - pv;
+                let cosang = u.dot(w) / (u.length_squared() * w.length_squared()).sqrt();
                 if !cosang.is_finite() {
                     continue;
                 }

@@ -1,7 +1,8 @@
 //! Consistent face orientation per connected component (BFS over edge adjacency).
 
-use super::geom::{cross, dot, sub};
+use super::geom::point;
 use super::topo::ekey;
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// Counters of [`orient_faces`].
@@ -118,25 +119,19 @@ pub fn orient_faces(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], outward: bool
                 .all(|&v| (v as usize) < vertices.len())
         });
         if outward && closed && in_range {
-            let mut c = [0.0f64; 3];
+            let mut c = DVec3::ZERO;
             let mut n = 0.0f64;
             for &f in &comp {
                 for &v in &faces[f as usize] {
-                    let p = vertices[v as usize];
-                    c[0] += p[0];
-                    c[1] += p[1];
-                    c[2] += p[2];
+                    c += point(vertices, v);
                     n += 1.0;
                 }
             }
-            let c = [c[0] / n, c[1] / n, c[2] / n];
+            let c = c / n;
             let mut vol = 0.0f64;
             for &f in &comp {
-                let t = faces[f as usize];
-                let a = sub(vertices[t[0] as usize], c);
-                let b = sub(vertices[t[1] as usize], c);
-                let d = sub(vertices[t[2] as usize], c);
-                vol += dot(a, cross(b, d));
+                let [a, b, d] = faces[f as usize].map(|v| point(vertices, v) - c);
+                vol += a.dot(b.cross(d));
             }
             if vol < 0.0 {
                 st.flipped_outward += 1;

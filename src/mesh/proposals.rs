@@ -17,9 +17,10 @@
 //!
 //! The selection ([`super::extend::extend_manifold`]) then takes them under the usual rules.
 
-use super::geom::{cross, dot, norm2, sub, triangle_quality, P3};
+use super::geom::{point, triangle_quality};
 use super::soup::TriangleSoup;
 use super::Candidate;
+use glam::DVec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
@@ -84,7 +85,7 @@ impl PointIndex {
 
     /// The `k` nearest indexed vertices of `p` (itself included when indexed) as
     /// `(squared distance, vertex)`, nearest first.
-    pub fn nearest(&self, vertices: &[[f64; 3]], p: P3, k: usize, out: &mut Vec<(f64, u32)>) {
+    pub fn nearest(&self, vertices: &[[f64; 3]], p: [f64; 3], k: usize, out: &mut Vec<(f64, u32)>) {
         out.clear();
         let Some(tree) = &self.tree else {
             return;
@@ -99,7 +100,10 @@ impl PointIndex {
             .execute()
         {
             let v = self.item_to_vertex[r.item as usize];
-            out.push((norm2(sub(vertices[v as usize], p)), v));
+            out.push((
+                (point(vertices, v) - DVec3::from_array(p)).length_squared(),
+                v,
+            ));
         }
         out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     }
@@ -118,13 +122,9 @@ impl HasPosition for Planar {
 }
 
 /// Circumradius of a triangle (infinite when degenerate).
-pub(crate) fn circumradius(a: P3, b: P3, c: P3) -> f64 {
-    let (la, lb, lc) = (
-        norm2(sub(b, c)).sqrt(),
-        norm2(sub(a, c)).sqrt(),
-        norm2(sub(a, b)).sqrt(),
-    );
-    let area2 = norm2(cross(sub(b, a), sub(c, a))).sqrt();
+pub(crate) fn circumradius(a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    let (la, lb, lc) = ((b - c).length(), (a - c).length(), (a - b).length());
+    let area2 = (b - a).cross(c - a).length();
     let r = la * lb * lc / (2.0 * area2);
     if r.is_finite() {
         r
@@ -152,8 +152,8 @@ fn propose_at(
     out: &mut Vec<Candidate>,
 ) {
     let mut nb = Vec::with_capacity(opts.k + 1);
-    let p0 = vertices[seed as usize];
-    index.nearest(vertices, p0, opts.k + 1, &mut nb);
+    index.nearest(vertices, vertices[seed as usize], opts.k + 1, &mut nb);
+    let p0 = point(vertices, seed);
     if nb.len() < 4 || nb[0].1 != seed {
         return;
     }
@@ -161,26 +161,25 @@ fn propose_at(
     if !(s > 0.0 && s.is_finite()) {
         return;
     }
-    let pts: Vec<P3> = nb.iter().map(|&(_, v)| vertices[v as usize]).collect();
-    let nrm = crate::patch_frame::plane_normal(&pts);
+    let pts: Vec<[f64; 3]> = nb.iter().map(|&(_, v)| vertices[v as usize]).collect();
+    let nrm = DVec3::from_array(crate::patch_frame::plane_normal(&pts));
     // in-plane basis
-    let helper = if nrm[0].abs() < 0.6 {
-        [1.0, 0.0, 0.0]
+    let helper = if nrm.x.abs() < 0.6 {
+        DVec3::X
     } else {
-        [0.0, 1.0, 0.0]
+        DVec3::Y
     };
     let e1 = {
-        let c = cross(nrm, helper);
-        let l = norm2(c).sqrt();
-        c.map(|x| x / l)
+        let c = nrm.cross(helper);
+        c / c.length()
     };
-    let e2 = cross(nrm, e1);
+    let e2 = nrm.cross(e1);
     let planar: Vec<Planar> = nb
         .iter()
         .map(|&(_, v)| {
-            let d = sub(vertices[v as usize], p0);
+            let d = point(vertices, v) - p0;
             Planar {
-                pos: Point2::new(dot(d, e1) / s, dot(d, e2) / s),
+                pos: Point2::new(d.dot(e1) / s, d.dot(e2) / s),
                 v,
             }
         })
@@ -200,11 +199,7 @@ fn propose_at(
         {
             continue;
         }
-        let (pa, pb, pc) = (
-            vertices[a as usize],
-            vertices[b as usize],
-            vertices[c as usize],
-        );
+        let [pa, pb, pc] = [a, b, c].map(|v| point(vertices, v));
         if circumradius(pa, pb, pc) > opts.max_radius * s {
             continue;
         }
@@ -212,9 +207,9 @@ fn propose_at(
         if q < opts.min_quality {
             continue;
         }
-        let n = cross(sub(pb, pa), sub(pc, pa));
-        let ln = norm2(n).sqrt();
-        if ln.is_nan() || ln <= 0.0 || dot(n, nrm).abs() < cos_tilt * ln {
+        let n = (pb - pa).cross(pc - pa);
+        let ln = n.length();
+        if ln.is_nan() || ln <= 0.0 || n.dot(nrm).abs() < cos_tilt * ln {
             continue;
         }
         // the seed first: it is the predicting vertex

@@ -2,6 +2,7 @@
 //! distances restricted to edge samples (sharp features).
 
 use super::sample::Samples;
+use glam::DVec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -71,8 +72,9 @@ impl Tree {
     }
 }
 
-fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+/// |n·n'| of two unit normals as the samples store them.
+fn abs_dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    DVec3::from_array(a).dot(DVec3::from_array(b)).abs()
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> f64 {
@@ -103,7 +105,7 @@ fn one_way(from: &Samples, to: &Samples, to_tree: &Tree) -> OneWay {
     let abs_dot = nn
         .iter()
         .zip(&from.normals)
-        .map(|(&(_, j), n)| dot(n, &to.normals[j]).abs().min(1.0))
+        .map(|(&(_, j), n)| abs_dot(*n, to.normals[j]).min(1.0))
         .collect();
     OneWay {
         dist: nn.into_iter().map(|(d, _)| d).collect(),
@@ -135,7 +137,7 @@ pub fn edge_mask(samples: &Samples) -> Vec<bool> {
                 .iter()
                 .any(|r| {
                     r.item as usize != i
-                        && dot(n, &samples.normals[r.item as usize]).abs() < EDGE_MAX_DOT
+                        && abs_dot(*n, samples.normals[r.item as usize]) < EDGE_MAX_DOT
                 })
         })
         .collect()

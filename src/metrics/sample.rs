@@ -4,7 +4,7 @@
 use super::MetricsError;
 use crate::cloud::{Bbox, Frame};
 use crate::mesh::Mesh;
-use crate::vec3::{cross, sub};
+use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use std::io::Write;
 use std::path::Path;
@@ -72,7 +72,11 @@ pub fn sample_surface(
     seed: u64,
 ) -> Result<Samples, MetricsError> {
     let nv = mesh.vertices.len();
-    let local: Vec<[f64; 3]> = mesh.vertices.iter().map(|p| frame.to_local(p)).collect();
+    let local: Vec<DVec3> = mesh
+        .vertices
+        .iter()
+        .map(|p| DVec3::from_array(frame.to_local(p)))
+        .collect();
     let mut cumulative = Vec::with_capacity(mesh.faces.len());
     let mut normals = Vec::with_capacity(mesh.faces.len());
     let mut total = 0.0f64;
@@ -86,8 +90,8 @@ pub fn sample_surface(
             });
         }
         let [a, b, c] = tri.map(|v| local[v as usize]);
-        let nrm = cross(&sub(&b, &a), &sub(&c, &a));
-        let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
+        let nrm = (b - a).cross(c - a);
+        let len = nrm.length();
         let area = if len.is_finite() && len > 0.0 {
             0.5 * len
         } else {
@@ -96,7 +100,7 @@ pub fn sample_surface(
         total += area;
         cumulative.push(total);
         normals.push(if area > 0.0 {
-            nrm.map(|x| x / len)
+            (nrm / len).to_array()
         } else {
             [0.0; 3]
         });
@@ -118,8 +122,7 @@ pub fn sample_surface(
         let s = rng.random::<f64>().sqrt();
         let r = rng.random::<f64>();
         let (wa, wb, wc) = (1.0 - s, s * (1.0 - r), s * r);
-        out.points
-            .push(std::array::from_fn(|k| wa * a[k] + wb * b[k] + wc * c[k]));
+        out.points.push((wa * a + wb * b + wc * c).to_array());
         out.normals.push(normals[face]);
     }
     Ok(out)

@@ -5,7 +5,7 @@
 
 use super::fans::VertexFans;
 use super::winding::WindingForest;
-use crate::mesh::geom::{fold_ok, triangle_quality, P3};
+use crate::mesh::geom::{fold_ok, point, triangle_quality};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 
 /// The faces on one edge (at most two are ever accepted).
@@ -47,7 +47,7 @@ fn third(f: [u32; 3], x: u32, y: u32) -> u32 {
 }
 
 pub(super) struct Builder<'a> {
-    verts: &'a [P3],
+    verts: &'a [[f64; 3]],
     pub(super) faces: Vec<[u32; 3]>,
     /// Priority rank of each face (`u32::MAX` for pinch repairs).
     pub(super) rank: Vec<u32>,
@@ -67,7 +67,7 @@ pub(super) struct Builder<'a> {
 }
 
 impl<'a> Builder<'a> {
-    pub(super) fn new(verts: &'a [P3], cap: usize, cos_fold: Option<f64>) -> Self {
+    pub(super) fn new(verts: &'a [[f64; 3]], cap: usize, cos_fold: Option<f64>) -> Self {
         Self {
             verts,
             faces: Vec::with_capacity(cap),
@@ -156,10 +156,10 @@ impl<'a> Builder<'a> {
                         let p = self.verts;
                         if !fold_ok(
                             self.cos_fold,
-                            p[x as usize],
-                            p[y as usize],
-                            p[w as usize],
-                            p[z as usize],
+                            point(p, x),
+                            point(p, y),
+                            point(p, w),
+                            point(p, z),
                         ) {
                             return Err(Refusal::Fold);
                         }
@@ -273,9 +273,9 @@ impl<'a> Builder<'a> {
                         for &x in pi {
                             for &y in pj {
                                 let q = triangle_quality(
-                                    self.verts[v as usize],
-                                    self.verts[x as usize],
-                                    self.verts[y as usize],
+                                    point(self.verts, v),
+                                    point(self.verts, x),
+                                    point(self.verts, y),
                                 );
                                 if q >= min_q {
                                     cands.push((q, [v, x, y]));

@@ -20,11 +20,10 @@
 //!
 //! The output has no edge with more than two faces and no vertex with more than one fan.
 //! Everything is O(F log F) with hash maps keyed by edges.
-
 //!
-//! Layout: [`builder`] holds the incremental state and the acceptance rules, [`fans`] the
-//! per-vertex fan bookkeeping, [`winding`] the orientation union-find, [`resolve`] the
-//! whole-mesh repair of step 3; this file runs the steps in order.
+//! Layout: `builder` holds the incremental state and the acceptance rules of steps 1, 2 and
+//! 4, `fans` the per-vertex fan bookkeeping, `winding` the orientation union-find, `resolve`
+//! the whole-mesh repair of step 3; this file runs the steps in order.
 
 mod builder;
 mod fans;
@@ -33,7 +32,7 @@ mod winding;
 
 pub use resolve::{enforce_manifold, enforce_manifold_keep};
 
-use super::geom::{cos_limit_from_deg, triangle_quality};
+use super::geom::{cos_limit_from_deg, point, triangle_quality};
 use super::soup::TriangleSoup;
 use builder::{Builder, Mode, Refusal};
 use rayon::prelude::*;
@@ -189,11 +188,8 @@ fn select_core(
             if t.key.iter().any(|&v| v as usize >= nv) {
                 return -1.0;
             }
-            let q = triangle_quality(
-                vertices[t.key[0] as usize],
-                vertices[t.key[1] as usize],
-                vertices[t.key[2] as usize],
-            );
+            let [a, b, c] = t.key.map(|v| point(vertices, v));
+            let q = triangle_quality(a, b, c);
             if q > 0.0 && q >= min_q {
                 q
             } else {
