@@ -37,9 +37,9 @@ pub struct AssembleOptions {
 impl Default for AssembleOptions {
     fn default() -> Self {
         Self {
-            max_hole: 20,
-            min_dihedral_deg: 20.0,
-            min_quality: 0.0,
+            max_hole: HoleOptions::DEFAULT_MAX_HOLE,
+            min_dihedral_deg: ManifoldOptions::DEFAULT_MIN_DIHEDRAL_DEG,
+            min_quality: ManifoldOptions::DEFAULT_MIN_QUALITY,
             repair_pinches: true,
             orient_outward: true,
             confident_threshold: None,

@@ -9,6 +9,7 @@
 //! `max_hole`) use greedy ear clipping, which stays manifold even when it stops early.
 
 use super::geom::{cos_limit_from_deg, fold_ok, point, sum_sq_edges};
+use super::manifold::ManifoldOptions;
 use super::topo::{ekey, fx_map_with_capacity, FxMap};
 use glam::DVec3;
 
@@ -23,12 +24,21 @@ pub struct HoleOptions {
     pub dp_max: usize,
 }
 
+impl HoleOptions {
+    /// Longest boundary loop closed by default, here, in assembly and in `circmesh mesh
+    /// --max-hole` (see bench/ for the measurement).
+    pub const DEFAULT_MAX_HOLE: usize = 20;
+    /// Longest loop triangulated exactly by default (the O(n^3) programme stays cheap).
+    pub const DEFAULT_DP_MAX: usize = 40;
+}
+
 impl Default for HoleOptions {
     fn default() -> Self {
         Self {
-            max_hole: 20,
-            min_dihedral_deg: 20.0,
-            dp_max: 40,
+            max_hole: Self::DEFAULT_MAX_HOLE,
+            // one fold limit for the selected faces and the faces that fill holes between them
+            min_dihedral_deg: ManifoldOptions::DEFAULT_MIN_DIHEDRAL_DEG,
+            dp_max: Self::DEFAULT_DP_MAX,
         }
     }
 }

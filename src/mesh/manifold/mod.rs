@@ -54,13 +54,23 @@ pub struct ManifoldOptions {
     pub refill: bool,
 }
 
+impl ManifoldOptions {
+    /// Smallest opening angle accepted by default between faces sharing an edge, in the
+    /// selection, hole filling and assembly.
+    pub const DEFAULT_MIN_DIHEDRAL_DEG: f64 = 20.0;
+    /// Default radius-ratio floor of the candidates: 0 keeps every non-degenerate one.
+    pub const DEFAULT_MIN_QUALITY: f64 = 0.0;
+    /// Default radius-ratio floor of a pinch-repair triangle.
+    pub const DEFAULT_PINCH_MIN_QUALITY: f64 = 0.3;
+}
+
 impl Default for ManifoldOptions {
     fn default() -> Self {
         Self {
-            min_dihedral_deg: 20.0,
-            min_quality: 0.0,
+            min_dihedral_deg: Self::DEFAULT_MIN_DIHEDRAL_DEG,
+            min_quality: Self::DEFAULT_MIN_QUALITY,
             repair_pinches: true,
-            pinch_min_quality: 0.3,
+            pinch_min_quality: Self::DEFAULT_PINCH_MIN_QUALITY,
             refill: true,
         }
     }
