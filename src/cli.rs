@@ -3,6 +3,8 @@
 
 use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
+use circmesh::mesh::HoleOptions;
+use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
 use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -55,7 +57,7 @@ pub struct MeshArgs {
     #[arg(long, value_parser = parse_threshold)]
     pub threshold: Option<f32>,
     /// Fill boundary loops of at most this many edges.
-    #[arg(long, default_value_t = MeshOptions::DEFAULT_MAX_HOLE)]
+    #[arg(long, default_value_t = HoleOptions::DEFAULT_MAX_HOLE)]
     pub max_hole: usize,
     /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched;
     /// clouds over 1M points are spilled to temporary files). 0: all in memory. Default: tiled
@@ -105,7 +107,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub reference: Option<PathBuf>,
     /// Surface samples per mesh.
-    #[arg(long, default_value_t = 100_000, value_parser = parse_samples)]
+    #[arg(long, default_value_t = DEFAULT_SAMPLES, value_parser = parse_samples)]
     pub samples: usize,
     /// Machine-readable output.
     #[arg(long)]
@@ -128,13 +130,13 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
     }
 }
 
-/// `--samples`: at least one, at most 100 million (memory grows with it).
+/// `--samples`: at least one, at most the library's [`MAX_SAMPLES`] (memory grows with it).
 fn parse_samples(s: &str) -> Result<usize, String> {
     let n: usize = s.parse().map_err(|_| format!("'{s}' is not a count"))?;
-    if (1..=100_000_000).contains(&n) {
+    if (1..=MAX_SAMPLES).contains(&n) {
         Ok(n)
     } else {
-        Err(format!("{n} is not in 1..=100000000"))
+        Err(format!("{n} is not in 1..={MAX_SAMPLES}"))
     }
 }
 

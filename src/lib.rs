@@ -17,7 +17,6 @@ pub mod pipeline;
 pub mod progress;
 pub mod run;
 pub mod tiling;
-pub mod vec3;
 
 pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
 pub use run::{mesh_file, Decomposition, RunOptions, RunSummary};

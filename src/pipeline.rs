@@ -31,8 +31,6 @@ pub struct MeshOptions {
 }
 
 impl MeshOptions {
-    /// Longest boundary loop closed by default (see bench/ for the measurement).
-    pub const DEFAULT_MAX_HOLE: usize = 20;
     /// Default detection batch: ~8k patches keep the CPU backend's buffers near 100 MB.
     pub const DEFAULT_BATCH_POINTS: usize = 8192;
     /// Lowest confidence of a second-chance cell (see bench/results/cracks.md).
@@ -47,10 +45,7 @@ impl Default for MeshOptions {
             batch_points: Self::DEFAULT_BATCH_POINTS,
             drop_invalid: false,
             drop_outliers: false,
-            assemble: AssembleOptions {
-                max_hole: Self::DEFAULT_MAX_HOLE,
-                ..AssembleOptions::default()
-            },
+            assemble: AssembleOptions::default(),
         }
     }
 }
