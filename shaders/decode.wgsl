@@ -33,7 +33,7 @@ struct Params {
 @group(0) @binding(4) var<storage, read> anchors: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<u32>;
 
-// sin/cos helpers: shaders/lib/trig.wgsl, prepended by src/gpu/mod.rs.
+// sin/cos helpers: shaders/lib/trig.wgsl, prepended by src/detect/gpu/buffers.rs.
 
 const ACCEPT: u32 = 0u;
 const ZERO_RADIUS: u32 = 2u;

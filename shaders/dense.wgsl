@@ -9,9 +9,9 @@
 // zero columns to n_pad (a multiple of 16).
 
 struct Params {
-    m: u32,       // rows
-    k: u32,       // inputs per row
-    n: u32,       // outputs per row (row stride of y)
+    rows: u32,    // rows of x and y
+    n_in: u32,    // inputs per row (row stride of x)
+    n_out: u32,   // outputs per row (row stride of y)
     n_pad: u32,   // padded outputs (row stride of W, multiple of 16)
     relu: u32,    // 1: ReLU
     _p0: u32,
@@ -38,12 +38,12 @@ fn main(
     let rb = gid / ncb;
     let cb = gid % ncb;
     let row0 = rb * TM;
-    if (row0 >= prm.m) {
+    if (row0 >= prm.rows) {
         return;
     }
-    let last = prm.m - 1u;
+    let last = prm.rows - 1u;
     let w4 = prm.n_pad / 4u;
-    let k = prm.k;
+    let k = prm.n_in;
     let b0 = b[cb * 4u + 0u];
     let b1 = b[cb * 4u + 1u];
     let b2 = b[cb * 4u + 2u];
@@ -138,17 +138,17 @@ fn main(
 }
 
 fn store(row: u32, c4: u32, v: vec4<f32>) {
-    if (row >= prm.m) {
+    if (row >= prm.rows) {
         return;
     }
     var o = v;
     if (prm.relu != 0u) {
         o = max(o, vec4<f32>(0.0));
     }
-    let base = row * prm.n;
+    let base = row * prm.n_out;
     let c0 = c4 * 4u;
     for (var j = 0u; j < 4u; j++) {
-        if (c0 + j < prm.n) {
+        if (c0 + j < prm.n_out) {
             y[base + c0 + j] = o[j];
         }
     }

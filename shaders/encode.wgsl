@@ -15,14 +15,14 @@ struct Params {
     rows: u32,     // number of rows (patches * K)
     levels: u32,   // L
     width: u32,    // 3 + 6 L
-    _pad: u32,
+    _p0: u32,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(2) var<storage, read_write> pe: array<f32>;
 
-// sin/cos helpers: shaders/lib/trig.wgsl, prepended by src/gpu/mod.rs.
+// sin/cos helpers: shaders/lib/trig.wgsl, prepended by src/detect/gpu/buffers.rs.
 
 @compute @workgroup_size(64)
 fn main(

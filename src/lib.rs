@@ -7,7 +7,6 @@
 pub mod cleanup;
 pub mod cloud;
 pub mod detect;
-pub mod gpu;
 pub mod io;
 pub mod knn;
 pub mod mesh;

@@ -112,12 +112,14 @@ fn backend_name(b: BackendArg) -> &'static str {
 /// them on the `circmesh` process. `CIRCMESH_GPU_ALLOW_SOFTWARE=1` lets `--backend auto` use a
 /// software adapter such as lavapipe; `CIRCMESH_GPU_FAULT_AFTER=N` loses the device after N
 /// chunks; `CIRCMESH_TEST_ABORT_AFTER_TILES=N` stops a tiled run after N finalised tiles.
+/// `CIRCMESH_SHADER_DIR` (kernel development) replaces embedded WGSL kernels by its files.
 fn backend_options() -> BackendOptions {
     let mut opts = BackendOptions {
         allow_software: std::env::var_os("CIRCMESH_GPU_ALLOW_SOFTWARE").is_some_and(|v| v == "1"),
         ..BackendOptions::default()
     };
     opts.gpu.fault_after_chunks = test_hook("CIRCMESH_GPU_FAULT_AFTER");
+    opts.gpu.shader_dir = std::env::var_os("CIRCMESH_SHADER_DIR").map(Into::into);
     opts
 }
 

@@ -1,5 +1,6 @@
-// Accurate f32 sin/cos shared by encode.wgsl and decode.wgsl; src/gpu/mod.rs prepends this
-// file to both (WGSL has no include), and tests/gpu_shaders.rs validates the composed sources.
+// Accurate f32 sin/cos shared by encode.wgsl and decode.wgsl; src/detect/gpu/buffers.rs
+// prepends this file to both (WGSL has no include), and tests/it/gpu_shaders.rs validates the
+// composed sources.
 
 // 32 x 32 -> 64 bit product as (hi, lo).
 fn mul_wide(a: u32, b: u32) -> vec2<u32> {

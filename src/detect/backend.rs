@@ -1,9 +1,8 @@
 //! Choosing the detector a run uses (`--backend auto|gpu|cpu`), kept concrete so that callers
 //! can print backend statistics afterwards.
 
-use super::gpu::{GpuDetector, GpuOptions};
+use super::gpu::{GpuDetector, GpuError, GpuOptions};
 use super::{CpuDetector, Detector, FallbackDetector};
-use crate::gpu::GpuError;
 use crate::model::Model;
 
 /// Which backend to use.
@@ -50,12 +49,12 @@ impl Backend {
         match choice {
             BackendChoice::Cpu => Ok(Backend::Cpu(CpuDetector::new(model))),
             BackendChoice::Gpu => {
-                GpuDetector::new(model, opts.gpu).map(|d| Backend::Gpu(Box::new(d)))
+                GpuDetector::new(model, opts.gpu.clone()).map(|d| Backend::Gpu(Box::new(d)))
             }
             BackendChoice::Auto => {
-                let usable = crate::gpu::probe().filter(|a| a.is_hardware() || opts.allow_software);
+                let usable = super::gpu::probe().filter(|a| a.is_hardware() || opts.allow_software);
                 if let Some(adapter) = usable {
-                    match GpuDetector::new(model.clone(), opts.gpu) {
+                    match GpuDetector::new(model.clone(), opts.gpu.clone()) {
                         Ok(d) => {
                             let d = FallbackDetector::new(d, warn);
                             return Ok(Backend::AutoGpu(Box::new(d)));

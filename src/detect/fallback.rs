@@ -9,9 +9,9 @@
 //! The CLI wraps the GPU detector in this only for `--backend auto`; `--backend gpu` runs the
 //! GPU detector bare, so a device fault fails the run.
 //!
-//! Testing hooks (read once, cheap, compiled in every build):
-//! - `CIRCMESH_GPU_FAULT_AFTER=N`: the GPU detector loses its device on purpose after `N`
-//!   chunks (`detect::gpu` module docs; `GpuOptions::fault_after_chunks` in the library).
+//! Testing hooks of the CLI (read by `main.rs`, cheap, compiled in every build):
+//! - `CIRCMESH_GPU_FAULT_AFTER=N`: sets `GpuOptions::fault_after_chunks`, so the GPU detector
+//!   loses its device on purpose after `N` chunks.
 //! - `CIRCMESH_GPU_ALLOW_SOFTWARE=1`: the CLI's `--backend auto` also accepts a software
 //!   adapter such as lavapipe (normally it uses hardware GPUs only), so that this fallback can
 //!   be tested on machines without a GPU.

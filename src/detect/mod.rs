@@ -83,11 +83,11 @@ pub enum DetectError {
     #[error("detector backend failed: {0}")]
     Backend(String),
     #[error("GPU backend failed: {0}")]
-    Gpu(#[from] crate::gpu::GpuError),
+    Gpu(#[from] gpu::GpuError),
 }
 
 impl DetectError {
-    /// A lost GPU device or a failed GPU allocation ([`crate::gpu::GpuError::is_device_fault`]):
+    /// A lost GPU device or a failed GPU allocation ([`gpu::GpuError::is_device_fault`]):
     /// the batch may be redone on another backend.
     pub fn is_device_fault(&self) -> bool {
         matches!(self, DetectError::Gpu(e) if e.is_device_fault())

@@ -1,8 +1,8 @@
 //! GPU faults: a lost device (or failed allocation) under `--backend auto` finishes the run on
 //! the CPU with one warning; under `--backend gpu` it fails with one line.
 //!
-//! Faults are injected with the GPU detector's testing hook (`GpuOptions::fault_after_chunks`
-//! in the library, `CIRCMESH_GPU_FAULT_AFTER` for the CLI), which really destroys the device;
+//! Faults are injected with the GPU detector's testing hook (`GpuOptions::fault_after_chunks`,
+//! which the CLI sets from `CIRCMESH_GPU_FAULT_AFTER`), which really destroys the device;
 //! `CIRCMESH_GPU_ALLOW_SOFTWARE=1` lets `--backend auto` pick lavapipe. The routing logic is
 //! also checked with a fake primary detector, which needs no GPU. Without an adapter the GPU
 //! tests print why they were skipped; with CIRCMESH_REQUIRE_GPU=1 (CI) they fail instead.
@@ -12,11 +12,11 @@ use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
+use circmesh::detect::gpu::GpuError;
 use circmesh::detect::{
     CpuDetector, DetectError, DetectOptions, Detections, Detector, FallbackDetector, GpuDetector,
     GpuOptions,
 };
-use circmesh::gpu::GpuError;
 use circmesh::knn::{KnnIndex, PatchParams, Patches};
 use circmesh::mesh::Candidate;
 use circmesh::model::Model;
@@ -41,7 +41,7 @@ fn kitten_patches(model: &Model, n: usize) -> Patches {
 /// Whether the GPU tests can run (a wgpu adapter exists), else why they are skipped.
 fn have_gpu(test: &str) -> bool {
     std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
-    if circmesh::gpu::probe().is_some() {
+    if circmesh::detect::gpu::probe().is_some() {
         return true;
     }
     if std::env::var("CIRCMESH_REQUIRE_GPU").as_deref() == Ok("1") {
@@ -193,7 +193,7 @@ fn gpu_device_lost_mid_batch_falls_back_to_cpu() {
 
     // Bare GPU detector: the second chunk fails with a device fault, and so does every later
     // call (the device stays lost).
-    let g = GpuDetector::new(model.clone(), opts).unwrap();
+    let g = GpuDetector::new(model.clone(), opts.clone()).unwrap();
     eprintln!("adapter {}, chunk {}", g.adapter(), g.chunk_patches());
     assert!(
         g.chunk_patches() < patches.len(),
@@ -227,7 +227,7 @@ fn gpu_device_lost_mid_batch_falls_back_to_cpu() {
     assert_eq!(w.len(), 1, "one warning: {w:?}");
     assert!(
         w[0].starts_with("GPU device lost: ")
-            && w[0].contains("CIRCMESH_GPU_FAULT_AFTER=1")
+            && w[0].contains("injected fault before chunk 2 (testing hook fault_after_chunks = 1)")
             && w[0].ends_with("; continuing on the CPU backend for the remaining work"),
         "{}",
         w[0]

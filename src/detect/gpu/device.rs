@@ -1,42 +1,16 @@
-//! wgpu plumbing for the GPU detector backend: adapter choice, device creation with error
-//! capture (no panics on validation errors, allocation failure or device loss), buffers,
-//! pipelines and dispatch helpers. The detector itself is `detect::gpu::GpuDetector`.
+//! The wgpu device of the GPU detector: adapter choice (hardware first, software such as
+//! lavapipe last), the limits it is asked for, [`probe`] (which adapter a run would use,
+//! without creating a device), and [`GpuContext`], a device whose errors are captured instead
+//! of panicking (validation errors, allocation failures and device loss are recorded by
+//! callbacks and returned by [`GpuContext::check`]), with the buffer, read-back and grid
+//! helpers every stage uses.
 
-use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 
-pub use wgpu;
 use wgpu::util::DeviceExt;
 
-/// Invocations per workgroup of every kernel in `shaders/`.
+/// Invocations per workgroup of every kernel in `shaders/` (`@workgroup_size(64)`).
 pub const WORKGROUP: u32 = 64;
-
-/// Helpers prepended to the kernels that need them (WGSL has no include).
-pub const TRIG_WGSL: &str = include_str!("../../shaders/lib/trig.wgsl");
-
-/// The WGSL sources, one per kernel (`shaders/<name>.wgsl`, with `shaders/lib/trig.wgsl` in
-/// front of encode and decode). The `cell_logits` stage is the
-/// `dense` kernel without ReLU, so it has no file of its own.
-pub const SHADERS: &[(&str, &str)] = &[
-    (
-        "encode",
-        concat!(
-            include_str!("../../shaders/lib/trig.wgsl"),
-            include_str!("../../shaders/encode.wgsl")
-        ),
-    ),
-    ("dense", include_str!("../../shaders/dense.wgsl")),
-    ("star_conv", include_str!("../../shaders/star_conv.wgsl")),
-    ("select", include_str!("../../shaders/select.wgsl")),
-    ("offsets", include_str!("../../shaders/offsets.wgsl")),
-    (
-        "decode",
-        concat!(
-            include_str!("../../shaders/lib/trig.wgsl"),
-            include_str!("../../shaders/decode.wgsl")
-        ),
-    ),
-];
 
 /// Errors of the GPU backend.
 #[derive(Debug, thiserror::Error)]
@@ -255,9 +229,10 @@ impl GpuContext {
         }
     }
 
-    /// Loses the device on purpose (fault injection for tests: `detect::gpu`'s
-    /// `fault_after_chunks`): records `why` as the loss reason and destroys the device, so
-    /// that every later operation fails as after a real loss.
+    /// Loses the device on purpose (the fault-injection hook
+    /// [`GpuOptions::fault_after_chunks`](super::GpuOptions::fault_after_chunks)): records
+    /// `why` as the loss reason and destroys the device, so that every later operation fails
+    /// as after a real loss.
     pub fn lose_device(&self, why: &str) {
         if let Ok(mut l) = self.lost.lock() {
             l.get_or_insert_with(|| why.to_string());
@@ -270,49 +245,6 @@ impl GpuContext {
         self.limits
             .max_storage_buffer_binding_size
             .min(self.limits.max_buffer_size)
-    }
-
-    /// Compiles one of [`SHADERS`] into a compute pipeline (entry point `main`, auto layout).
-    pub fn pipeline(&self, name: &str) -> Result<wgpu::ComputePipeline, GpuError> {
-        let embedded = SHADERS
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, s)| *s)
-            .ok_or_else(|| GpuError::Device(format!("no shader {name}")))?;
-        // Kernel development: CIRCMESH_SHADER_DIR overrides the embedded sources.
-        let src: Cow<str> = match std::env::var_os("CIRCMESH_SHADER_DIR") {
-            Some(dir) => {
-                std::fs::read_to_string(std::path::Path::new(&dir).join(format!("{name}.wgsl")))
-                    .map(|own| {
-                        let lib = if embedded.starts_with(TRIG_WGSL) {
-                            TRIG_WGSL
-                        } else {
-                            ""
-                        };
-                        Cow::Owned(format!("{lib}{own}"))
-                    })
-                    .unwrap_or(Cow::Borrowed(embedded))
-            }
-            None => Cow::Borrowed(embedded),
-        };
-        let module = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(name),
-                source: wgpu::ShaderSource::Wgsl(src),
-            });
-        let p = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(name),
-                layout: None,
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-        self.check()?;
-        Ok(p)
     }
 
     /// A storage buffer (also copy source/destination) of `bytes` bytes (at least 16).
@@ -406,14 +338,14 @@ impl GpuContext {
     }
 
     /// Workgroup grid for `threads` invocations of [`WORKGROUP`]: 1D up to the per-dimension
-    /// limit, 2D past it (kernels linearise `wg.y * num_workgroups.x + wg.x`).
-    pub fn grid(&self, threads: u64) -> (u32, u32) {
-        self.grid_limited(threads, u32::MAX)
-    }
-
-    /// [`GpuContext::grid`] with the per-dimension limit lowered to `limit` (tests).
-    pub fn grid_limited(&self, threads: u64, limit: u32) -> (u32, u32) {
+    /// limit, 2D past it (kernels linearise `wg.y * num_workgroups.x + wg.x`). `max_per_dim`
+    /// lowers the adapter's limit (0: the adapter's own), so tests can reach the 2D path.
+    pub fn grid(&self, threads: u64, max_per_dim: u32) -> (u32, u32) {
         let groups = threads.div_ceil(WORKGROUP as u64).max(1);
+        let limit = match max_per_dim {
+            0 => u32::MAX,
+            l => l,
+        };
         let max = self
             .limits
             .max_compute_workgroups_per_dimension
@@ -429,29 +361,11 @@ impl GpuContext {
     }
 }
 
-/// Bytes of a slice of plain values.
-pub fn bytes_of<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
-    bytemuck::cast_slice(v)
-}
-
-/// A bind group over `buffers` at bindings 0.. of group 0 of `pipeline`.
-pub fn bind(
-    ctx: &GpuContext,
-    pipeline: &wgpu::ComputePipeline,
-    buffers: &[&wgpu::Buffer],
-) -> wgpu::BindGroup {
-    let layout = pipeline.get_bind_group_layout(0);
-    let entries: Vec<wgpu::BindGroupEntry> = buffers
-        .iter()
-        .enumerate()
-        .map(|(i, b)| wgpu::BindGroupEntry {
-            binding: i as u32,
-            resource: b.as_entire_binding(),
-        })
-        .collect();
-    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &layout,
-        entries: &entries,
-    })
+/// Read-back bytes as plain values (`T` is `u32`, `f32` or `u64`; the bytes need not be
+/// aligned for `T`).
+pub fn pod_vec<T: bytemuck::Pod>(bytes: &[u8]) -> Vec<T> {
+    bytes
+        .chunks_exact(std::mem::size_of::<T>())
+        .map(bytemuck::pod_read_unaligned)
+        .collect()
 }
