@@ -277,3 +277,85 @@ fn reflection_rejects_a_change_on_one_side() {
         "extra binding in Rust only was not caught"
     );
 }
+
+/// A shader directory whose `select.wgsl` never selects: the override is compiled instead of
+/// the embedded kernel, and the other kernels stay embedded (the directory has only this file).
+fn never_selecting_shader_dir() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let own =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders/select.wgsl"))
+            .unwrap();
+    let never = own.replace("if (l > prm.lt) {", "if (l > prm.lt && false) {");
+    assert_ne!(never, own, "select.wgsl's threshold test moved");
+    std::fs::write(dir.path().join("select.wgsl"), never).unwrap();
+    dir
+}
+
+#[test]
+fn gpu_shader_dir_replaces_a_kernel() {
+    use circmesh::detect::{DetectOptions, Detector, GpuDetector, GpuOptions};
+    use circmesh::knn::{KnnIndex, PatchParams};
+    use circmesh::model::Model;
+    std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    let model = Model::load(crate::common::detect::data("random-model.onnx")).unwrap();
+    let Ok(plain) = GpuDetector::new(model.clone(), GpuOptions::default()) else {
+        assert_ne!(
+            std::env::var("CIRCMESH_REQUIRE_GPU").as_deref(),
+            Ok("1"),
+            "CIRCMESH_REQUIRE_GPU=1 but no GPU adapter"
+        );
+        eprintln!("gpu_shader_dir_replaces_a_kernel: SKIPPED (no GPU adapter)");
+        return;
+    };
+    let pts = circmesh::io::read_points(&crate::common::detect::repo("examples/kitten.ply"))
+        .unwrap()
+        .points;
+    let index = KnnIndex::new(&pts, None, PatchParams::from_config(&model.config)).unwrap();
+    let patches = index
+        .patches(&(0..200u32).map(|i| i * 25).collect::<Vec<_>>())
+        .unwrap();
+    let opts = DetectOptions::new(0.3);
+    assert!(!plain.detect(&patches, &opts).unwrap().selected.is_empty());
+
+    let dir = never_selecting_shader_dir();
+    let replaced = GpuDetector::new(
+        model,
+        GpuOptions {
+            shader_dir: Some(dir.path().to_path_buf()),
+            ..GpuOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(replaced
+        .detect(&patches, &opts)
+        .unwrap()
+        .selected
+        .is_empty());
+}
+
+#[test]
+fn cli_reads_circmesh_shader_dir() {
+    if circmesh::detect::gpu::probe().is_none() {
+        eprintln!("cli_reads_circmesh_shader_dir: SKIPPED (no GPU adapter)");
+        return;
+    }
+    // A kernel that does not compile: only a CLI that passes the directory on fails.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("dense.wgsl"), "this is not WGSL").unwrap();
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = out_dir.path().join("kitten.ply");
+    let input = crate::common::detect::repo("examples/kitten.ply");
+    let run = crate::common::cli::command()
+        .args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--backend", "gpu", "-q"])
+        .env("CIRCMESH_SHADER_DIR", dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "stderr: {err}");
+    assert!(
+        err.starts_with("circmesh: error: --backend gpu: GPU error: "),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
