@@ -44,8 +44,8 @@ pub enum BackendArg {
 pub struct MeshArgs {
     /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
     pub input: PathBuf,
-    /// Output mesh: binary PLY, or OBJ when the name ends in .obj.
-    #[arg(short, long)]
+    /// Output mesh: binary PLY (.ply, or a name without extension), or OBJ (.obj).
+    #[arg(short, long, value_parser = parse_output)]
     pub output: PathBuf,
     /// Detector model (ONNX exported by training/); defaults to the shipped model.
     #[arg(long)]
@@ -127,6 +127,17 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
         Ok(t)
     } else {
         Err(format!("{s} is not in (0, 1)"))
+    }
+}
+
+/// `-o`: an extension, when there is one, must name a format circmesh writes (a usage error
+/// otherwise, before any work: PLY bytes in `mesh.stl` would surprise every tool opening it).
+fn parse_output(s: &str) -> Result<PathBuf, String> {
+    let path = PathBuf::from(s);
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        None | Some("ply") | Some("obj") => Ok(path),
+        Some(_) => Err(format!("{s}: circmesh writes .ply or .obj meshes")),
     }
 }
 

@@ -15,6 +15,7 @@ mod gpu_fallback;
 mod gpu_parity;
 mod gpu_shaders;
 mod interrupt;
+mod io_exact;
 mod io_formats;
 mod knn_frame;
 mod knn_patches;
