@@ -11,6 +11,9 @@ use crate::progress::{Progress, StageTimes};
 use std::fmt;
 use std::time::Instant;
 
+// The output-path checks live with the writer (io); callers of the pipeline find them here.
+pub use crate::io::{check_output_is_not_input, check_output_path};
+
 /// Options of one meshing run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshOptions {
@@ -210,64 +213,4 @@ pub fn mesh_cloud(
         times,
     };
     Ok((mesh, summary))
-}
-
-/// Fails early, with one line, when `output` cannot be created: its directory is missing or
-/// not writable. Probes with a temporary file that is removed at once.
-pub fn check_output_path(output: &std::path::Path) -> Result<(), crate::io::OutputError> {
-    use crate::io::OutputError;
-    if output.is_dir() {
-        return Err(OutputError::IsDirectory {
-            path: output.to_path_buf(),
-        });
-    }
-    let parent = |p: &std::path::Path| match p.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let dir = parent(output);
-    if !dir.is_dir() {
-        return Err(if dir.exists() {
-            OutputError::NotADirectory { dir }
-        } else {
-            OutputError::MissingDir { dir }
-        });
-    }
-    // devices, FIFOs and sockets are refused; a symbolic link is written through, so the
-    // probe goes where its target is
-    let target = crate::io::atomic::replace_target(output).map_err(|err| OutputError::Io {
-        path: output.to_path_buf(),
-        err,
-    })?;
-    let dir = parent(&target);
-    crate::cleanup::track(|| tempfile::NamedTempFile::new_in(&dir))
-        .map(drop)
-        .map_err(|err| OutputError::Io {
-            path: output.to_path_buf(),
-            err,
-        })
-}
-
-/// Fails when `output` names the file `input` (also through another path or a hard link):
-/// the run would replace its own input.
-pub fn check_output_is_not_input(
-    input: &std::path::Path,
-    output: &std::path::Path,
-) -> Result<(), crate::io::OutputError> {
-    let same = match (std::fs::metadata(input), std::fs::metadata(output)) {
-        #[cfg(unix)]
-        (Ok(a), Ok(b)) => {
-            use std::os::unix::fs::MetadataExt;
-            a.dev() == b.dev() && a.ino() == b.ino()
-        }
-        #[cfg(not(unix))]
-        (Ok(_), Ok(_)) => std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok(),
-        _ => false,
-    };
-    if same {
-        return Err(crate::io::OutputError::SameAsInput {
-            path: output.to_path_buf(),
-        });
-    }
-    Ok(())
 }
