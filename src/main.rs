@@ -159,6 +159,9 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             .spill_above
             .map_or(circmesh::TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
         max_memory: args.max_memory,
+        abort_after_tiles: std::env::var("CIRCMESH_TEST_ABORT_AFTER_TILES")
+            .ok()
+            .and_then(|v| v.parse().ok()),
         ..Default::default()
     };
     let no_tiles = args.tile_points == Some(0);

@@ -4,14 +4,21 @@
 //! are finalised; the output is then written from a third pass over the input plus that file).
 //! Clouds of at most `TileOptions::spill_above` points are read into memory instead.
 
-use super::engine::{self, TilePlan};
+use super::budget;
+use super::engine;
 use super::grid::Grid;
+use super::hooks::TileResult;
 use super::identity::{check_unchanged, run_key, PointDigest};
+use super::memory::mesh_tiled_claimed;
+use super::options::{target_cells, EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
+use super::plan::{check_tiles_fit, TilePlan};
+use super::run_hooks::RunHooks;
 use super::spill::SpillWriter;
-use super::{engine_options, target_cells, RunHooks, TileOptions, TileResult, TiledSummary};
+use super::stream_dir::StreamDir;
+use super::summary::TiledSummary;
 use crate::cloud::Bbox;
 use crate::detect::Detector;
-use crate::io::{self, InputError, OutputError};
+use crate::io::{self, InputError, MeshLayout, OutputError};
 use crate::mesh::check_faces_streamed;
 use crate::outliers::{FarLimit, StreamSample};
 use crate::pipeline::{MeshError, MeshOptions};
@@ -19,9 +26,6 @@ use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 use std::time::Instant;
-
-/// Faces the final mesh check holds at once (~100 bytes each), bounding its memory.
-const CHECK_FACES_PER_PASS: usize = 4_000_000;
 
 /// A pass counting the far outliers beyond `limit`: their number, the first one's index, and
 /// the bounding box of the other finite points.
@@ -61,7 +65,7 @@ pub fn mesh_file_tiled(
     progress: &Progress,
 ) -> Result<TiledSummary, MeshError> {
     let mut times = StageTimes::default();
-    let claim = super::claim_stream_dir(topts, Some(input), Some(output))?;
+    let claim = StreamDir::claim_for_run(topts.stream_dir.as_deref(), Some(input), Some(output))?;
     // pass 1a: count, bounding box, non-finite points
     let t = Instant::now();
     let mut n = 0u64;
@@ -98,7 +102,7 @@ pub fn mesh_file_tiled(
     let topts = match topts.max_memory {
         Some(b) => {
             let (tile_points, spill) =
-                super::budget::tiled_plan(n, topts.tile_points, b).map_err(MeshError::Tiling)?;
+                budget::tiled_plan(n, topts.tile_points, b).map_err(MeshError::Tiling)?;
             progress.detail(&format!(
                 "--max-memory: tiles of at most {tile_points} points{}",
                 if spill { ", spilled to files" } else { "" }
@@ -152,7 +156,7 @@ pub fn mesh_file_tiled(
         let cloud = io::read_points(input)?;
         check_unchanged(input, &digest, &PointDigest::of(&cloud.points))?;
         let (mesh, mut summary) =
-            super::mesh_tiled_claimed(&cloud, detector, opts, topts, claim, progress)?;
+            mesh_tiled_claimed(&cloud, detector, opts, topts, claim, progress)?;
         let t = Instant::now();
         io::write_mesh(output, &mesh)?;
         summary.mesh.times.add("write", t.elapsed().as_secs_f64());
@@ -175,7 +179,7 @@ pub fn mesh_file_tiled(
     check_unchanged(input, &digest, &again)?;
     let plan = TilePlan::new(grid, &counts, topts.tile_points.max(1));
     drop(counts);
-    super::check_tiles_fit(&plan, topts)?;
+    check_tiles_fit(&plan, topts)?;
     times.add("read", t.elapsed().as_secs_f64());
     // pass 2: spill
     let t = Instant::now();
@@ -222,7 +226,7 @@ pub fn mesh_file_tiled(
     .map_err(out_err)?;
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
-    let eo = engine_options(detector, opts);
+    let eo = EngineOptions::new(detector, opts);
     let key = run_key(&digest, detector, opts, topts);
     let (stats, flips, usable) = {
         // 16 bytes per face: 3 indices, then the winding fragment
@@ -288,8 +292,9 @@ fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
     })
 }
 
-/// Writes the final mesh (binary PLY, or OBJ by extension) through a temporary file renamed
-/// into place: vertices streamed from `input`, faces copied from `faces` (u32 triples).
+/// Writes the final mesh through the one mesh writer (atomic, format by extension): vertices
+/// streamed from a pass over `input`, faces from the faces file, wound by their fragment's flip.
+/// Memory stays bounded: neither is held whole.
 fn write_streamed(
     input: &Path,
     output: &Path,
@@ -299,59 +304,18 @@ fn write_streamed(
     n_faces: u64,
     flips: &[bool],
 ) -> Result<(), MeshError> {
-    let n_vertices = digest.points();
-    let out_err = |err| {
-        MeshError::Output(OutputError::Io {
-            path: output.to_path_buf(),
-            err,
-        })
-    };
-    if n_vertices > i32::MAX as u64 || n_faces > i32::MAX as u64 {
-        return Err(OutputError::TooLarge {
-            vertices: n_vertices as usize,
-            faces: n_faces as usize,
-        }
-        .into());
-    }
-    let is_obj = output
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
-    let mut write_err = None;
+    let layout = MeshLayout::output(output, digest.points(), n_faces, !fits_f32);
     let mut input_result = Ok(0);
     let mut again = PointDigest::default();
-    let written = crate::io::atomic::write_atomically(output, |w| {
-        if is_obj {
-            writeln!(w, "# written by circmesh")?;
-        } else {
-            let ty = if fits_f32 { "float" } else { "double" };
-            write!(
-                w,
-                "ply\nformat binary_little_endian 1.0\ncomment written by circmesh\n\
-                 element vertex {n_vertices}\nproperty {ty} x\nproperty {ty} y\n\
-                 property {ty} z\nelement face {n_faces}\n\
-                 property list uchar int vertex_indices\nend_header\n"
-            )?;
-        }
+    let written = io::write_mesh_file(output, &layout, |enc| {
+        let mut vertex_err = None;
         input_result = io::stream_points(input, &mut |chunk| {
             again.update(chunk);
-            if write_err.is_some() {
-                return;
-            }
-            let r = chunk.iter().try_for_each(|p| {
-                if is_obj {
-                    writeln!(w, "v {} {} {}", p[0], p[1], p[2])
-                } else if fits_f32 {
-                    p.iter()
-                        .try_for_each(|&c| w.write_all(&(c as f32).to_le_bytes()))
-                } else {
-                    p.iter().try_for_each(|&c| w.write_all(&c.to_le_bytes()))
-                }
-            });
-            if let Err(e) = r {
-                write_err = Some(e);
+            if vertex_err.is_none() {
+                vertex_err = chunk.iter().try_for_each(|p| enc.vertex(p, None)).err();
             }
         });
-        if let Some(e) = write_err.take() {
+        if let Some(e) = vertex_err {
             return Err(e);
         }
         if input_result.is_err() || again != *digest {
@@ -359,23 +323,9 @@ fn write_streamed(
             return Err(std::io::Error::other("input changed while meshing"));
         }
         let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces)?);
-        let mut out = [0u8; 13];
-        out[0] = 3;
-        for _ in 0..n_faces {
-            let f = read_face(&mut r, flips)?;
-            if is_obj {
-                writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
-            } else {
-                // u32 indices below i32::MAX have the same little-endian bytes as i32
-                for k in 0..3 {
-                    out[1 + 4 * k..5 + 4 * k].copy_from_slice(&f[k].to_le_bytes());
-                }
-                w.write_all(&out)?;
-            }
-        }
-        Ok(())
+        (0..n_faces).try_for_each(|_| enc.face(read_face(&mut r, flips)?, None))
     });
     input_result?;
     check_unchanged(input, digest, &again)?;
-    written.map_err(out_err)
+    Ok(written?)
 }

@@ -4,6 +4,8 @@
 //! crack for the sake of winding. The final mesh applies one flip per fragment: consistent
 //! windings everywhere, each closed component turned outwards (positive signed volume).
 
+use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
+
 /// One change to [`Fragments`], as logged for `--resume` (replaying the log of a tile gives
 /// the same state, bit for bit).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +131,73 @@ impl Fragments {
         rp.iter()
             .map(|&(r, p)| p ^ (root_vol[r as usize] < 0.0))
             .collect()
+    }
+
+    /// Ties the fragments of faces that share an edge (hole fills join components): their
+    /// windings agree when they traverse the edge in opposite directions.
+    pub fn join_shared_edges(&mut self, faces: &[[u32; 3]], frag: &[u32]) {
+        let mut first: FxMap<u64, (u32, bool)> = fx_map_with_capacity(faces.len() * 2);
+        for (f, t) in faces.iter().enumerate() {
+            for i in 0..3 {
+                let (x, y) = (t[i], t[(i + 1) % 3]);
+                match first.entry(ekey(x, y)) {
+                    std::collections::hash_map::Entry::Vacant(e) => {
+                        e.insert((f as u32, x < y));
+                    }
+                    std::collections::hash_map::Entry::Occupied(e) => {
+                        let (g, fwd) = *e.get();
+                        let (a, b) = (frag[f], frag[g as usize]);
+                        if a != b {
+                            self.union(a, b, fwd == (x < y));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Winds the faces `faces[from..]` (hole fills) consistently with their already wound
+/// neighbours; the faces before `from` keep their winding.
+pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
+    if from >= faces.len() {
+        return;
+    }
+    let mut dir: FxMap<u64, bool> = fx_map_with_capacity(faces.len() * 3);
+    let directed = |t: &[u32; 3], i: usize| (t[i], t[(i + 1) % 3]);
+    let put = |dir: &mut FxMap<u64, bool>, t: &[u32; 3]| {
+        for i in 0..3 {
+            let (x, y) = directed(t, i);
+            dir.insert(ekey(x, y), x < y);
+        }
+    };
+    for t in &faces[..from] {
+        put(&mut dir, t);
+    }
+    let mut todo: Vec<usize> = (from..faces.len()).collect();
+    loop {
+        let before = todo.len();
+        todo.retain(|&f| {
+            let t = faces[f];
+            for i in 0..3 {
+                let (x, y) = directed(&t, i);
+                if let Some(&fwd) = dir.get(&ekey(x, y)) {
+                    // a neighbour traverses (x, y) as `fwd`; this face must go the other way
+                    if fwd == (x < y) {
+                        faces[f].swap(1, 2);
+                    }
+                    put(&mut dir, &faces[f]);
+                    return false;
+                }
+            }
+            true
+        });
+        if todo.is_empty() || todo.len() == before {
+            break;
+        }
+    }
+    for f in todo {
+        put(&mut dir, &faces[f]);
     }
 }
 

@@ -2,10 +2,8 @@
 //! counts). Tiles are boxes of whole cells that partition the grid; a point belongs to the tile
 //! of its cell, so each point belongs to exactly one tile.
 
+use super::options::MAX_GRID_CELLS;
 use crate::cloud::Bbox;
-
-/// Most grid cells (the per-cell count and cell-to-tile arrays are 4 bytes per cell).
-pub const MAX_CELLS: usize = 1 << 22;
 
 /// A regular grid of cubic cells over a bounding box.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -42,9 +40,9 @@ impl CellBox {
 }
 
 impl Grid {
-    /// A grid over `bbox` with about `target_cells` cells (at most [`MAX_CELLS`]).
+    /// A grid over `bbox` with about `target_cells` cells (at most [`MAX_GRID_CELLS`]).
     pub fn new(bbox: &Bbox, target_cells: usize) -> Grid {
-        let target = target_cells.clamp(1, MAX_CELLS) as f64;
+        let target = target_cells.clamp(1, MAX_GRID_CELLS) as f64;
         let ext = bbox.extent();
         let m = bbox.max_extent();
         let m = if m > 0.0 && m.is_finite() { m } else { 1.0 };
@@ -55,7 +53,7 @@ impl Grid {
             let dims: [u32; 3] =
                 std::array::from_fn(|k| ((ext[k] / cell).floor() as u64 + 1).min(1 << 20) as u32);
             let n: u64 = dims.iter().map(|&d| d as u64).product();
-            if n as usize <= MAX_CELLS {
+            if n as usize <= MAX_GRID_CELLS {
                 return Grid {
                     origin: bbox.min,
                     cell,

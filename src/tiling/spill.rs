@@ -2,8 +2,8 @@
 //! the file of its tile, in a temporary directory removed when the source is dropped (also on
 //! error, and on Ctrl-C through crate::cleanup). A halo region is gathered by reading the files of the tiles it overlaps.
 
-use super::engine::TilePlan;
 use super::grid::{CellBox, Grid};
+use super::plan::TilePlan;
 use super::source::{HaloPoints, TileSource};
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};

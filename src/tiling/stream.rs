@@ -1,13 +1,14 @@
-//! `--stream DIR`: each finalised tile as a self-contained binary PLY (its own vertices,
-//! re-indexed, with their global index as a `gid` property; each face with its winding
-//! `fragment`) and `manifest.json` (grid, tile bounds, counts and states), rewritten
-//! atomically after every change. When the run ends, tiles whose fragments were flipped to
-//! make the whole mesh consistently wound are rewritten, so the tiles merged equal the output.
+//! `--stream DIR`: each finalised tile as a self-contained binary PLY (see `tile_file`) and
+//! `manifest.json` (grid, tile bounds, counts and states), rewritten atomically after every
+//! change. When the run ends, tiles whose fragments were flipped to make the whole mesh
+//! consistently wound are rewritten, so the tiles merged equal the output.
 
 use super::checkpoint::{DetectedTile, FinalRecord};
-use super::engine::{TilePlan, TileResult, TileState};
 use super::grid::{CellBox, Grid};
+use super::hooks::{TileResult, TileState};
+use super::plan::TilePlan;
 use super::stream_dir::StreamDir;
+use super::tile_file::{read_tile_ply, write_tile_ply};
 use crate::io::atomic::write_atomically;
 use std::collections::HashSet;
 use std::io::{self, Write};
@@ -365,132 +366,4 @@ fn remove_if_present(path: &Path) -> io::Result<()> {
         Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
         _ => Ok(()),
     }
-}
-
-/// A tile file read back: global vertex indices and coordinates, faces in global indices,
-/// winding fragments.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct TileData {
-    pub tile: usize,
-    pub vertices: Vec<(u32, [f64; 3])>,
-    pub faces: Vec<[u32; 3]>,
-    pub frags: Vec<u32>,
-}
-
-impl TileData {
-    pub fn as_result(&self) -> TileResult<'_> {
-        TileResult {
-            tile: self.tile,
-            faces: &self.faces,
-            frags: &self.frags,
-            vertices: &self.vertices,
-        }
-    }
-}
-
-/// Reads a tile file written by this module (not a general PLY reader).
-pub fn read_tile_ply(path: &Path) -> io::Result<TileData> {
-    let bad = |what: &str| {
-        io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!("{}: not a circmesh tile ({what})", path.display()),
-        )
-    };
-    let d = std::fs::read(path)?;
-    let end = d
-        .windows(11)
-        .position(|w| w == b"end_header\n")
-        .ok_or_else(|| bad("no header"))?
-        + 11;
-    let hdr = std::str::from_utf8(&d[..end]).map_err(|_| bad("header"))?;
-    let num = |key: &str| -> io::Result<usize> {
-        hdr.split(key)
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next())
-            .and_then(|x| x.parse().ok())
-            .ok_or_else(|| bad(key))
-    };
-    let tile = num("comment circmesh tile ")?;
-    let nv = num("element vertex ")?;
-    let nf = num("element face ")?;
-    let double = hdr.contains("property double x");
-    let vrec = if double { 28 } else { 16 };
-    if d.len() != end + nv * vrec + nf * 17 {
-        return Err(bad("size"));
-    }
-    let u32_at = |o: usize| u32::from_le_bytes(d[o..o + 4].try_into().expect("4 bytes"));
-    let mut vertices = Vec::with_capacity(nv);
-    for i in 0..nv {
-        let o = end + i * vrec;
-        let p: [f64; 3] = std::array::from_fn(|k| {
-            if double {
-                f64::from_le_bytes(d[o + 8 * k..o + 8 * k + 8].try_into().expect("8 bytes"))
-            } else {
-                f32::from_bits(u32_at(o + 4 * k)) as f64
-            }
-        });
-        vertices.push((u32_at(o + vrec - 4), p));
-    }
-    let mut faces = Vec::with_capacity(nf);
-    let mut frags = Vec::with_capacity(nf);
-    for i in 0..nf {
-        let o = end + nv * vrec + i * 17;
-        let f: [usize; 3] = std::array::from_fn(|k| u32_at(o + 1 + 4 * k) as usize);
-        if d[o] != 3 || f.iter().any(|&l| l >= nv) {
-            return Err(bad("face"));
-        }
-        faces.push(f.map(|l| vertices[l].0));
-        frags.push(u32_at(o + 13));
-    }
-    Ok(TileData {
-        tile,
-        vertices,
-        faces,
-        frags,
-    })
-}
-
-fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
-    write_atomically(path, |w| {
-        let double = !r
-            .vertices
-            .iter()
-            .flat_map(|v| v.1)
-            .all(|c| !c.is_finite() || crate::io::fits_f32(c));
-        let ty = if double { "double" } else { "float" };
-        write!(
-            w,
-            "ply\nformat binary_little_endian 1.0\ncomment circmesh tile {}\n\
-             element vertex {}\nproperty {ty} x\nproperty {ty} y\nproperty {ty} z\n\
-             property uint gid\nelement face {}\nproperty list uchar int vertex_indices\n\
-             property uint fragment\nend_header\n",
-            r.tile,
-            r.vertices.len(),
-            r.faces.len()
-        )?;
-        for (g, p) in r.vertices {
-            for &c in p {
-                if double {
-                    w.write_all(&c.to_le_bytes())?;
-                } else {
-                    w.write_all(&(c as f32).to_le_bytes())?;
-                }
-            }
-            w.write_all(&g.to_le_bytes())?;
-        }
-        let mut rec = [0u8; 17];
-        rec[0] = 3;
-        for (f, fr) in r.faces.iter().zip(r.frags) {
-            for (k, &g) in f.iter().enumerate() {
-                let i = r
-                    .vertices
-                    .binary_search_by_key(&g, |v| v.0)
-                    .map_err(|_| io::Error::other("tile face vertex missing"))?;
-                rec[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
-            }
-            rec[13..].copy_from_slice(&fr.to_le_bytes());
-            w.write_all(&rec)?;
-        }
-        Ok(())
-    })
 }

@@ -74,6 +74,25 @@ impl StreamDir {
         })
     }
 
+    /// Claims the run's `--stream DIR`, if any, before any work, after refusing an input or
+    /// an output that lies inside it.
+    pub fn claim_for_run(
+        stream_dir: Option<&Path>,
+        input: Option<&Path>,
+        output: Option<&Path>,
+    ) -> Result<Option<StreamDir>, MeshError> {
+        let Some(dir) = stream_dir else {
+            return Ok(None);
+        };
+        if let Some(p) = input {
+            check_outside(dir, "input", p)?;
+        }
+        if let Some(p) = output {
+            check_outside(dir, "output", p)?;
+        }
+        StreamDir::claim(dir).map(Some)
+    }
+
     pub fn path(&self) -> &Path {
         &self.path
     }

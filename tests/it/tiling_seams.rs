@@ -13,7 +13,7 @@ use circmesh::mesh::{
 };
 use circmesh::model::Model;
 use circmesh::progress::Progress;
-use circmesh::tiling::{engine::plan_halo, target_cells, Grid, MemorySource, TilePlan};
+use circmesh::tiling::{plan_halo, target_cells, Grid, MemorySource, TilePlan};
 use circmesh::{mesh_cloud, mesh_tiled, MeshOptions, TileOptions};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -262,8 +262,7 @@ fn out_of_core_file_equals_in_memory_tiling() {
         spill_above: 0,
         spill_dir: Some(dir.path().to_path_buf()),
         stream_dir: Some(dir.path().join("tiles")),
-        resume: false,
-        max_memory: None,
+        ..Default::default()
     };
     let (mem, _) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
     let out = dir.path().join("out.ply");
@@ -277,6 +276,15 @@ fn out_of_core_file_equals_in_memory_tiling() {
     assert_eq!(m.faces, mem.faces);
     assert_eq!(s.mesh.report.faces, m.faces.len());
     check_stream(&dir.path().join("tiles"), &m);
+    check_tiles_share_the_writer(&dir.path().join("tiles"));
+    // the streamed output and the in-memory writer give the same bytes for the same mesh
+    let written = tempfile::tempdir().unwrap();
+    let from_memory = written.path().join("mem.ply");
+    circmesh::io::write_mesh(&from_memory, &mem).unwrap();
+    assert!(
+        std::fs::read(&out).unwrap() == std::fs::read(&from_memory).unwrap(),
+        "streamed and in-memory PLY differ"
+    );
     // the spill directory is gone; only the output, the tiles and nothing else remain
     let left: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -289,6 +297,73 @@ fn out_of_core_file_equals_in_memory_tiling() {
     let obj = dir.path().join("out.obj");
     circmesh::mesh_file_tiled(&input, &obj, &det, &opts, &topts, &hidden).unwrap();
     assert_eq!(circmesh::io::read_mesh(&obj).unwrap().faces, mem.faces);
+    let from_memory = written.path().join("mem.obj");
+    circmesh::io::write_mesh(&from_memory, &mem).unwrap();
+    assert!(
+        std::fs::read(&obj).unwrap() == std::fs::read(&from_memory).unwrap(),
+        "streamed and in-memory OBJ differ"
+    );
+}
+
+/// Each tile file is the mesh writer's PLY of the tile's own mesh (its vertices, faces
+/// re-indexed to them) plus the `gid` and `fragment` columns: with those columns and their
+/// header lines taken out and the comment line of an output put back, its bytes are exactly
+/// those `write_mesh` writes for that mesh. A tile writer of its own would drift from this
+/// (header order, float or double, record layout).
+fn check_tiles_share_the_writer(dir: &Path) {
+    let scratch = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let file = entry.unwrap().path();
+        if file.extension().is_none_or(|e| e != "ply") {
+            continue;
+        }
+        let tile = circmesh::tiling::read_tile_ply(&file).unwrap();
+        let local = |g: u32| tile.vertices.binary_search_by_key(&g, |v| v.0).unwrap() as u32;
+        let own_mesh = circmesh::mesh::Mesh {
+            vertices: tile.vertices.iter().map(|v| v.1).collect(),
+            faces: tile.faces.iter().map(|f| f.map(local)).collect(),
+        };
+        let plain = scratch.path().join("plain.ply");
+        circmesh::io::write_mesh(&plain, &own_mesh).unwrap();
+        let bytes = std::fs::read(&file).unwrap();
+        let end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        let header = std::str::from_utf8(&bytes[..end]).unwrap();
+        let comment = format!("comment circmesh tile {}\n", tile.tile);
+        assert!(header.contains(&comment), "{header}");
+        let mut rebuilt = header
+            .replace(&comment, "comment written by circmesh\n")
+            .replace("property uint gid\n", "")
+            .replace("property uint fragment\n", "")
+            .into_bytes();
+        let vertex_bytes = if header.contains("property double x") {
+            24
+        } else {
+            12
+        };
+        let (nv, nf) = (tile.vertices.len(), tile.faces.len());
+        let body = &bytes[end..];
+        for v in 0..nv {
+            let at = v * (vertex_bytes + 4);
+            rebuilt.extend_from_slice(&body[at..at + vertex_bytes]);
+        }
+        for f in 0..nf {
+            let at = nv * (vertex_bytes + 4) + f * 17;
+            rebuilt.extend_from_slice(&body[at..at + 13]);
+        }
+        assert_eq!(body.len(), nv * (vertex_bytes + 4) + nf * 17);
+        assert!(
+            rebuilt == std::fs::read(&plain).unwrap(),
+            "{}: tile file diverges from the mesh writer",
+            file.display()
+        );
+        checked += 1;
+    }
+    assert!(checked >= 2, "{checked} tile files");
 }
 
 /// Two fixed strips (left and right columns of a grid) wound in opposite directions, as two

@@ -1,0 +1,413 @@
+//! Finalisation of one tile, once its soup is complete, in named steps:
+//!
+//! 1. [`TileSoup::gather`]: the tile's own triangles, and as *competitors* the pending
+//!    triangles of later tiles at its vertices (they take part in the selection, as in a
+//!    selection over the whole cloud, but their own tiles decide them).
+//! 2. [`Local::new`]: the neighbourhood in local indices, with the final faces of earlier tiles
+//!    at the soup's vertices and at their neighbours (**stitching**: those are never removed
+//!    nor re-wound).
+//! 3. [`select`]: manifold selection around the fixed faces, windings free across fragments
+//!    (see `fragments`), each new face given its component's fragment.
+//! 4. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
+//!    vertices are *settled* (no pending triangle touches them and every tile that could add
+//!    one is detected).
+//! 5. [`keep_single_fans`]: dropping competitors can split a vertex's fan; the fan with the
+//!    fixed faces (else the largest) is kept, so final faces stay vertex-manifold.
+//! 6. [`record`]: the tile's final faces, their vertices, and the lost triangles handed on
+//!    to the competitors' tiles (`route::carry_lost`).
+
+use super::checkpoint::FinalRecord;
+use super::fixed::Fixed;
+use super::fragments::{orient_added, Fragments};
+use super::options::{EngineOptions, COMPETITOR_RINGS};
+use super::plan::TilePlan;
+use super::route::{carry_lost, Pending, Routing};
+use crate::mesh::topo::{fx_map_with_capacity, FxMap};
+use crate::mesh::{
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
+    ManifoldOptions, SoupTriangle, TriangleSoup,
+};
+use std::collections::HashSet;
+
+/// What the finalisation of a tile reads besides the tile's own triangles.
+pub struct Context<'a> {
+    pub plan: &'a TilePlan,
+    pub eo: &'a EngineOptions<'a>,
+    /// Final faces of earlier tiles.
+    pub fixed: &'a Fixed,
+    /// Per tile, the tiles reaching it that are not detected yet (0: its soup is complete).
+    pub undetected: &'a [u32],
+}
+
+/// Counters of one finalisation.
+#[derive(Debug, Default)]
+pub struct FinaliseCounts {
+    pub soup_triangles: usize,
+    /// Fixed faces the selection could not seed (expected 0).
+    pub fixed_refused: usize,
+    pub holes: HoleStats,
+    /// New faces removed to keep vertices single-fanned at seams.
+    pub seam_removed: usize,
+}
+
+/// Finalises tile `tf`: takes its pending triangles out of `routing` and returns its record
+/// (faces, fragments and the fragment operations logged in `frags`, triangles handed on).
+pub fn finalise_tile(
+    ctx: &Context,
+    tf: usize,
+    routing: &mut Routing,
+    frags: &mut Fragments,
+) -> (FinalRecord, FinaliseCounts) {
+    let mut counts = FinaliseCounts::default();
+    let soup = TileSoup::gather(routing, tf);
+    counts.soup_triangles = soup.own.len();
+    let local = Local::new(&soup, ctx.fixed);
+    let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
+    fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
+    let alive = keep_single_fans(&local, &sel, &mut counts);
+    (record(&local, &soup, &sel, &alive, frags), counts)
+}
+
+/// A tile's own triangles and its competitors.
+struct TileSoup {
+    /// Own triangles, sorted by key.
+    own: Vec<SoupTriangle>,
+    own_coords: FxMap<u32, [f64; 3]>,
+    competitors: Vec<SoupTriangle>,
+    /// Keys of the competitors (sorted triples).
+    tentative: HashSet<[u32; 3]>,
+    /// Owner tile of each competitor (where a triangle lost to it is handed on).
+    owner: FxMap<[u32; 3], u32>,
+    comp_coords: FxMap<u32, [f64; 3]>,
+}
+
+impl TileSoup {
+    fn gather(routing: &mut Routing, tf: usize) -> TileSoup {
+        let Pending {
+            cands,
+            mut carried,
+            coords,
+        } = routing.take(tf);
+        let mut own = TriangleSoup::from_candidates(&cands).triangles;
+        drop(cands);
+        // carried triangles are owned by finalised tiles, so their keys are never in `own`
+        own.append(&mut carried);
+        own.sort_unstable_by_key(|t| t.key);
+        let mut own_verts: Vec<u32> = own.iter().flat_map(|t| t.key).collect();
+        own_verts.sort_unstable();
+        own_verts.dedup();
+        let mut soup = TileSoup {
+            own,
+            own_coords: coords,
+            competitors: Vec::new(),
+            tentative: HashSet::new(),
+            owner: fx_map_with_capacity(1024),
+            comp_coords: fx_map_with_capacity(1024),
+        };
+        soup.gather_competitors(routing, tf, own_verts);
+        soup
+    }
+
+    /// The pending triangles of other tiles within [`COMPETITOR_RINGS`] rings of `reach`
+    /// (the tile's vertices). Their votes may still be incomplete.
+    fn gather_competitors(&mut self, routing: &Routing, tf: usize, mut reach: Vec<u32>) {
+        let mut cands = Vec::new();
+        let mut carried: Vec<SoupTriangle> = Vec::new();
+        let mut taken: Vec<Vec<bool>> = routing
+            .tiles
+            .iter()
+            .map(|q| vec![false; q.cands.len() + q.carried.len()])
+            .collect();
+        for _ in 0..COMPETITOR_RINGS {
+            let mut next: Vec<u32> = Vec::new();
+            for (o, q) in routing.tiles.iter().enumerate() {
+                if o == tf {
+                    continue;
+                }
+                for (i, tri) in q.keys().enumerate() {
+                    if taken[o][i] || !tri.iter().any(|v| reach.binary_search(v).is_ok()) {
+                        continue;
+                    }
+                    taken[o][i] = true;
+                    match q.cands.get(i) {
+                        Some(c) => cands.push(*c),
+                        None => carried.push(q.carried[i - q.cands.len()]),
+                    }
+                    let mut k = tri;
+                    k.sort_unstable();
+                    self.owner.entry(k).or_insert(o as u32);
+                    for v in tri {
+                        self.comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
+                        next.push(v);
+                    }
+                }
+            }
+            reach.extend(next);
+            reach.sort_unstable();
+            reach.dedup();
+        }
+        self.competitors = TriangleSoup::from_candidates(&cands).triangles;
+        self.competitors.append(&mut carried);
+        self.tentative = self.competitors.iter().map(|t| t.key).collect();
+    }
+
+    /// Own triangles and competitors together, sorted by key.
+    fn all(&self) -> TriangleSoup {
+        let mut triangles = self.own.clone();
+        triangles.extend_from_slice(&self.competitors);
+        triangles.sort_unstable_by_key(|t| t.key);
+        TriangleSoup {
+            triangles,
+            dropped: 0,
+        }
+    }
+}
+
+/// The tile's neighbourhood in local indices: the soup's vertices and those of the fixed faces
+/// around them.
+struct Local {
+    /// Global index of each local vertex, ascending.
+    verts: Vec<u32>,
+    coords: Vec<[f64; 3]>,
+    /// Own triangles and competitors.
+    soup: TriangleSoup,
+    /// Fixed faces at the soup's vertices and at their fixed neighbours, as stored.
+    fixed: Vec<[u32; 3]>,
+    fixed_frag: Vec<u32>,
+    /// Vertices whose fixed faces are all in `fixed` (soup vertices and their neighbours).
+    complete: Vec<bool>,
+}
+
+impl Local {
+    fn new(soup: &TileSoup, fixed: &Fixed) -> Local {
+        let mut all = soup.all();
+        let mut soup_verts: Vec<u32> = all.triangles.iter().flat_map(|t| t.key).collect();
+        soup_verts.sort_unstable();
+        soup_verts.dedup();
+        let (codes, ring1) = fixed_faces_around(fixed, &soup_verts);
+        let fixed_global: Vec<[u32; 3]> = codes.iter().map(|&c| fixed.face(c)).collect();
+        let fixed_frag: Vec<u32> = codes.iter().map(|&c| fixed.frag(c)).collect();
+        let mut verts: Vec<u32> = soup_verts.clone();
+        verts.extend(fixed_global.iter().flatten());
+        verts.sort_unstable();
+        verts.dedup();
+        let coord = |v: u32| -> [f64; 3] {
+            soup.own_coords
+                .get(&v)
+                .or_else(|| soup.comp_coords.get(&v))
+                .copied()
+                .or_else(|| fixed.coords.get(&v).map(|c| c.0))
+                .unwrap_or([f64::NAN; 3])
+        };
+        let coords: Vec<[f64; 3]> = verts.iter().map(|&v| coord(v)).collect();
+        let local = |v: u32| verts.binary_search(&v).map_or(u32::MAX, |i| i as u32);
+        for t in &mut all.triangles {
+            t.key = t.key.map(local);
+        }
+        let complete: Vec<bool> = verts
+            .iter()
+            .map(|v| soup_verts.binary_search(v).is_ok() || ring1.binary_search(v).is_ok())
+            .collect();
+        Local {
+            fixed: fixed_global.iter().map(|f| f.map(local)).collect(),
+            verts,
+            coords,
+            soup: all,
+            fixed_frag,
+            complete,
+        }
+    }
+
+    fn global(&self, l: u32) -> u32 {
+        self.verts[l as usize]
+    }
+}
+
+/// Codes of the fixed faces at `verts` and at their fixed neighbours (sorted), with those
+/// neighbours (ring 1, sorted).
+fn fixed_faces_around(fixed: &Fixed, verts: &[u32]) -> (Vec<u64>, Vec<u32>) {
+    let mut codes: Vec<u64> = Vec::new();
+    let mut ring1: Vec<u32> = Vec::new();
+    for v in verts {
+        if let Some(list) = fixed.vfaces.get(v) {
+            for &code in list {
+                codes.push(code);
+                ring1.extend(fixed.face(code));
+            }
+        }
+    }
+    ring1.sort_unstable();
+    ring1.dedup();
+    for v in &ring1 {
+        if let Some(list) = fixed.vfaces.get(v) {
+            codes.extend_from_slice(list);
+        }
+    }
+    codes.sort_unstable();
+    codes.dedup();
+    (codes, ring1)
+}
+
+/// The faces around the tile after selection (local indices): the fixed ones first, then the
+/// new ones, each with its winding fragment.
+struct Selection {
+    faces: Vec<[u32; 3]>,
+    frags: Vec<u32>,
+    n_fixed: usize,
+    /// Competitors the selection accepted (global sorted keys): their tiles decide them.
+    won: Vec<[u32; 3]>,
+}
+
+/// Manifold selection of the soup around the fixed faces. Fixed faces enter in their fragment
+/// root's winding, grouped by root: relations between fragments known from earlier tiles bind,
+/// unknown ones are free; the fixed faces then tie their fragments to their new component's.
+fn select(
+    local: &Local,
+    soup: &TileSoup,
+    frags: &mut Fragments,
+    eo: &EngineOptions,
+    counts: &mut FinaliseCounts,
+) -> Selection {
+    let a = &eo.assemble;
+    let mopts = ManifoldOptions {
+        min_dihedral_deg: a.min_dihedral_deg,
+        min_quality: a.min_quality,
+        repair_pinches: a.repair_pinches,
+        ..Default::default()
+    };
+    let frozen: Vec<bool> = local.complete.iter().map(|&c| !c).collect();
+    let mut fixed = local.fixed.clone();
+    let mut fixed_group: Vec<u32> = Vec::with_capacity(fixed.len());
+    let mut fixed_par: Vec<bool> = Vec::with_capacity(fixed.len());
+    for (t, &fr) in fixed.iter_mut().zip(&local.fixed_frag) {
+        let (root, flipped) = frags.find(fr);
+        if flipped {
+            t.swap(1, 2);
+        }
+        fixed_group.push(root);
+        fixed_par.push(flipped);
+    }
+    let (sel, ms) = select_manifold_free_winding(
+        &local.coords,
+        &local.soup,
+        &fixed,
+        &fixed_group,
+        &frozen,
+        &mopts,
+    );
+    counts.fixed_refused += ms.fixed_refused;
+    let mut label_frag: FxMap<u32, u32> = fx_map_with_capacity(64);
+    let mut out = Selection {
+        faces: Vec::with_capacity(sel.faces.len()),
+        frags: Vec::with_capacity(sel.faces.len()),
+        n_fixed: 0,
+        won: Vec::new(),
+    };
+    for f in sel.faces.iter().filter(|f| f.fixed.is_some()) {
+        let nf = *label_frag.entry(f.label).or_insert_with(|| frags.add());
+        let i = f.fixed.unwrap_or(0) as usize;
+        frags.union(nf, local.fixed_frag[i], f.flipped ^ fixed_par[i]);
+        out.faces.push(f.tri);
+        out.frags.push(nf);
+    }
+    out.n_fixed = out.faces.len();
+    for f in sel.faces.iter().filter(|f| f.fixed.is_none()) {
+        let mut k = f.tri.map(|l| local.global(l));
+        k.sort_unstable();
+        if soup.tentative.contains(&k) {
+            out.won.push(k);
+            continue;
+        }
+        out.faces.push(f.tri);
+        out.frags
+            .push(*label_frag.entry(f.label).or_insert_with(|| frags.add()));
+    }
+    out
+}
+
+/// Closes holes over the fixed and new faces whose loops are settled and complete; the fills
+/// are wound like their neighbours, each starts a fragment, and fragments sharing an edge join.
+fn fill_settled_holes(
+    ctx: &Context,
+    local: &Local,
+    routing: &Routing,
+    sel: &mut Selection,
+    frags: &mut Fragments,
+    counts: &mut FinaliseCounts,
+) {
+    let n_sel = sel.faces.len();
+    let lv = &local.coords;
+    let settled = |lp: &[u32]| {
+        lp.iter().all(|&l| {
+            let p = &lv[l as usize];
+            local.complete[l as usize]
+                && !routing.is_pending(local.global(l))
+                && p.iter().all(|c| c.is_finite())
+                && ctx.undetected[ctx.plan.tile_of(p) as usize] == 0
+        })
+    };
+    let hopts = HoleOptions {
+        max_hole: ctx.eo.assemble.max_hole,
+        min_dihedral_deg: ctx.eo.assemble.min_dihedral_deg,
+        ..Default::default()
+    };
+    counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, settled);
+    orient_added(&mut sel.faces, n_sel);
+    sel.frags
+        .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
+    frags.join_shared_edges(&sel.faces, &sel.frags);
+}
+
+/// Which faces stay so that every vertex keeps a single fan: the fixed faces always, the new
+/// ones unless they would split a fan (the face joining two fans may belong to a later tile).
+fn keep_single_fans(local: &Local, sel: &Selection, counts: &mut FinaliseCounts) -> Vec<bool> {
+    let n = sel.faces.len();
+    let keep: Vec<bool> = (0..n).map(|f| f < sel.n_fixed).collect();
+    let rank: Vec<u32> = (0..n as u32).collect();
+    let mut alive = vec![true; n];
+    counts.seam_removed +=
+        enforce_manifold_keep(local.coords.len(), &sel.faces, &rank, &mut alive, &keep);
+    alive
+}
+
+/// The tile's record: its new faces that stayed (global indices), their fragments (volumes
+/// added for the final outward flips), their vertices, the fragment log and the carried
+/// triangles.
+fn record(
+    local: &Local,
+    soup: &TileSoup,
+    sel: &Selection,
+    alive: &[bool],
+    frags: &mut Fragments,
+) -> FinalRecord {
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
+    let mut face_frags: Vec<u32> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
+    for f in (sel.n_fixed..sel.faces.len()).filter(|&f| alive[f]) {
+        let tri = sel.faces[f];
+        frags.add_volume(sel.frags[f], tri.map(|l| local.coords[l as usize]));
+        faces.push(tri.map(|l| local.global(l)));
+        face_frags.push(sel.frags[f]);
+    }
+    let carried = carry_lost(
+        &soup.own,
+        &faces,
+        &sel.won,
+        &soup.owner,
+        &local.verts,
+        &local.coords,
+    );
+    let mut used: Vec<u32> = faces.iter().flatten().copied().collect();
+    used.sort_unstable();
+    used.dedup();
+    let vertices = used
+        .iter()
+        .map(|&g| (g, local.coords[local.verts.binary_search(&g).unwrap_or(0)]))
+        .collect();
+    FinalRecord {
+        faces,
+        frags: face_frags,
+        vertices,
+        ops: frags.take_log(),
+        carried,
+    }
+}

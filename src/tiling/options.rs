@@ -1,0 +1,95 @@
+//! Every option and default of tiled meshing in one place: the caller's [`TileOptions`], the
+//! engine's [`EngineOptions`] derived from the run's [`MeshOptions`], and the fixed tuning
+//! constants of the grid, the selection and the final check. (The memory cost model behind
+//! `--max-memory` is measured, not chosen, and lives in [`super::budget`].)
+
+use crate::detect::Detector;
+use crate::mesh::AssembleOptions;
+use crate::pipeline::MeshOptions;
+use std::path::PathBuf;
+
+/// Grid cells per point: about 8 points per cell, so that a tile is made of many cells and
+/// halos can be a few cells wide.
+pub const POINTS_PER_CELL: usize = 8;
+/// Fewest grid cells, whatever the cloud size.
+pub const MIN_GRID_CELLS: usize = 64;
+/// Most grid cells (the per-cell count and cell-to-tile arrays are 4 bytes per cell).
+pub const MAX_GRID_CELLS: usize = 1 << 22;
+/// Rings of later tiles' pending triangles that compete in a tile's selection (1: those at
+/// the tile's soup vertices; 2: also those at the first ring's vertices).
+pub const COMPETITOR_RINGS: usize = 1;
+/// Faces the final mesh check of an out-of-core run holds at once (~100 bytes each).
+pub const CHECK_FACES_PER_PASS: usize = 4_000_000;
+
+/// Options of tiled meshing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TileOptions {
+    /// Most points owned by one tile (a single grid cell may hold more).
+    pub tile_points: usize,
+    /// Write each finalised tile and a manifest into this directory.
+    pub stream_dir: Option<PathBuf>,
+    /// [`super::mesh_file_tiled`] spills clouds of more points than this to per-tile
+    /// temporary files; smaller ones are read into memory.
+    pub spill_above: usize,
+    /// Directory for the spill files (default: the system temporary directory).
+    pub spill_dir: Option<PathBuf>,
+    /// Continue the run saved in `stream_dir` (same input and options) instead of starting
+    /// over: finalised tiles and saved detections are reused, not recomputed.
+    pub resume: bool,
+    /// Memory budget in bytes (`--max-memory`): bounds the tile size and forces spilling
+    /// (see [`super::budget`]); [`super::mesh_file_tiled`] refuses, before any work, a cloud
+    /// it cannot fit.
+    pub max_memory: Option<u64>,
+    /// Testing hook: abort the process (no cleanup, like a kill) right after the N-th tile
+    /// this run finalised was saved, so that tests can resume a killed run. The CLI sets it
+    /// from `CIRCMESH_TEST_ABORT_AFTER_TILES`; it does not change the result (nor the run key).
+    #[doc(hidden)]
+    pub abort_after_tiles: Option<usize>,
+}
+
+impl TileOptions {
+    /// Default tile size: see bench/tiling_bench.py (memory per tile ~ 1 KB per point for the
+    /// KNN index, patches and candidates; larger tiles give fewer seams and halo points).
+    pub const DEFAULT_TILE_POINTS: usize = 200_000;
+    /// Clouds up to this size are held in memory (~100 bytes per point in all).
+    pub const DEFAULT_SPILL_ABOVE: usize = 1_000_000;
+}
+
+impl Default for TileOptions {
+    fn default() -> Self {
+        TileOptions {
+            tile_points: Self::DEFAULT_TILE_POINTS,
+            stream_dir: None,
+            spill_above: Self::DEFAULT_SPILL_ABOVE,
+            spill_dir: None,
+            resume: false,
+            max_memory: None,
+            abort_after_tiles: None,
+        }
+    }
+}
+
+/// Settings of the engine.
+pub struct EngineOptions<'a> {
+    pub detector: &'a dyn Detector,
+    pub threshold: f32,
+    pub batch_points: usize,
+    pub assemble: AssembleOptions,
+}
+
+impl<'a> EngineOptions<'a> {
+    /// Detection and assembly options of the tile engine, from the run's options.
+    pub fn new(detector: &'a dyn Detector, opts: &MeshOptions) -> EngineOptions<'a> {
+        EngineOptions {
+            detector,
+            threshold: opts.threshold.unwrap_or(detector.model().threshold()),
+            batch_points: opts.batch_points,
+            assemble: opts.assemble.clone(),
+        }
+    }
+}
+
+/// Grid cells for a cloud of `n` points (see [`POINTS_PER_CELL`]).
+pub fn target_cells(n: usize) -> usize {
+    (n / POINTS_PER_CELL).clamp(MIN_GRID_CELLS, MAX_GRID_CELLS)
+}
