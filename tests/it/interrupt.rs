@@ -331,7 +331,7 @@ fn signal_handler_removes_registered_temporaries() {
             .args([
                 "--ignored",
                 "--exact",
-                "child_registers_temporaries_and_waits",
+                "interrupt::child_registers_temporaries_and_waits",
                 "--nocapture",
                 "--test-threads",
                 "1",
