@@ -3,7 +3,7 @@
 //! order, computed while a pass streams them), of the model (configuration and every weight)
 //! and of every option that changes the result.
 
-use super::TileOptions;
+use super::options::TileOptions;
 use crate::detect::Detector;
 use crate::model::Model;
 use crate::pipeline::{MeshError, MeshOptions};
