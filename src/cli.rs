@@ -134,7 +134,9 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
 /// otherwise, before any work: PLY bytes in `mesh.stl` would surprise every tool opening it).
 fn parse_output(s: &str) -> Result<PathBuf, String> {
     let path = PathBuf::from(s);
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
         None | Some("ply") | Some("obj") => Ok(path),
         Some(_) => Err(format!("{s}: circmesh writes .ply or .obj meshes")),

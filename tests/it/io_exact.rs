@@ -62,7 +62,10 @@ fn utm_coordinates_are_written_exactly_in_every_mode() {
     for (name, extra) in [
         ("whole.ply", vec!["--tile-points", "0"]),
         ("tiles.ply", vec!["--tile-points", "1200"]),
-        ("spilled.ply", vec!["--tile-points", "1200", "--spill-above", "0"]),
+        (
+            "spilled.ply",
+            vec!["--tile-points", "1200", "--spill-above", "0"],
+        ),
         ("whole.obj", vec!["--tile-points", "0"]),
     ] {
         let out = dir.path().join(name);
@@ -77,7 +80,11 @@ fn utm_coordinates_are_written_exactly_in_every_mode() {
         ];
         args.extend(extra);
         let r = circmesh(&args);
-        assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+        assert!(
+            r.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
         assert_bit_identical(&pts, &out);
     }
 }
