@@ -14,8 +14,8 @@ pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
 pub use ply_header::Encoding as PlyEncoding;
 pub use write::{
-    check_output_is_not_input, check_output_path, encode_mesh, exact_in_f32, needs_double, write_mesh,
-    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
+    check_output_is_not_input, check_output_path, encode_mesh, exact_in_f32, needs_double,
+    write_mesh, write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;
