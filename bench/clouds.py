@@ -13,6 +13,16 @@ Kinds (per evaluation mesh unless said otherwise):
   1m-pd       1,000,000-point Poisson-disk sample (init_factor 3, ~2.5 min; diagnostic)
   building    building.ply of the CGAL points data (100k points, no ground truth)
 
+Scanner-like kinds (issue 11), drawn with the training samplers (training/circmesh_train/
+samplers.py, rooms.py) from the evaluation meshes only:
+  uniform     10k points i.i.d. uniform by area (white noise: clumps and gaps, no minimum distance)
+  ramp        10k points, density growing geometrically 1:8 along a random direction (white noise)
+  range       simulated range scanner: 6 perspective views around the object, first hits,
+              grazing returns dropped, range noise 0.1 x beam spacing along the ray, ~10k points
+  indoor      a generated room (floor, walls, ceiling, 3-6 evaluation meshes as furniture), 2
+              panoramic laser stations at 1.5 deg steps, range noise 0.1 x beam spacing
+              (~40-50k points per room); meshes are named room0, room1, ...
+
 Each cloud is written as binary PLY (circmesh, Open3D peers) and XYZ (CGAL driver) under
 OUT/KIND/MESH.{ply,xyz}; the reference mesh goes to OUT/ref/MESH.off.
 
@@ -31,7 +41,10 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_clouds import ROOT, cgal_data, write_ply, write_xyz
 
-KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building", "uniform100k", "1m-pd"]
+# new kinds go at the end: the index is part of every cloud's seed
+KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building", "uniform100k", "1m-pd",
+         "uniform", "ramp", "range", "indoor"]
+SCAN_KINDS = ["uniform", "ramp", "range", "indoor"]
 DEFAULT_OUT = ROOT / "bench" / "work" / "bench"
 
 
@@ -53,6 +66,57 @@ def seed_of(name: str, kind: str) -> int:
     return sum(map(ord, name)) * 31 + KINDS.index(kind)
 
 
+def training_package():
+    """circmesh_train (training/) on sys.path: the samplers the scanner kinds share with training."""
+    path = str(ROOT / "training")
+    if path not in sys.path:
+        sys.path.insert(0, path)
+    from circmesh_train import rooms, samplers
+    return rooms, samplers
+
+
+def mesh_arrays(mesh: o3d.geometry.TriangleMesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)
+
+
+def write_off(path: Path, v: np.ndarray, f: np.ndarray) -> None:
+    with open(path, "w") as fh:
+        fh.write(f"OFF\n{len(v)} {len(f)} 0\n")
+        np.savetxt(fh, v, fmt="%.9g")
+        np.savetxt(fh, np.c_[np.full(len(f), 3), f], fmt="%d")
+
+
+def scanner_cloud(kind: str, mesh: o3d.geometry.TriangleMesh, rng: np.random.Generator) -> np.ndarray:
+    """Points of a uniform / ramp / range cloud of the mesh (what a scanner would deliver)."""
+    _, samplers = training_package()
+    v, f = mesh_arrays(mesh)
+    if kind == "uniform":
+        return samplers.uniform(v, f, 10_000, rng).points
+    if kind == "ramp":
+        return samplers.density_ramp(v, f, 10_000, rng, ratio=8.0).points
+    if kind == "range":
+        return samplers.range_scan(v, f, rng, n=10_000, n_views=6, noise_rel=0.1).points
+    raise SystemExit(f"clouds: {kind!r} is not a scanner kind")
+
+
+def room_cloud(name: str, out: Path, data: Path) -> np.ndarray:
+    """A generated room with evaluation meshes as furniture, scanned from 2 panoramic stations;
+    writes the room mesh to OUT/ref/NAME.off (the reference) and returns the points."""
+    rooms, samplers = training_package()
+    rng = np.random.default_rng(seed_of(name, "indoor"))
+    pool = []
+    for m in eval_split()["meshes"]:
+        v, f = mesh_arrays(o3d.io.read_triangle_mesh(str(data / "meshes" / f"{m}.off")))
+        pool.append((v, f, m))
+    V, F, stations, info = rooms.room_scene(rng, pool, n_stations=(2, 2))
+    ref = out / "ref" / f"{name}.off"
+    ref.parent.mkdir(parents=True, exist_ok=True)
+    write_off(ref, V, F)
+    cloud = samplers.panoramic_scan(V, F, rng, stations, step_deg=1.5, noise_rel=0.1)
+    print(f"clouds: indoor/{name}: room {info['size']}, furniture {', '.join(info['objects'])}", file=sys.stderr)
+    return cloud.points
+
+
 def make(kind: str, name: str, out: Path) -> Path:
     """Writes OUT/KIND/NAME.{ply,xyz} (and the reference) unless present; returns the PLY path."""
     dest = out / kind / f"{name}.ply"
@@ -62,6 +126,8 @@ def make(kind: str, name: str, out: Path) -> Path:
     data = cgal_data()
     if kind == "building":
         pts = np.asarray(o3d.io.read_point_cloud(str(data / "points_3" / "building.ply")).points)
+    elif kind == "indoor":
+        pts = room_cloud(name, out, data)
     else:
         src = data / "meshes" / f"{name}.off"
         ref = out / "ref" / f"{name}.off"
@@ -90,13 +156,17 @@ def make(kind: str, name: str, out: Path) -> Path:
             o3d.utility.random.seed(seed_of(name, kind))
             n = 1_000_000 if kind == "1m" else 100_000
             pts = np.asarray(mesh.sample_points_uniformly(number_of_points=n).points)
+        elif kind in ("uniform", "ramp", "range"):
+            pts = scanner_cloud(kind, mesh, rng)
         elif kind == "1m-pd":
             o3d.utility.random.seed(7)
             pts = np.asarray(mesh.sample_points_poisson_disk(number_of_points=1_000_000, init_factor=3).points)
         else:
             raise SystemExit(f"clouds: unknown kind {kind!r}; kinds are {', '.join(KINDS)}")
     # float32 storage must not merge points: drop exact duplicates after rounding
-    pts32 = np.unique(pts.astype(np.float32), axis=0) if kind in ("1m", "uniform100k") else pts.astype(np.float32)
+    # (random samples can coincide after rounding; Poisson-disk ones cannot)
+    random_kinds = ("1m", "uniform100k", *SCAN_KINDS)
+    pts32 = np.unique(pts.astype(np.float32), axis=0) if kind in random_kinds else pts.astype(np.float32)
     write_ply(dest, pts32)
     write_xyz(dest.with_suffix(".xyz"), pts32)
     print(f"clouds: {kind}/{name}: {len(pts32)} points", file=sys.stderr)
@@ -108,11 +178,21 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--kinds", default="clean")
     ap.add_argument("--meshes", default=None, help="comma-separated subset of evaluation meshes")
+    ap.add_argument("--rooms", type=int, default=2, help="rooms of the indoor kind")
     args = ap.parse_args()
     names = args.meshes.split(",") if args.meshes else eval_split()["meshes"]
     for kind in args.kinds.split(","):
-        for name in (["building"] if kind == "building" else names):
+        for name in names_of(kind, names, args.rooms):
             make(kind, name, args.out)
+
+
+def names_of(kind: str, meshes: list[str], rooms: int) -> list[str]:
+    """The clouds of a kind: building, room0..room{rooms-1} for indoor, else the given meshes."""
+    if kind == "building":
+        return ["building"]
+    if kind == "indoor":
+        return [f"room{i}" for i in range(rooms)]
+    return meshes
 
 
 if __name__ == "__main__":

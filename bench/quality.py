@@ -15,6 +15,9 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluation import evaluate
+
 ROOT = Path(__file__).resolve().parent.parent
 CIRCMESH = ROOT / "target" / "release" / "circmesh"
 AFSR = ROOT / "bench" / "peers" / "build" / "afsr"
@@ -22,8 +25,12 @@ METRICS = ["cd1", "cd2", "f1", "nc", "nr", "ecd1", "ef1"]
 CHECKS = ["non_manifold_edges_pct", "boundary_edges_pct", "non_manifold_vertices", "vertices_used_pct"]
 
 
-def build_tools() -> None:
-    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+def build_tools(build: bool) -> None:
+    """The AFSR driver when missing or older than its source; circmesh only when asked."""
+    if build:
+        subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    if not CIRCMESH.exists():
+        sys.exit(f"quality.py: no circmesh binary at {CIRCMESH}: give --binary, or --build")
     if not AFSR.exists() or AFSR.stat().st_mtime < (ROOT / "bench/peers/afsr.cpp").stat().st_mtime:
         AFSR.parent.mkdir(parents=True, exist_ok=True)
         subprocess.run(
@@ -43,26 +50,18 @@ def timed(cmd: list[str]) -> tuple[float, float]:
     return wall, rss_kb / 1024.0
 
 
-def evaluate(mesh: Path, reference: Path | None) -> dict:
-    cmd = [str(CIRCMESH), "eval", str(mesh), "--json"]
-    if reference is not None:
-        cmd += ["--reference", str(reference)]
-    out = subprocess.run(cmd, check=False, capture_output=True, text=True)
-    if out.returncode != 0:
-        raise RuntimeError(out.stderr)
-    ev = json.loads(out.stdout)
-    if "mesh" in ev:  # with a reference: surface metrics plus nested mesh checks
-        ev.update(ev.pop("mesh"))
-    return ev
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clouds", type=Path, default=ROOT / "bench" / "work" / "clouds")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "work" / "quality")
     ap.add_argument("--circmesh-args", default="", help="extra arguments for circmesh mesh")
+    ap.add_argument("--binary", type=Path, default=None, help="circmesh binary (default target/release/circmesh)")
+    ap.add_argument("--build", action="store_true", help="cargo build --release first")
     args = ap.parse_args()
-    build_tools()
+    global CIRCMESH
+    if args.binary:
+        CIRCMESH = args.binary.resolve()
+    build_tools(args.build)
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for cloud in sorted(args.clouds.glob("*.ply")):
@@ -75,7 +74,7 @@ def main() -> None:
         t_ours, m_ours = timed([str(CIRCMESH), "mesh", str(cloud), "-o", str(ours), "-q", *args.circmesh_args.split()])
         t_peer, m_peer = timed([str(AFSR), str(cloud.with_suffix(".xyz")), str(peer)])
         for method, mesh, wall, rss in (("circmesh", ours, t_ours, m_ours), ("afsr", peer, t_peer, m_peer)):
-            ev = evaluate(mesh, reference)
+            ev = evaluate(CIRCMESH, mesh, reference)
             ev.update(cloud=stem, method=method, wall_s=wall, peak_rss_mib=rss)
             rows.append(ev)
             print(f"{stem:28s} {method:9s} {wall:7.2f}s " + " ".join(

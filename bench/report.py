@@ -3,7 +3,8 @@
 Uses the newest row of each (kind, mesh, method); circmesh rows only from the shipped model
 (models/circmesh-v1.onnx, matched by SHA-256) unless none exist, in which case RESULTS.md says
 that a development model was used. Writes bench/RESULTS.md and bench/results/{quality,scaling,
-renders}.png; appends bench/results/notes.md (hand-written analysis) when present.
+renders}.png from bench/results/rows.jsonl; appends bench/results/notes.md (hand-written analysis)
+when present.
 
     python bench/report.py        # same as python bench/run.py --report-only
 """
@@ -23,14 +24,19 @@ WORK = ROOT / "bench" / "work" / "bench"
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
 LABEL = {"circmesh": "circmesh", "afsr": "CGAL AFSR", "bpa": "Open3D BPA", "alpha3": "alpha 3%",
          "alpha5": "alpha 5%", "poisson9": "Poisson d9"}
-KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building",
-         "uniform100k", "1m-pd"]
+KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "uniform", "ramp", "range", "indoor",
+         "100k", "1m", "building", "uniform100k", "1m-pd"]
+SCAN_KINDS = ["uniform", "ramp", "range", "indoor"]
 KIND_TITLE = {
     "clean": "Clean 10k Poisson-disk clouds",
     "noise0.1": "Gaussian noise, sigma = 0.1 x mean spacing (10k)",
     "noise0.2": "Gaussian noise, sigma = 0.2 x mean spacing (10k)",
     "noise0.3": "Gaussian noise, sigma = 0.3 x mean spacing (10k)",
     "nonuniform": "Non-uniform density 1:8 along x (~10k)",
+    "uniform": "White noise: 10k points i.i.d. uniform by area",
+    "ramp": "Density ramp 1:8 along a random direction (10k, white noise)",
+    "range": "Simulated range scanner: 6 views, first hits, range noise 0.1 x beam spacing (~10k)",
+    "indoor": "Indoor laser scan: generated rooms with evaluation meshes as furniture, 2 panoramic stations",
     "100k": "100k Poisson-disk clouds",
     "1m": "1,000,000 points (uniform area sampling)",
     "uniform100k": "Diagnostic: 100k points sampled uniformly by area (random spacing, vs Poisson disk above)",
@@ -43,7 +49,8 @@ COLS = [("cd1", "CD1↓", 3), ("cd2", "CD2↓", 3), ("f1", "F1↑", 3), ("nc", "
         ("boundary_edges_pct", "bnd edges %", 2), ("input_used_pct", "pts used %", 2),
         ("wall_s", "wall s", 2), ("wall_x", "wall ×AFSR", 2), ("peak_rss_mib", "RSS MiB", 0),
         ("rss_x", "RSS ×AFSR", 2)]
-BAR_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m"]
+BAR_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "uniform", "ramp", "range", "indoor",
+             "100k", "1m"]
 CHECK_COLS = [c for c in COLS if c[0] in ("non_manifold_edges_pct", "boundary_edges_pct",
                                            "input_used_pct", "wall_s", "wall_x", "peak_rss_mib", "rss_x")]
 
@@ -233,6 +240,64 @@ def bars(latest: dict) -> list[str]:
     return lines + [""]
 
 
+def ratios(latest: dict, kind: str, method: str, key: str, peer: str = "afsr") -> list[float]:
+    """Per-cloud ratios method / peer of key (clouds where both have a value)."""
+    return [o / t for _m, o, t in paired_values(latest, kind, method, peer, key) if t]
+
+
+def median(vals: list[float]) -> float | None:
+    return float(np.median(vals)) if vals else None
+
+
+def ratio_table(latest: dict, kinds: list[str]) -> list[str]:
+    """Medians of per-cloud ratios against AFSR, per kind and method (issue 11's measure)."""
+    lines = [("| kind | method | clouds | F1 ÷ AFSR | CD1 ÷ AFSR | boundary edges % (AFSR) | "
+              "non-manifold edges | wall ÷ AFSR |"), "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for kind in kinds:
+        rows = by_kind(latest, kind)
+        afsr = {r["mesh"]: r for r in rows.get("afsr", []) if r["status"] == "ok"}
+        for method in METHODS:
+            if method == "afsr" or not rows.get(method):
+                continue
+            ok = [r for r in rows[method] if r["status"] == "ok"]
+            bnd, bnd_a = mean([r.get("boundary_edges_pct") for r in ok]), \
+                mean([afsr[r["mesh"]].get("boundary_edges_pct") for r in ok if r["mesh"] in afsr])
+            nm = sum(int(r.get("non_manifold_edges") or 0) for r in ok)
+            wall = median([r["wall_x"] for r in ok if r.get("wall_x") is not None])
+            cells = [fmt(median(ratios(latest, kind, method, "f1")), 3), fmt(median(ratios(latest, kind, method, "cd1")), 3),
+                     f"{fmt(bnd, 2)} ({fmt(bnd_a, 2)})", str(nm), fmt(wall, 2)]
+            lines.append(f"| {kind} | {LABEL[method]} | {len(ok)}/{len(rows[method])} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def scan_bars(latest: dict) -> list[str]:
+    """Issue 11's mesh-level acceptance per scanner-like kind: F1 >= AFSR's (median of per-cloud
+    ratios), boundary edges <= 2 x AFSR's, 0 non-manifold edges."""
+    lines = ["## Scanner-like kinds (issue 11)", "",
+             ("Issue 11's mesh-level bar per kind: F1 ≥ AFSR's (median of per-cloud ratios), boundary "
+              "edges ≤ 2 × AFSR's (means over the clouds), 0 non-manifold edges. Medians of per-cloud "
+              "ratios against the CGAL AFSR run on the same cloud, every method:"), ""]
+    kinds = [k for k in SCAN_KINDS if by_kind(latest, k)]
+    if not kinds:
+        return lines + ["Not measured yet (`python bench/run.py --kinds uniform,ramp,range,indoor`).", ""]
+    for kind in kinds:
+        rows = by_kind(latest, kind)
+        ok = [r for r in rows.get("circmesh", []) if r["status"] == "ok"]
+        afsr = {r["mesh"]: r for r in rows.get("afsr", []) if r["status"] == "ok"}
+        f1 = median(ratios(latest, kind, "circmesh", "f1"))
+        bnd = mean([r.get("boundary_edges_pct") for r in ok if r["mesh"] in afsr])
+        bnd_a = mean([afsr[r["mesh"]].get("boundary_edges_pct") for r in ok if r["mesh"] in afsr])
+        nm = sum(int(r.get("non_manifold_edges") or 0) for r in ok)
+        if f1 is None or bnd is None or bnd_a is None:
+            lines.append(f"- {kind}: **not measured** (no circmesh and AFSR rows on the same clouds)")
+            continue
+        verdict = ["**met**" if f1 >= 1 else "**missed**", "**met**" if bnd <= 2 * bnd_a else "**missed**",
+                   "**met**" if nm == 0 else "**missed**"]
+        lines.append(f"- {kind} ({len(ok)} clouds): F1 ÷ AFSR {f1:.3f} {verdict[0]}; boundary edges "
+                     f"{bnd:.2f}% vs 2 × {bnd_a:.2f}% {verdict[1]}; non-manifold edges {nm} {verdict[2]}")
+    return lines + [""] + ratio_table(latest, kinds)
+
+
 def git_head() -> str:
     res = subprocess.run(["git", "log", "-1", "--format=%h %ci"], cwd=ROOT, check=False, capture_output=True,
                          text=True)
@@ -385,10 +450,13 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
         "batch and use the ratios. Means are over the meshes each method completed "
         "(*meshes* column)."), ""]
     out += bars(latest)
+    out += scan_bars(latest)
     out += ["## Tables (mean over meshes)", ""]
     for kind in KINDS:
         out += kind_table(latest, kind)
     out += per_mesh_table(latest, "clean")
+    for kind in SCAN_KINDS:
+        out += per_mesh_table(latest, kind)
     out += ["## Plots", ""]
     plot_quality(latest, plots / "quality.png")
     out += ["![quality per method](results/quality.png)", ""]
@@ -408,5 +476,5 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
 
 
 if __name__ == "__main__":
-    write(WORK / "rows.jsonl", ROOT / "bench" / "RESULTS.md", ROOT / "bench" / "results",
+    write(ROOT / "bench" / "results" / "rows.jsonl", ROOT / "bench" / "RESULTS.md", ROOT / "bench" / "results",
           ROOT / "models" / "circmesh-v1.onnx")

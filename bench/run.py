@@ -1,20 +1,23 @@
 """circmesh against CGAL Advancing Front, Open3D ball pivoting, alpha shapes and Poisson, in one run.
 
-Makes the clouds (bench/clouds.py), runs every method on every cloud as a separate process under
-/usr/bin/time (wall seconds, peak RSS), evaluates every mesh with `circmesh eval` against the
-source mesh, appends one JSON row per (kind, mesh, method) to bench/work/bench/rows.jsonl and
-then writes bench/RESULTS.md and the plots under bench/results/ (bench/report.py) from the newest
-row of each (kind, mesh, method). Speed ratios are taken against the CGAL AFSR row of the same
-cloud in the same invocation ("batch").
+Makes the clouds (bench/clouds.py, under bench/work/bench), runs every method on every cloud as a
+separate process under /usr/bin/time (wall seconds, peak RSS; circmesh's own per-stage seconds from
+its summary line), evaluates every mesh with `circmesh eval` against the source mesh
+(bench/evaluation.py), appends one JSON row per (kind, mesh, method) to bench/results/rows.jsonl
+(kept in git: the tables are regenerated from it) and then writes bench/RESULTS.md and the plots
+under bench/results/ (bench/report.py) from the newest row of each (kind, mesh, method). Speed
+ratios are taken against the CGAL AFSR row of the same cloud in the same invocation ("batch").
+`python bench/readme_table.py` then rewrites the README's results region from the same rows.
 
-    python bench/run.py                                   # everything (about an hour on 2 cores)
+    python bench/run.py                                   # everything (more than an hour on 2 cores)
     python bench/run.py --quick                           # clean + noise0.2 on two meshes
+    python bench/run.py --kinds uniform,ramp,range,indoor # the scanner-like kinds of issue 11
     python bench/run.py --kinds clean,1m --methods circmesh,afsr
     python bench/run.py --report-only
 
 Setup is done here: Debian libusb-1.0-0 (needed by Open3D), libcgal-dev, libgmp-dev, libmpfr-dev
 (apt-get), open3d-cpu in the venv if `import open3d` fails, the CGAL driver (g++), and circmesh
-(cargo build --release) when the binary is missing or --build is given.
+(cargo build --release) only when --build is given (target/ may be shared: use --binary).
 """
 
 import argparse
@@ -23,6 +26,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -30,20 +34,26 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluation import EvalError, evaluate
+
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "bench"
 WORK = BENCH / "work" / "bench"
-ROWS = WORK / "rows.jsonl"
+ROWS = BENCH / "results" / "rows.jsonl"
 CIRCMESH = ROOT / "target" / "release" / "circmesh"
 AFSR = BENCH / "peers" / "build" / "afsr"
 O3D_PEER = BENCH / "peers" / "o3d_peer.py"
 SHIPPED_MODEL = ROOT / "models" / "circmesh-v1.onnx"
 
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
-ALL_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "100k", "1m", "building"]
+ALL_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "uniform", "ramp", "range", "indoor",
+             "100k", "1m", "building"]
 EXTRA_KINDS = ["uniform100k", "1m-pd"]  # diagnostics, run only when named
 MESHES_100K = "fandisk,armadillo,bunny00"
 MESH_1M = "bunny00"
+# noise, non-uniform and scanner-like kinds: CAD, organic and an open terrain (6 of the 12, for time)
+MESHES_NOISE = "fandisk,anchor,blade,bunny00,armadillo,three_peaks"
 
 
 def die(msg: str) -> None:
@@ -80,9 +90,11 @@ def setup(build: bool) -> None:
         AFSR.parent.mkdir(parents=True, exist_ok=True)
         print("setup: compiling the CGAL AFSR driver", file=sys.stderr)
         sh(["g++", "-O2", "-DNDEBUG", "-o", str(AFSR), str(src), "-lgmp", "-lmpfr"])
-    if build or not CIRCMESH.exists():
+    if build:
         print("setup: cargo build --release", file=sys.stderr)
         sh(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
+    if not CIRCMESH.exists():
+        die(f"no circmesh binary at {CIRCMESH}: give --binary, or --build to run cargo build --release")
 
 
 def file_sha(path: Path) -> str:
@@ -107,13 +119,25 @@ def timed(cmd: list[str], timeout: float) -> dict:
         rss = float(err.strip().splitlines()[-1]) / 1024.0
     except (ValueError, IndexError):
         rss = None
-    return {"status": "ok", "wall_s": wall, "peak_rss_mib": rss, "stdout": out.strip()[-400:]}
+    return {"status": "ok", "wall_s": wall, "peak_rss_mib": rss, "stdout": out.strip()[-400:],
+            "stderr": err.strip()[-1500:]}
+
+
+def stage_seconds(summary: str) -> dict[str, float]:
+    """Per-stage seconds from circmesh's summary line ("...; index 0.01s, knn 0.20s, ... (total
+    1.23s)"), {} when there is none."""
+    line = next((ln for ln in reversed(summary.splitlines()) if ln.startswith("circmesh: ")), "")
+    if "; " not in line:
+        return {}
+    stages = line.rsplit("; ", 1)[1].split(" (total")[0]
+    return {m.group(1): float(m.group(2)) for m in re.finditer(r"([\w-]+) ([0-9.]+)s", stages)}
 
 
 def command(method: str, cloud: Path, out: Path, circmesh_args: list[str]) -> list[str]:
     py = [sys.executable, str(O3D_PEER)]
     if method == "circmesh":
-        return [str(CIRCMESH), "mesh", str(cloud), "-o", str(out), "-q", *circmesh_args]
+        # no -q: the summary line on stderr carries the per-stage seconds
+        return [str(CIRCMESH), "mesh", str(cloud), "-o", str(out), *circmesh_args]
     if method == "afsr":
         return [str(AFSR), str(cloud.with_suffix(".xyz")), str(out)]
     if method == "bpa":
@@ -124,18 +148,6 @@ def command(method: str, cloud: Path, out: Path, circmesh_args: list[str]) -> li
         return [*py, "poisson", str(cloud), str(out), "--depth", "9"]
     die(f"unknown method {method!r}; methods are {', '.join(METHODS)}")
     return []
-
-
-def evaluate(mesh: Path, reference: Path | None) -> dict:
-    cmd = [str(CIRCMESH), "eval", str(mesh), "--json"]
-    if reference is not None:
-        cmd += ["--reference", str(reference)]
-    res = subprocess.run(cmd, check=False, capture_output=True, text=True)
-    if res.returncode != 0:
-        return {"eval_error": res.stderr.strip()[-600:]}
-    ev = json.loads(res.stdout)
-    ev.update(ev.pop("mesh", {}))
-    return ev
 
 
 def input_points_used(mesh: Path, cloud: Path) -> float | None:
@@ -160,11 +172,13 @@ def input_points_used(mesh: Path, cloud: Path) -> float | None:
 def mesh_names(kind: str, args) -> list[str]:
     if kind == "building":
         return ["building"]
+    if kind == "indoor":
+        return [f"room{i}" for i in range(args.rooms)]
     if kind in ("100k", "uniform100k"):
         return args.meshes_100k.split(",")
     if kind in ("1m", "1m-pd"):
         return [args.mesh_1m]
-    if kind.startswith("noise") or kind == "nonuniform":
+    if kind.startswith("noise") or kind in ("nonuniform", "uniform", "ramp", "range"):
         return (args.meshes_noise or args.meshes).split(",")
     return args.meshes.split(",")
 
@@ -172,6 +186,9 @@ def mesh_names(kind: str, args) -> list[str]:
 def run(args) -> None:
     sys.path.insert(0, str(BENCH))
     import clouds
+    import report
+
+    host = report.machine()
 
     if not args.meshes:
         args.meshes = ",".join(clouds.eval_split()["meshes"])
@@ -182,8 +199,6 @@ def run(args) -> None:
     batch = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     # snapshot the binary: target/ is shared and may be rebuilt by others during a long run
     global CIRCMESH
-    if args.binary:
-        CIRCMESH = args.binary.resolve()
     snap = WORK / "bin" / f"circmesh-{file_sha(CIRCMESH)}"
     if not snap.exists():
         snap.parent.mkdir(parents=True, exist_ok=True)
@@ -210,13 +225,16 @@ def run(args) -> None:
                 out.unlink(missing_ok=True)
                 timeout = args.timeout_1m if kind.startswith("1m") else args.timeout
                 row = {"kind": kind, "mesh": name, "method": method, "points": npts, "batch": batch,
-                       "loadavg_1min": os.getloadavg()[0]}
+                       "machine": host, "loadavg_1min": os.getloadavg()[0]}
                 if method == "alpha5" and timed_out_alpha3:
                     # the same Delaunay tetrahedralisation dominates both alpha values
                     row.update(status="timeout", wall_s=timeout, timeout_s=timeout,
                                error="skipped: alpha3 timed out on this cloud")
                 else:
                     row.update(timed(command(method, cloud, out, circmesh_args), timeout))
+                stderr = row.pop("stderr", "")
+                if method == "circmesh" and row["status"] == "ok":
+                    row["stages_s"] = stage_seconds(stderr)
                 if method == "alpha3":
                     timed_out_alpha3 = row["status"] == "timeout"
                 if method == "circmesh":
@@ -225,7 +243,10 @@ def run(args) -> None:
                 if row["status"] == "ok" and not out.exists():
                     row.update(status="failed", error="no output mesh written")
                 if row["status"] == "ok":
-                    row.update(evaluate(out, reference))
+                    try:
+                        row.update(evaluate(CIRCMESH, out, reference))
+                    except EvalError as e:
+                        row["eval_error"] = str(e)
                     if method != "poisson9":
                         row["input_used_pct"] = input_points_used(out, cloud)
                 with rows_path.open("a") as f:
@@ -240,7 +261,9 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(ALL_KINDS))
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--meshes", default=None, help="evaluation meshes (default: all of the split)")
-    ap.add_argument("--meshes-noise", default=None, help="meshes for the noise/non-uniform kinds")
+    ap.add_argument("--meshes-noise", default=MESHES_NOISE,
+                    help="meshes for the noise, non-uniform and scanner-like kinds")
+    ap.add_argument("--rooms", type=int, default=2, help="generated rooms of the indoor kind")
     ap.add_argument("--meshes-100k", default=MESHES_100K)
     ap.add_argument("--mesh-1m", default=MESH_1M)
     ap.add_argument("--circmesh-args", default="", help="extra arguments for `circmesh mesh`")
@@ -260,6 +283,9 @@ def main() -> None:
     if not args.report_only:
         if args.quick:
             args.kinds, args.meshes = "clean,noise0.2", "fandisk,anchor"
+        global CIRCMESH
+        if args.binary:
+            CIRCMESH = args.binary.resolve()
         setup(args.build)
         run(args)
     if not args.no_report and not args.tag:
@@ -267,6 +293,7 @@ def main() -> None:
         import report
 
         report.write(ROWS, BENCH / "RESULTS.md", BENCH / "results", SHIPPED_MODEL)
+        print("run `python bench/readme_table.py` to update the README's results region", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -181,6 +181,23 @@ def beats(new: dict, ref: dict, keep: str = "remeshed", tol: float = 0.01) -> tu
     return not why, why
 
 
+def improves(new: dict, prev: dict, tol: float = 0.01) -> tuple[bool, list]:
+    """A training piece's checkpoint improves on the previous resume point: the sum of triangle
+    recall + precision over the kinds is higher, and no kind's recall or precision is more than
+    `tol` (absolute) below the previous one's. Returns (verdict, reasons against)."""
+    kinds = [k for k in prev if k in new]
+    why = [f"{k}: not measured" for k in prev if k not in new]
+    for k in kinds:
+        for m in ("tri_recall", "tri_precision"):
+            if new[k][m] < prev[k][m] - tol:
+                why.append(f"{k} {m} {new[k][m]:.4f} < {prev[k][m]:.4f} - {tol:g}")
+    total_new = sum(new[k]["tri_recall"] + new[k]["tri_precision"] for k in kinds)
+    total_prev = sum(prev[k]["tri_recall"] + prev[k]["tri_precision"] for k in kinds)
+    if total_new <= total_prev:
+        why.append(f"sum of recall + precision {total_new:.4f} <= {total_prev:.4f}")
+    return not why, why
+
+
 def export_checkpoint(checkpoint: str, cfg: dict, results: dict, threshold: float, out: str,
                       max_bytes: int = 16 * 2 ** 20):
     """Export a training checkpoint with the exporter of export.py; its per-kind validation goes
@@ -218,6 +235,8 @@ def main(argv=None):
     ap.add_argument("--config", default="training/configs/v2.toml")
     ap.add_argument("--reference", default="models/circmesh-v1.onnx")
     ap.add_argument("--checkpoint", help=".pt or .onnx to compare with the reference")
+    ap.add_argument("--previous", help="the previous resume point (.onnx/.pt): is the checkpoint better?")
+    ap.add_argument("--export-resume", help="write the checkpoint here (ONNX) if it improves on --previous")
     ap.add_argument("--n-points", type=int, default=None, help="points per kind (default: val.n_points)")
     ap.add_argument("--export", help="write the checkpoint here (ONNX) if it beats the reference")
     ap.add_argument("--json", help="write the numbers here")
@@ -233,6 +252,8 @@ def main(argv=None):
     models = {"reference": load_any(str(repo_path(a.reference)))}
     if a.checkpoint:
         models["checkpoint"] = load_any(str(repo_path(a.checkpoint)))
+    if a.previous:
+        models["previous"] = load_any(str(repo_path(a.previous)))
     res = {name: evaluate_kinds(m, vs, thr, a.sweep) for name, m in models.items()}
     print(f"{'kind':10s} {'points':>6s} | " + " | ".join(f"{name:>22s}" for name in res), file=sys.stderr)
     print(f"{'':10s} {'':>6s} | " + " | ".join(f"{'recall':>10s} {'precision':>11s}" for _ in res))
@@ -245,7 +266,8 @@ def main(argv=None):
             f"{name} " + ", ".join(f"{kd} {r[kd]['sweep'][str(t)][0]:.3f}/{r[kd]['sweep'][str(t)][1]:.3f}" for kd in vs)
             for name, r in res.items()))
     out = {"threshold": thr, "n_points": n, "models": {k: str(v) for k, v in
-                                                       (("reference", a.reference), ("checkpoint", a.checkpoint))},
+                                                       (("reference", a.reference), ("checkpoint", a.checkpoint),
+                                                        ("previous", a.previous)) if v},
            "results": res}
     if a.checkpoint:
         ok, why = beats(res["checkpoint"], res["reference"])
@@ -257,6 +279,17 @@ def main(argv=None):
             path = export_checkpoint(str(repo_path(a.checkpoint)), cfg, res["checkpoint"], thr,
                                      str(repo_path(a.export)))
             print(f"exported {a.export} ({path.stat().st_size / 2 ** 20:.1f} MiB)")
+    if a.checkpoint and a.previous:
+        ok, why = improves(res["checkpoint"], res["previous"])
+        out["improves_previous"], out["against_previous"] = ok, why
+        print("checkpoint improves on the previous resume point" if ok else
+              "checkpoint does not improve on the previous resume point: " + "; ".join(why))
+        if a.export_resume and ok:
+            if not str(a.checkpoint).endswith(".pt"):
+                sys.exit("--export-resume needs a .pt checkpoint")
+            path = export_checkpoint(str(repo_path(a.checkpoint)), cfg, res["checkpoint"], thr,
+                                     str(repo_path(a.export_resume)))
+            print(f"exported {a.export_resume} ({path.stat().st_size / 2 ** 20:.1f} MiB)")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -3,7 +3,7 @@ import numpy as np
 
 from circmesh_train import labels, samplers
 from circmesh_train.dataset import MeshItem
-from circmesh_train.validate import ValSet, beats, derived_items
+from circmesh_train.validate import ValSet, beats, derived_items, improves
 
 
 def uniform_item(seed=0, n=1500):
@@ -39,6 +39,21 @@ def test_beats_needs_every_sampled_kind_better_and_remeshed_within_tolerance():
     worse_uniform = dict(good, uniform={"tri_recall": 0.5, "tri_precision": 0.6})
     assert not beats(worse_uniform, ref)[0]
     assert not beats({"remeshed": good["remeshed"]}, ref)[0]
+
+
+def test_improves_needs_a_higher_sum_and_no_kind_falling_back():
+    prev = {"remeshed": {"tri_recall": 0.675, "tri_precision": 0.800},
+            "uniform": {"tri_recall": 0.401, "tri_precision": 0.548}}
+    better = {"remeshed": {"tri_recall": 0.690, "tri_precision": 0.805},
+              "uniform": {"tri_recall": 0.395, "tri_precision": 0.550}}   # uniform recall -0.006: tolerated
+    assert improves(better, prev) == (True, [])
+    same = {k: dict(v) for k, v in prev.items()}
+    ok, why = improves(same, prev)
+    assert not ok and "sum of recall + precision" in why[0]
+    traded = dict(better, uniform={"tri_recall": 0.380, "tri_precision": 0.600})  # recall -0.021
+    ok, why = improves(traded, prev)
+    assert not ok and why == ["uniform tri_recall 0.3800 < 0.4010 - 0.01"]
+    assert not improves({"remeshed": better["remeshed"]}, prev)[0]
 
 
 def test_mixed_pools_reads_sampled_kinds_and_normalises_shares(tmp_path, capsys):
