@@ -42,6 +42,7 @@ KIND_LABEL = [
 ]
 # stages of `circmesh mesh` that come after detection (the mesh assembly, crack stages included)
 ASSEMBLY = "assemble"
+TILED_ABOVE = 200_000  # `circmesh mesh` default: larger clouds are meshed in 200k-point tiles
 
 
 def replace_region(text: str, body: str) -> str:
@@ -72,6 +73,24 @@ def ratio_median(ours: dict, afsr: dict, key: str) -> float | None:
                 if m in afsr and r.get(key) is not None and afsr[m].get(key)])
 
 
+def decided_by_one(ours: dict, afsr: dict, key: str) -> tuple | None:
+    """(cloud, ours, AFSR's, relative difference without it) when the cloud with the largest
+    difference (at least 5 % on that cloud) alone decides which side of AFSR circmesh's mean of key
+    is on; else None."""
+    both = [m for m in ours if m in afsr and ours[m].get(key) is not None and afsr[m].get(key) is not None]
+    if len(both) < 3:
+        return None
+    worst = max(both, key=lambda m: abs(ours[m][key] - afsr[m][key]))
+    rest = [m for m in both if m != worst]
+    mo, ma = np.mean([ours[m][key] for m in both]), np.mean([afsr[m][key] for m in both])
+    ro, ra = np.mean([ours[m][key] for m in rest]), np.mean([afsr[m][key] for m in rest])
+    if np.sign(mo - ma) == np.sign(ro - ra) or ra == 0 or not afsr[worst][key]:
+        return None
+    if abs(ours[worst][key] - afsr[worst][key]) / abs(afsr[worst][key]) < 0.05:  # not one outlier cloud
+        return None
+    return worst, ours[worst][key], afsr[worst][key], float((ro - ra) / abs(ra))
+
+
 def kind_stats(latest: dict, kind: str) -> dict | None:
     """The numbers of one table row (None when circmesh and AFSR share no cloud of the kind)."""
     ours, afsr, bpa = (ok_rows(latest, kind, m) for m in ("circmesh", "afsr", "bpa"))
@@ -96,6 +115,9 @@ def kind_stats(latest: dict, kind: str) -> dict | None:
         "rss_afsr": avg([r.get("peak_rss_mib") for r in a.values()]),
         "assembly_share": (sum(asm) / sum(total)) if total and sum(total) > 0 else None,
         "assembly_s": avg(asm),
+        "one_cloud": {key: decided_by_one(o, a, key) for key in ("cd1", "f1")},
+        "load": avg([r.get("loadavg_1min") for r in o.values()]),
+        "load_afsr": avg([r.get("loadavg_1min") for r in a.values()]),
     }
 
 
@@ -108,17 +130,32 @@ def weak_spots(stats: list[dict]) -> list[str]:
     out = []
     gap = [s for s in stats if s["bnd"] is not None and s["bnd_afsr"] is not None and s["bnd"] > 2 * s["bnd_afsr"]
            and s["bnd"] - s["bnd_afsr"] > 0.1]
-    if gap:
+    whole = [s for s in gap if s["points"] <= TILED_ABOVE]
+    tiled = [s for s in gap if s["points"] > TILED_ABOVE]
+    if whole:
         out.append("**Boundary edges** (holes left open) above 2 × AFSR's on "
-                   + ", ".join(f"{s['kind']} ({s['bnd']:.2f} % vs {s['bnd_afsr']:.2f} %)" for s in gap)
+                   + ", ".join(f"{s['kind']} ({s['bnd']:.2f} % vs {s['bnd_afsr']:.2f} %)" for s in whole)
                    + ": the shipped detector (v1) was trained on evenly spaced vertex sets, and where "
                    "its triangles disagree between neighbouring points the manifold selection leaves "
                    "holes that the completion stages close only in part (v2 training: issue 11, "
                    "training/REPORT.md).")
-    low = [s for s in stats if s["f1_x"] is not None and s["f1_x"] < 0.99]
+    if tiled:
+        out.append("**Boundary edges of large clouds**: "
+                   + ", ".join(f"{s['kind']} {s['bnd']:.2f} % vs AFSR {s['bnd_afsr']:.2f} %" for s in tiled)
+                   + f". Clouds over {TILED_ABOVE:,} points are meshed in tiles by default, and tiled runs "
+                   "do not run the completion stages yet, so they keep the detector's holes (worst on "
+                   "random spacing).")
+    low = [s for s in stats if s["f1_x"] is not None and round(s["f1_x"], 3) < 0.99]
     if low:
         out.append("**F1 below AFSR's** (median per-cloud ratio < 0.99) on "
                    + ", ".join(f"{s['kind']} ({s['f1_x']:.3f})" for s in low) + ".")
+    for s in stats:
+        for key, name in (("cd1", "CD1"), ("f1", "F1")):
+            one = s["one_cloud"].get(key)
+            if one:
+                m, ov, av, rel = one
+                out.append(f"**{s['kind']}: mean {name} decided by one cloud**: {m} ({ov:.3f} vs AFSR {av:.3f}); "
+                           f"without it circmesh's mean {name} is {rel * 100:+.1f} % relative to AFSR's.")
     nm = [s for s in stats if s["nm"]]
     out.append("**Non-manifold edges**: " + ("0 on every cloud of every kind." if not nm else
                ", ".join(f"{s['kind']} {s['nm']}" for s in nm) + " (should be 0)."))
@@ -129,10 +166,13 @@ def weak_spots(stats: list[dict]) -> list[str]:
         line = ("**Slower than AFSR on this CPU** (wall ÷ AFSR > 1) on "
                 + ", ".join(f"{s['kind']} ({s['wall_x']:.2f}×)" for s in slow) + ".")
         if worst is not None:
-            line += (f" Assembly (the selection plus the crack and completion stages) is largest on "
-                     f"{worst['kind']}: {worst['assembly_share'] * 100:.0f} % of circmesh's stage time "
-                     f"({worst['assembly_s']:.2f} s per cloud); detection is the rest of the cost on the "
-                     "CPU backend (no GPU here).")
+            shares = ", ".join(f"{s['kind']} {s['assembly_share'] * 100:.0f} %" for s in stats
+                               if s["assembly_share"] is not None)
+            line += (" Since the crack and completion stages, assembly is a large part of circmesh's time "
+                     f"(share of its stage seconds: {shares}), most on {worst['kind']} "
+                     f"({worst['assembly_s']:.2f} s per cloud); detection and KNN are most of the rest on "
+                     "the CPU backend (no GPU here). The 10k clouds also pay the model load and start-up "
+                     "against AFSR's ~0.3 s.")
         out.append(line)
     fast = [s for s in stats if s["wall_x"] is not None and s["wall_x"] <= 1]
     if fast:
@@ -149,12 +189,14 @@ def region(latest: dict, info: dict) -> str:
     rows = [r for r in latest.values() if r["method"] == "circmesh" and r["status"] == "ok"]
     batches = sorted({r["batch"] for r in latest.values() if r["kind"] in {s["kind"] for s in stats}})
     machines = sorted({r.get("machine", "?") for r in rows})
-    model = "models/circmesh-v1.onnx (shipped)" if info["model_sha"] == info["shipped_sha"] else \
-        f"{info['model']} (development model, sha {info['model_sha']})"
+    model = "the shipped model `models/circmesh-v1.onnx`" if info["model_sha"] == info["shipped_sha"] else \
+        f"the development model {info['model']} (sha {info['model_sha']})"
+    binaries = ", ".join(info["binaries"])
     lines = [
         "## Results", "",
         "<!-- generated by `python bench/readme_table.py` from bench/results/rows.jsonl; do not edit by hand -->", "",
-        (f"circmesh ({model}, CPU backend, default options) against CGAL Advancing Front Surface "
+        (f"circmesh with {model} (binary sha256 {binaries}…, CPU backend, default options) against "
+         "CGAL Advancing Front Surface "
          "Reconstruction (AFSR, `bench/peers/afsr.cpp`) and the Open3D peers on the same clouds, "
          f"measured by `python bench/run.py` on {'; '.join(machines)}; batches {batches[0]} to "
          f"{batches[-1]} (UTC). Clouds are drawn from the 12 evaluation meshes of `training/splits.toml` "
@@ -163,7 +205,7 @@ def region(latest: dict, info: dict) -> str:
          "0.003). Ratios are medians over the clouds of circmesh ÷ AFSR on the same cloud; wall times "
          "in the same batch. Every peer, every mesh: `bench/RESULTS.md`."), "",
         ("| clouds | n | points | F1 circmesh / AFSR | F1 ÷ AFSR | ball pivoting F1 ÷ AFSR | "
-         "CD1 circmesh / AFSR | boundary edges circmesh / AFSR | non-manifold edges | wall ÷ AFSR |"),
+         "CD1 circmesh / AFSR | boundary edges circmesh / AFSR | non-manifold edges | wall ÷ AFSR (median) |"),
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for s in stats:
@@ -176,7 +218,9 @@ def region(latest: dict, info: dict) -> str:
     big = next((s for s in stats if s["kind"] == "1m"), None)
     if big and big["wall_x"] is not None:
         lines.append(f"- At 1M points: {big['wall']:.1f} s vs AFSR {big['wall_afsr']:.1f} s "
-                     f"({big['wall_x']:.2f}×), peak memory {big['rss']:.0f} vs {big['rss_afsr']:.0f} MiB.")
+                     f"({big['wall_x']:.2f}×), peak memory {big['rss']:.0f} vs {big['rss_afsr']:.0f} MiB; "
+                     f"1-minute load average at the start {big['load']:.1f} / {big['load_afsr']:.1f} on 2 cores "
+                     "(the machine was shared), so the time ratio is only as good as that.")
     lines += ["",
               ("Per-patch detector quality of the shipped model and of the v2 training in progress: "
               "`training/REPORT.md`. Rerun: `python bench/run.py` (or `--kinds ...`), then "

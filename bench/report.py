@@ -430,8 +430,8 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     else:
         out += [(f"circmesh model: `models/circmesh-v1.onnx` (sha256 {info['shipped_sha']}…), "
                 f"extra arguments: `{info['circmesh_args'] or 'none'}`, CPU backend (no GPU here), "
-                f"all cores; circmesh binary sha256 {', '.join(info['binaries'])} (main at "
-                f"{git_head()})."), ""]
+                f"all cores; circmesh binary sha256 {', '.join(info['binaries'])} (the rows do not record the "
+                f"commit it was built from: see the notes; this report was written at main {git_head()})."), ""]
     out += [
         ("Method settings: circmesh defaults (threshold from the model, --max-hole 20); CGAL AFSR "
         "`advancing_front_surface_reconstruction` defaults (bench/peers/afsr.cpp, CGAL 5.5, single "
@@ -439,7 +439,7 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
         "with alpha = 3% and 5% of the bounding-box diagonal; Open3D screened Poisson depth 9, no "
         "density trimming. BPA and Poisson normals: `estimate_normals` (30 NN) + "
         "`orient_normals_consistent_tangent_plane(15)`, included in their time."), "",
-        ("Metrics (`circmesh eval`, DESIGN.md): both meshes normalised to bbox diagonal 1, 100k samples; "
+        ("Metrics (`circmesh eval`, README \"CLI\"): both meshes normalised to bbox diagonal 1, 100k samples; "
         "CD1 ×100, CD2 ×1e5, F1 at 0.003, NC, NR in degrees, ECD1 ×100 and EF1 at 0.005 on edge "
         "samples (– where a mesh has no sharp-edge samples). *pts used %* = input points that are a "
         "vertex of some face (matched by position; n/a for Poisson, which makes new vertices). Wall = "

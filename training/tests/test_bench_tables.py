@@ -75,3 +75,16 @@ def test_stage_seconds_reads_the_summary_line():
     st = bench_run.stage_seconds(err)
     assert st == {"index": 0.01, "knn": 0.20, "detect": 0.85, "assemble": 1.50, "write": 0.0, "read": 0.01}
     assert bench_run.stage_seconds("no summary\n") == {}
+
+
+def test_a_mean_decided_by_one_cloud_is_named():
+    rows = [row("clean", m, "circmesh", 0.93, 0.31, 0.5, 1.0) for m in ("a", "b", "c")]
+    rows += [row("clean", m, "afsr", 0.93, 0.30, 0.5, 1.0) for m in ("a", "b")]
+    rows.append(row("clean", "c", "afsr", 0.70, 3.00, 0.5, 1.0))   # AFSR bridges one open patch
+    s = readme_table.kind_stats(latest_of(rows), "clean")
+    mesh, ours, theirs, rel = s["one_cloud"]["cd1"]
+    assert (mesh, ours, theirs) == ("c", 0.31, 3.00) and rel == pytest.approx(0.01 / 0.30)
+    assert s["one_cloud"]["f1"][0] == "c"
+    assert "clean: mean CD1 decided by one cloud" in "\n".join(readme_table.weak_spots([s]))
+    small = [r for r in rows if r["mesh"] != "c"] + [row("clean", "c", "afsr", 0.93, 0.309, 0.5, 1.0)]
+    assert readme_table.kind_stats(latest_of(small), "clean")["one_cloud"]["cd1"] is None
