@@ -464,64 +464,20 @@ fn gpu_stages_v1_widths() {
     assert!(same >= 0.999, "candidates agree {same}");
 }
 
-/// `base` re-built with the given point and global layer widths (any depth: the pass slots,
-/// ping-pong buffers and parameter uniforms follow the model, not a fixed 3 + 2 layers) and
-/// deterministic He-scaled random weights; logit biases at `logit_bias`.
-fn random_depth_model(
-    base: &Model,
-    point: &[usize],
-    beta: usize,
-    global: &[usize],
-    seed: u64,
-    logit_bias: f32,
-) -> Model {
-    use circmesh::model::Dense;
-    let mut m = base.clone();
-    m.config.widths.point = point.to_vec();
-    m.config.widths.star_beta = beta;
-    m.config.widths.global = global.to_vec();
-    let mut x = seed;
-    let mut rnd = move || {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let mut dense = |n_in: usize, n_out: usize, bias: f32| Dense {
-        n_in,
-        n_out,
-        w: (0..n_in * n_out)
-            .map(|_| (rnd() * (6.0 / n_in as f64).sqrt()) as f32)
-            .collect(),
-        b: (0..n_out).map(|_| bias + 0.1 * rnd() as f32).collect(),
-    };
-    let mlp = |n_in: usize, widths: &[usize], dense: &mut dyn FnMut(usize, usize, f32) -> Dense| {
-        let mut layers = Vec::new();
-        let mut n = n_in;
-        for &w in widths {
-            layers.push(dense(n, w, 0.0));
-            n = w;
-        }
-        layers
-    };
-    let c = *point.last().unwrap();
-    let g = *global.last().unwrap();
-    let (t, s3) = (m.config.n_cells(), m.config.s * 3);
-    m.weights.point = mlp(m.config.pe_width(), point, &mut dense);
-    m.weights.star = dense(c, c * beta, 0.0);
-    m.weights.global = mlp(c * beta, global, &mut dense);
-    m.weights.logit = dense(g, t, logit_bias);
-    m.weights.offset = dense(g, t * s3, 0.0);
-    m
-}
-
 #[test]
 fn gpu_stages_other_depths() {
     let base = Model::load(data("random-model.onnx")).unwrap();
     // 2 point + 3 global layers (the widest layer not last, and the global output in the other
     // ping-pong buffer than with 2 layers), and 1 + 1.
     for (point, global) in [(&[24, 40][..], &[64, 96, 48][..]), (&[32][..], &[80][..])] {
-        let model = random_depth_model(&base, point, 4, global, 0x2545f4914f6cdd1d, -8.0);
+        let model = circmesh::model::synthetic::random_model_with_layers(
+            &base,
+            point,
+            4,
+            global,
+            0x2545f4914f6cdd1d,
+            -8.0,
+        );
         let test = format!("gpu_stages_other_depths {point:?} {global:?}");
         let Some(g) = gpu(&test, &model, GpuOptions::default()) else {
             return;
