@@ -210,6 +210,7 @@ pub fn hint(e: &MeshError) -> Option<&'static str> {
         MeshError::Cloud(CloudError::ScaleUnsupported { .. }) => {
             Some("--tile-points 0 meshes in memory")
         }
+        MeshError::Budget(_) => Some("raise --max-memory"),
         MeshError::OverBudget { .. } => {
             Some("raise --max-memory, or drop --tile-points 0 to mesh in tiles")
         }

@@ -66,11 +66,14 @@ pub enum MeshError {
     Detect(#[from] DetectError),
     #[error("tiling: {0}")]
     Tiling(String),
-    /// A `--stream DIR` problem; the message names the directory.
+    /// A stream directory problem; the message names the directory.
     #[error("{0}")]
     Stream(String),
     #[error("{0}")]
     Output(#[from] crate::io::OutputError),
+    /// The memory budget cannot hold the run (too small for any tile, or a tile too dense).
+    #[error("{0}")]
+    Budget(String),
     /// Meshing in one piece was asked for, but the cloud does not fit the memory budget.
     #[error(
         "meshing {points} points in one piece needs about {} MB, more than the {} MB budget",

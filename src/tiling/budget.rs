@@ -63,7 +63,7 @@ pub fn tiled_plan(n: u64, requested: usize, budget: u64) -> Result<(usize, bool)
     if tile < MIN_TILE_POINTS as u64 && (n as usize) > tile as usize {
         let need = BASE_BYTES + MIN_TILE_POINTS as u64 * TILE_BYTES_PER_POINT;
         return Err(format!(
-            "--max-memory {}: too small for this cloud; a tiled run needs at least {}",
+            "memory budget {}: too small for this cloud; a tiled run needs at least {}",
             mb(budget),
             mb(need)
         ));
@@ -75,8 +75,7 @@ pub fn tiled_plan(n: u64, requested: usize, budget: u64) -> Result<(usize, bool)
 /// split further).
 pub fn tile_too_large(points: usize, budget: u64) -> String {
     format!(
-        "--max-memory {}: a tile of {points} points (one dense grid cell) needs about {}; \
-         raise --max-memory",
+        "memory budget {}: a tile of {points} points (one dense grid cell) needs about {}",
         mb(budget),
         mb(BASE_BYTES + points as u64 * TILE_BYTES_PER_POINT)
     )

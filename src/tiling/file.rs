@@ -102,9 +102,9 @@ pub fn mesh_file_tiled(
     let topts = match topts.max_memory {
         Some(b) => {
             let (tile_points, spill) =
-                budget::tiled_plan(n, topts.tile_points, b).map_err(MeshError::Tiling)?;
+                budget::tiled_plan(n, topts.tile_points, b).map_err(MeshError::Budget)?;
             progress.detail(&format!(
-                "--max-memory: tiles of at most {tile_points} points{}",
+                "memory budget: tiles of at most {tile_points} points{}",
                 if spill { ", spilled to files" } else { "" }
             ));
             budgeted = TileOptions {

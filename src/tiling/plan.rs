@@ -50,7 +50,7 @@ pub fn check_tiles_fit(plan: &TilePlan, topts: &TileOptions) -> Result<(), MeshE
         return Ok(());
     };
     if t.points > topts.tile_points {
-        return Err(MeshError::Tiling(budget::tile_too_large(t.points, b)));
+        return Err(MeshError::Budget(budget::tile_too_large(t.points, b)));
     }
     Ok(())
 }

@@ -150,9 +150,9 @@ fn naming_dir(dir: &Path, e: std::io::Error) -> std::io::Error {
     if e.to_string().contains(&shown) {
         return e;
     }
-    std::io::Error::new(e.kind(), format!("--stream {shown}: {e}"))
+    std::io::Error::new(e.kind(), format!("stream directory {shown}: {e}"))
 }
 
 pub(crate) fn stream_err(dir: &Path, e: std::io::Error) -> MeshError {
-    MeshError::Stream(format!("--stream {}: {e}", dir.display()))
+    MeshError::Stream(format!("stream directory {}: {e}", dir.display()))
 }

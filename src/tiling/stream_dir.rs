@@ -29,7 +29,8 @@ impl StreamDir {
     /// another run holds. Nothing in the directory is removed or changed here except that the
     /// marker is created in a new or empty directory.
     pub fn claim(dir: &Path) -> Result<StreamDir, MeshError> {
-        let fail = |msg: String| MeshError::Stream(format!("--stream {}: {msg}", dir.display()));
+        let fail =
+            |msg: String| MeshError::Stream(format!("stream directory {}: {msg}", dir.display()));
         match std::fs::symlink_metadata(dir) {
             Ok(md) if md.is_dir() => {}
             Ok(md) if md.file_type().is_symlink() && dir.is_dir() => {}
@@ -127,7 +128,7 @@ pub fn check_outside(dir: &Path, what: &str, path: &Path) -> Result<(), MeshErro
     };
     if p.starts_with(&d) {
         return Err(MeshError::Stream(format!(
-            "--stream {}: the {what} {} lies inside the stream directory; keep it elsewhere",
+            "stream directory {}: the {what} {} lies inside it; keep it elsewhere",
             dir.display(),
             path.display()
         )));

@@ -650,7 +650,7 @@ fn output_directory_not_writable() {
     let run = mesh(&input, &out, &["--stream", stream.to_str().unwrap()]);
     assert_error(
         &run,
-        &["--stream", "somefile/tiles", "ot a directory"],
+        &["stream directory", "somefile/tiles", "ot a directory"],
         dir.path(),
         &[&input, &file, &sub, &dir.path().join("ro")],
     );

@@ -41,7 +41,10 @@ fn assert_refused(run: &Output, stream: &Path, out: &Path, needle: &str) {
     let err = String::from_utf8_lossy(&run.stderr);
     assert_eq!(run.status.code(), Some(1), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.starts_with("circmesh: error: --stream "), "{err}");
+    assert!(
+        err.starts_with("circmesh: error: stream directory "),
+        "{err}"
+    );
     assert!(err.contains(stream.to_str().unwrap()), "{err}");
     assert!(err.contains(needle), "{err}");
     assert!(!out.exists(), "no output after a refusal");

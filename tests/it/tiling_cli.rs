@@ -106,9 +106,9 @@ fn max_memory_bounds_the_tile_size_or_refuses_early() {
     assert!(run.status.success(), "{err}");
     let line = err
         .lines()
-        .find(|l| l.starts_with("--max-memory: tiles of at most"))
+        .find(|l| l.starts_with("memory budget: tiles of at most"))
         .unwrap_or_else(|| panic!("{err}"));
-    let tile: usize = line.split_whitespace().nth(5).unwrap().parse().unwrap();
+    let tile: usize = line.split_whitespace().nth(6).unwrap().parse().unwrap();
     assert!((2_000..=2_600).contains(&tile), "{line}");
     assert!(err.contains(" tiles, peak memory"), "{err}");
     let mesh = read_mesh(&out).unwrap();
