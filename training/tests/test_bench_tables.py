@@ -88,3 +88,15 @@ def test_a_mean_decided_by_one_cloud_is_named():
     assert "clean: mean CD1 decided by one cloud" in "\n".join(readme_table.weak_spots([s]))
     small = [r for r in rows if r["mesh"] != "c"] + [row("clean", "c", "afsr", 0.93, 0.309, 0.5, 1.0)]
     assert readme_table.kind_stats(latest_of(small), "clean")["one_cloud"]["cd1"] is None
+
+
+def test_readme_results_region_is_what_the_committed_rows_give():
+    """The README's results are generated (bench/readme_table.py), never edited by hand."""
+    import report
+
+    if not readme_table.ROWS.exists():
+        pytest.skip("no bench/results/rows.jsonl")
+    latest, _dev, info = report.load(readme_table.ROWS, readme_table.SHIPPED_MODEL)
+    text = readme_table.README.read_text()
+    assert readme_table.replace_region(text, readme_table.region(latest, info)) == text, \
+        "README results region is stale: run python bench/readme_table.py"
