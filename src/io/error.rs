@@ -32,7 +32,10 @@ pub enum InputError {
 pub enum FormatError {
     #[error("file is empty")]
     Empty,
-    #[error("unsupported input format '{0}' (expected .ply, .xyz, .off or .obj)")]
+    #[error(
+        "unsupported input format '{0}' (expected .ply, .xyz, .off, .obj, .las, .laz or .pcd, \
+         optionally gzip-compressed as .gz)"
+    )]
     UnknownExtension(String),
     #[error("not a PLY file (it does not start with 'ply')")]
     NotPly,
@@ -83,6 +86,12 @@ pub enum FormatError {
     BinaryOff,
     #[error("contains no points")]
     NoPoints,
+    #[error("bad LAS/LAZ file: {0}")]
+    Las(String),
+    #[error("bad PCD file: {0}")]
+    Pcd(String),
+    #[error("gzip data is corrupt or truncated: {0}")]
+    Gzip(String),
     #[error("{0} files hold no faces")]
     NoFaceSupport(&'static str),
 }

@@ -1,9 +1,13 @@
-//! Readers and writers. Input format is chosen from the content first (PLY magic, OFF keyword)
-//! and then from the extension; every failure becomes one [`InputError`] / [`OutputError`] line.
+//! Readers and writers. Input format is chosen from the content first (gzip magic, then PLY
+//! magic, LAS's `LASF`, a PCD header, the OFF keyword) and then from the extension (of the name
+//! without `.gz` inside gzip); every failure becomes one [`InputError`] / [`OutputError`] line.
 
 pub mod atomic;
 mod error;
+mod gz;
 mod info;
+mod las;
+mod pcd;
 mod ply;
 mod ply_header;
 mod text;
@@ -14,15 +18,15 @@ pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
 pub use ply_header::Encoding as PlyEncoding;
 pub use write::{
-    check_output_is_not_input, check_output_path, encode_mesh, exact_in_f32, needs_double, write_mesh,
-    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
+    check_output_is_not_input, check_output_path, encode_mesh, exact_in_f32, needs_double,
+    write_mesh, write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;
 use crate::mesh::Mesh;
 use std::fmt;
 use std::fs::File;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Cursor, Read, Seek};
 use std::path::Path;
 
 const READ_BUFFER: usize = 1 << 20;
@@ -37,7 +41,9 @@ pub(crate) enum Fail {
 impl From<std::io::Error> for Fail {
     fn from(e: std::io::Error) -> Self {
         // `read_line` reports non-UTF-8 input as InvalidData: that is a content problem.
-        if e.kind() == std::io::ErrorKind::InvalidData {
+        if let Some(gz) = e.get_ref().and_then(|i| i.downcast_ref::<gz::GzCorrupt>()) {
+            Fail::Format(FormatError::Gzip(gz.0.clone()))
+        } else if e.kind() == std::io::ErrorKind::InvalidData {
             Fail::Format(FormatError::NotText)
         } else {
             Fail::Io(e)
@@ -64,6 +70,10 @@ pub enum InputFormat {
     Xyz,
     Off,
     Obj,
+    /// LAS 1.0–1.4 or LAZ.
+    Las,
+    /// PCD (ascii, binary or binary_compressed).
+    Pcd,
 }
 
 impl fmt::Display for InputFormat {
@@ -73,6 +83,8 @@ impl fmt::Display for InputFormat {
             InputFormat::Xyz => write!(f, "XYZ text"),
             InputFormat::Off => write!(f, "OFF"),
             InputFormat::Obj => write!(f, "OBJ"),
+            InputFormat::Las => write!(f, "LAS/LAZ"),
+            InputFormat::Pcd => write!(f, "PCD"),
         }
     }
 }
@@ -86,7 +98,8 @@ pub struct InputData {
     pub faces: Option<Vec<[u32; 3]>>,
 }
 
-/// Reads the points of any supported input (PLY, XYZ, OFF, OBJ); faces are not read.
+/// Reads the points of any supported input (PLY, XYZ, OFF, OBJ, LAS/LAZ, PCD, any of them
+/// gzip-compressed); faces are not read.
 pub fn read_points(path: &Path) -> Result<PointCloud, InputError> {
     let data = read_input(path, false)?;
     Ok(PointCloud {
@@ -95,50 +108,31 @@ pub fn read_points(path: &Path) -> Result<PointCloud, InputError> {
 }
 
 /// Streams the points of an input file to `f` in chunks of a few thousand, in file order,
-/// without holding the cloud in memory (PLY and XYZ; OFF and OBJ are read whole, then
-/// chunked). Returns the number of points. Errors as [`read_points`].
+/// without holding the cloud in memory (PLY, XYZ, LAS/LAZ, PCD, and those gzip-compressed,
+/// except LAS/LAZ in gzip, which is decompressed to memory first; OFF and OBJ are read whole,
+/// then chunked). Returns the number of points. Errors as [`read_points`].
 pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, InputError> {
-    let file = File::open(path).map_err(|err| InputError::Io {
-        path: path.to_path_buf(),
-        err,
-    })?;
-    let size = regular_file_size(&file);
-    let mut r = BufReader::with_capacity(READ_BUFFER, file);
-    let format = detect(&mut r, path).map_err(|e| e.at(path))?;
-    let n = match format {
-        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size),
-        InputFormat::Xyz => text::stream_xyz(&mut r, f),
-        InputFormat::Off | InputFormat::Obj => {
-            drop(r);
-            let cloud = read_points(path)?;
-            for c in cloud.points.chunks(8192) {
-                f(c);
-            }
-            Ok(cloud.points.len() as u64)
-        }
-    }
-    .map_err(|e| e.at(path))?;
+    let (r, size) = open(path)?;
+    let n = match dispatch(r, path, size, Job::Stream(f), las_from_file) {
+        Ok(Outcome::Streamed(n)) => n,
+        Ok(_) => unreachable!("a stream job streams"),
+        Err(e) => return Err(e.at(path)),
+    };
     if n == 0 {
         return Err(FormatError::NoPoints.at(path));
     }
     Ok(n)
 }
 
-/// The number of points a PLY file's header declares (checked against the file's size),
-/// read without touching the body; `None` for the text formats, whose size is known only
-/// by reading them.
+/// The number of points a PLY, LAS/LAZ or PCD header declares (checked against the file's
+/// size where the encoding allows), read without touching the body; `None` for the text
+/// formats, whose size is known only by reading them.
 pub fn declared_points(path: &Path) -> Result<Option<u64>, InputError> {
-    let file = File::open(path).map_err(|err| InputError::Io {
-        path: path.to_path_buf(),
-        err,
-    })?;
-    let size = regular_file_size(&file);
-    let mut r = BufReader::with_capacity(1 << 16, file);
-    match detect(&mut r, path).map_err(|e| e.at(path))? {
-        InputFormat::Ply(_) => ply::declared_vertices(&mut r, size)
-            .map(Some)
-            .map_err(|e| e.at(path)),
-        _ => Ok(None),
+    let (r, size) = open(path)?;
+    match dispatch(r, path, size, Job::Declared, las_from_file) {
+        Ok(Outcome::Declared(n)) => Ok(n),
+        Ok(_) => unreachable!("a declared job declares"),
+        Err(e) => Err(e.at(path)),
     }
 }
 
@@ -157,17 +151,25 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, InputError> {
 
 /// Reads a file, with faces when `want_faces`. Errors when the file holds no points.
 pub fn read_input(path: &Path, want_faces: bool) -> Result<InputData, InputError> {
+    let (r, size) = open(path)?;
+    let data = match dispatch(r, path, size, Job::Read { want_faces }, las_from_file) {
+        Ok(Outcome::Data(data)) => data,
+        Ok(_) => unreachable!("a read job reads"),
+        Err(e) => return Err(e.at(path)),
+    };
+    if data.points.is_empty() {
+        return Err(FormatError::NoPoints.at(path));
+    }
+    Ok(data)
+}
+
+fn open(path: &Path) -> Result<(BufReader<File>, Option<u64>), InputError> {
     let file = File::open(path).map_err(|err| InputError::Io {
         path: path.to_path_buf(),
         err,
     })?;
     let size = regular_file_size(&file);
-    let mut reader = BufReader::with_capacity(READ_BUFFER, file);
-    let data = read_from(&mut reader, path, want_faces, size).map_err(|f| f.at(path))?;
-    if data.points.is_empty() {
-        return Err(FormatError::NoPoints.at(path));
-    }
-    Ok(data)
+    Ok((BufReader::with_capacity(READ_BUFFER, file), size))
 }
 
 /// The size of a regular file (what a header's counts are checked against); pipes and
@@ -179,13 +181,101 @@ fn regular_file_size(file: &File) -> Option<u64> {
         .map(|m| m.len())
 }
 
-fn read_from<R: BufRead>(
-    r: &mut R,
-    path: &Path,
+/// What to do with an opened input.
+enum Job<'a> {
+    Stream(&'a mut dyn FnMut(&[[f64; 3]])),
+    Read { want_faces: bool },
+    Declared,
+}
+
+enum Outcome {
+    Streamed(u64),
+    Data(InputData),
+    Declared(Option<u64>),
+}
+
+fn las_from_file(r: BufReader<File>) -> Result<las::LasSource<BufReader<File>>, Fail> {
+    Ok(las::LasSource::File(r))
+}
+
+/// LAS/LAZ from a reader that cannot seek (gzip, bytes): decompressed to memory.
+fn las_in_memory<R: Read>(mut r: R) -> Result<las::LasSource<Cursor<Vec<u8>>>, Fail> {
+    let mut bytes = Vec::new();
+    r.read_to_end(&mut bytes)?;
+    Ok(las::LasSource::Memory(Cursor::new(bytes)))
+}
+
+/// Runs `job` on an input: a gzip stream is decompressed on the fly and its format chosen
+/// from its content and the name without `.gz`; otherwise the format is chosen from the
+/// content and `name`. `to_las` turns the (unconsumed) reader into a seekable LAS source.
+fn dispatch<R, F>(
+    mut r: R,
+    name: &Path,
+    size: Option<u64>,
+    job: Job<'_>,
+    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+) -> Result<Outcome, Fail>
+where
+    R: BufRead,
+    F: Read + Seek + Send + Sync + 'static,
+{
+    if r.fill_buf()?.starts_with(&GZIP_MAGIC) {
+        let inner = BufReader::with_capacity(READ_BUFFER, gz::GzRead::new(r));
+        let inner_name = gz::inner_name(name);
+        return run(inner, &inner_name, None, job, las_in_memory);
+    }
+    run(r, name, size, job, to_las)
+}
+
+fn run<R, F>(
+    mut r: R,
+    name: &Path,
+    size: Option<u64>,
+    job: Job<'_>,
+    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+) -> Result<Outcome, Fail>
+where
+    R: BufRead,
+    F: Read + Seek + Send + Sync + 'static,
+{
+    let format = detect(&mut r, name)?;
+    match job {
+        Job::Declared => Ok(Outcome::Declared(match format {
+            InputFormat::Ply(_) => Some(ply::declared_vertices(&mut r, size)?),
+            InputFormat::Las => Some(las::declared(&mut r, size)?),
+            InputFormat::Pcd => Some(pcd::declared(&mut r, size)?),
+            _ => None,
+        })),
+        Job::Stream(f) => Ok(Outcome::Streamed(match format {
+            InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size)?,
+            InputFormat::Xyz => text::stream_xyz(&mut r, f)?,
+            InputFormat::Las => las::stream(to_las(r)?, size, f)?,
+            InputFormat::Pcd => pcd::stream(&mut r, size, f)?,
+            InputFormat::Off | InputFormat::Obj => {
+                let data = read_detected(r, format, false, size, to_las)?;
+                for c in data.points.chunks(8192) {
+                    f(c);
+                }
+                data.points.len() as u64
+            }
+        })),
+        Job::Read { want_faces } => Ok(Outcome::Data(read_detected(
+            r, format, want_faces, size, to_las,
+        )?)),
+    }
+}
+
+fn read_detected<R, F>(
+    mut r: R,
+    format: InputFormat,
     want_faces: bool,
     file_bytes: Option<u64>,
-) -> Result<InputData, Fail> {
-    let format = detect(r, path)?;
+    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+) -> Result<InputData, Fail>
+where
+    R: BufRead,
+    F: Read + Seek + Send + Sync + 'static,
+{
     let mut data = InputData {
         format,
         points: Vec::new(),
@@ -193,17 +283,19 @@ fn read_from<R: BufRead>(
     };
     match format {
         InputFormat::Ply(_) => {
-            let ply = ply::read_ply(r, want_faces, file_bytes)?;
+            let ply = ply::read_ply(&mut r, want_faces, file_bytes)?;
             data.format = InputFormat::Ply(ply.encoding);
             data.points = ply.points;
             data.faces = ply.faces;
         }
-        InputFormat::Xyz => data.points = text::read_xyz(r)?,
+        InputFormat::Xyz => data.points = text::read_xyz(&mut r)?,
+        InputFormat::Las => data.points = las::read(to_las(r)?, file_bytes)?,
+        InputFormat::Pcd => data.points = pcd::read(&mut r, file_bytes)?,
         InputFormat::Off | InputFormat::Obj => {
             let (points, faces) = if format == InputFormat::Off {
-                text::read_off(r, want_faces)?
+                text::read_off(&mut r, want_faces)?
             } else {
-                text::read_obj(r, want_faces)?
+                text::read_obj(&mut r, want_faces)?
             };
             data.points = points;
             data.faces = want_faces.then_some(faces);
@@ -212,16 +304,25 @@ fn read_from<R: BufRead>(
     Ok(data)
 }
 
+const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+
 /// Chooses the format from the first bytes, then the extension. Does not consume input.
 fn detect<R: BufRead>(r: &mut R, path: &Path) -> Result<InputFormat, Fail> {
     let head = r.fill_buf()?;
     if head.is_empty() {
         return Err(Fail::Format(FormatError::Empty));
     }
+    let pcd_head = &head[..head.len().min(4096)];
+    if pcd::looks_like_pcd(pcd_head) {
+        return Ok(InputFormat::Pcd);
+    }
     let head = &head[..head.len().min(64)];
     if head.starts_with(b"ply\n") || head.starts_with(b"ply\r") {
         // The real encoding is known after the header; ASCII is a placeholder.
         return Ok(InputFormat::Ply(PlyEncoding::Ascii));
+    }
+    if head.starts_with(b"LASF") {
+        return Ok(InputFormat::Las);
     }
     let ext = path
         .extension()
@@ -229,6 +330,10 @@ fn detect<R: BufRead>(r: &mut R, path: &Path) -> Result<InputFormat, Fail> {
         .unwrap_or_default();
     match ext.as_str() {
         "ply" => Err(Fail::Format(FormatError::NotPly)),
+        "las" | "laz" => Err(Fail::Format(FormatError::Las(
+            "not a LAS/LAZ file (it does not start with 'LASF')".into(),
+        ))),
+        "pcd" => Ok(InputFormat::Pcd),
         "off" => Ok(InputFormat::Off),
         "obj" => Ok(InputFormat::Obj),
         "xyz" | "xyzn" | "xyzrgb" | "txt" | "pts" | "asc" | "csv" => Ok(InputFormat::Xyz),
@@ -258,9 +363,12 @@ pub fn read_input_from_bytes(
     name: &Path,
     want_faces: bool,
 ) -> Result<InputData, InputError> {
-    let mut r = bytes;
-    let data =
-        read_from(&mut r, name, want_faces, Some(bytes.len() as u64)).map_err(|f| f.at(name))?;
+    let size = Some(bytes.len() as u64);
+    let data = match dispatch(bytes, name, size, Job::Read { want_faces }, las_in_memory) {
+        Ok(Outcome::Data(data)) => data,
+        Ok(_) => unreachable!("a read job reads"),
+        Err(e) => return Err(e.at(name)),
+    };
     if data.points.is_empty() {
         return Err(FormatError::NoPoints.at(name));
     }
@@ -274,21 +382,12 @@ pub fn stream_points_from_bytes(
     name: &Path,
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, InputError> {
-    let mut r = bytes;
-    let format = detect(&mut r, name).map_err(|e| e.at(name))?;
-    let n = match format {
-        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, Some(bytes.len() as u64)),
-        InputFormat::Xyz => text::stream_xyz(&mut r, f),
-        InputFormat::Off | InputFormat::Obj => {
-            read_from(&mut r, name, false, Some(bytes.len() as u64)).map(|data| {
-                for c in data.points.chunks(8192) {
-                    f(c);
-                }
-                data.points.len() as u64
-            })
-        }
-    }
-    .map_err(|e| e.at(name))?;
+    let size = Some(bytes.len() as u64);
+    let n = match dispatch(bytes, name, size, Job::Stream(f), las_in_memory) {
+        Ok(Outcome::Streamed(n)) => n,
+        Ok(_) => unreachable!("a stream job streams"),
+        Err(e) => return Err(e.at(name)),
+    };
     if n == 0 {
         return Err(FormatError::NoPoints.at(name));
     }

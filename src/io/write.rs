@@ -417,7 +417,15 @@ mod tests {
 
     #[test]
     fn coordinates_f32_would_change_switch_the_whole_element_to_double() {
-        let f32_values = [0.0, -0.0, 0.5, 1e-30f32 as f64, 1e30f32 as f64, f64::NAN, f64::INFINITY];
+        let f32_values = [
+            0.0,
+            -0.0,
+            0.5,
+            1e-30f32 as f64,
+            1e30f32 as f64,
+            f64::NAN,
+            f64::INFINITY,
+        ];
         assert!(!needs_double(&f32_values));
         assert!(needs_double(&[1.0, 1e300]));
         assert!(needs_double(&[1e-200]));

@@ -17,6 +17,7 @@ mod gpu_shaders;
 mod interrupt;
 mod io_exact;
 mod io_formats;
+mod io_scanners;
 mod knn_frame;
 mod knn_patches;
 mod mesh_checks;
