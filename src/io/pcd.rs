@@ -1,5 +1,5 @@
 //! PCD (ascii, binary, binary_compressed) through `pcd-rs`: the `x`, `y`, `z` fields, `F` of 4
-//! or 8 bytes, widened to f64 (exact). The header is parsed once from the buffered bytes and
+//! or 8 bytes, widened to f64 (exact); ascii decimals are parsed straight to f64. The header is parsed once from the buffered bytes and
 //! checked before `pcd-rs` reads the data: the point count against the file size, and a
 //! compressed block's sizes against the records it must hold (so a corrupt size allocates
 //! nothing large and the decoder's transposition stays in bounds). Records are streamed one
@@ -47,6 +47,9 @@ pub(crate) fn looks_like_pcd(head: &[u8]) -> bool {
 /// The header, the indices of x/y/z in a record and the checked point count.
 struct Layout {
     xyz: [usize; 3],
+    /// Token columns of x/y/z in an ascii line (a field of count c takes c columns).
+    columns: [usize; 3],
+    ascii: bool,
     count: u64,
 }
 
@@ -72,6 +75,16 @@ fn layout<R: BufRead>(r: &mut R, file_bytes: Option<u64>) -> Result<Layout, Fail
         }
         *slot = i;
     }
+    let mut columns = [0usize; 3];
+    for (c, &i) in columns.iter_mut().zip(&xyz) {
+        *c = meta
+            .field_defs
+            .iter()
+            .take(i)
+            .map(|d| d.count as usize)
+            .sum();
+    }
+    let ascii = meta.data == DataKind::Ascii;
     let count = meta.num_points;
     if count > u64::from(u32::MAX) {
         return Err(Fail::Format(FormatError::TooManyPoints { count }));
@@ -119,7 +132,12 @@ fn layout<R: BufRead>(r: &mut R, file_bytes: Option<u64>) -> Result<Layout, Fail
             }));
         }
     }
-    Ok(Layout { xyz, count })
+    Ok(Layout {
+        xyz,
+        columns,
+        ascii,
+        count,
+    })
 }
 
 fn coord(record: &DynRecord, i: usize) -> Option<f64> {
@@ -141,7 +159,15 @@ pub(crate) fn stream<R: BufRead>(
     file_bytes: Option<u64>,
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, Fail> {
-    let Layout { xyz, count } = layout(&mut r, file_bytes)?;
+    let Layout {
+        xyz,
+        columns,
+        ascii,
+        count,
+    } = layout(&mut r, file_bytes)?;
+    if ascii {
+        return stream_ascii(r, columns, count, f);
+    }
     let reader = DynReader::from_reader(r).map_err(pcd_error)?;
     let mut chunk = Vec::with_capacity(CHUNK);
     let mut done = 0u64;
@@ -159,6 +185,61 @@ pub(crate) fn stream<R: BufRead>(
             return Err(bad(format!("point {done} has no x/y/z values")));
         };
         chunk.push([x, y, z]);
+        done += 1;
+        if chunk.len() == CHUNK {
+            f(&chunk);
+            chunk.clear();
+        }
+    }
+    if !chunk.is_empty() {
+        f(&chunk);
+    }
+    if done != count {
+        return Err(Fail::Format(FormatError::Truncated {
+            what: "points".into(),
+            got: done,
+            expected: count,
+        }));
+    }
+    Ok(done)
+}
+
+/// ASCII data: the decimals are parsed straight to f64 (as Open3D reads them), not through
+/// the header's `F 4`, so the points are the values the text spells.
+fn stream_ascii<R: BufRead>(
+    mut r: R,
+    columns: [usize; 3],
+    count: u64,
+    f: &mut dyn FnMut(&[[f64; 3]]),
+) -> Result<u64, Fail> {
+    PcdMeta::from_reader(&mut r).map_err(pcd_error)?;
+    let mut chunk = Vec::with_capacity(CHUNK);
+    let mut done = 0u64;
+    let mut line = String::new();
+    let last = columns.iter().copied().max().unwrap_or(0);
+    while done < count {
+        line.clear();
+        if r.read_line(&mut line)? == 0 {
+            break;
+        }
+        let toks: Vec<&str> = line.split_ascii_whitespace().collect();
+        if toks.is_empty() {
+            continue;
+        }
+        if toks.len() <= last {
+            return Err(bad(format!(
+                "point {done}: {} values, x/y/z need {}",
+                toks.len(),
+                last + 1
+            )));
+        }
+        let mut p = [0.0; 3];
+        for (v, &c) in p.iter_mut().zip(&columns) {
+            *v = toks[c]
+                .parse::<f64>()
+                .map_err(|_| bad(format!("point {done}: '{}' is not a number", toks[c])))?;
+        }
+        chunk.push(p);
         done += 1;
         if chunk.len() == CHUNK {
             f(&chunk);

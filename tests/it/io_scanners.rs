@@ -303,3 +303,60 @@ fn bad_inputs_scanner_errors_are_one_clear_line() {
         assert!(!dir.path().join("out.ply").exists());
     }
 }
+
+/// Reading speed of a 1M-point LAS 1.4 (format 6) and its LAZ, circmesh streamed against
+/// laspy's `read` + x/y/z on the same files. `cargo test --release --test it --
+/// --ignored io_las_read_speed --nocapture`.
+#[test]
+#[ignore]
+fn io_las_read_speed_1m_points() {
+    let Some((py, _)) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let script = r#"
+import sys, time, numpy as np, laspy
+out = sys.argv[1]
+n = 1_000_000
+rng = np.random.default_rng(5)
+h = laspy.LasHeader(point_format=6, version="1.4")
+h.scales = np.array([0.001] * 3); h.offsets = np.array([500000.0, 4100000.0, 0.0])
+las = laspy.LasData(h)
+las.x = 512345.0 + rng.uniform(0, 1000, n); las.y = 4123456.0 + rng.uniform(0, 1000, n)
+las.z = 100.0 + rng.uniform(0, 50, n)
+for ext in ("las", "laz"):
+    las.write(f"{out}/big.{ext}")
+for ext in ("las", "laz"):
+    best = 1e9
+    for _ in range(3):
+        t = time.perf_counter(); r = laspy.read(f"{out}/big.{ext}")
+        xyz = np.column_stack([r.x, r.y, r.z]); best = min(best, time.perf_counter() - t)
+    print(f"{ext} {best}")
+"#;
+    let out = std::process::Command::new(&py)
+        .args(["-c", script])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let laspy_times = String::from_utf8_lossy(&out.stdout).to_string();
+    for (ext, line) in ["las", "laz"].iter().zip(laspy_times.lines()) {
+        let path = dir.path().join(format!("big.{ext}"));
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            let mut sum = 0.0;
+            let n = stream_points(&path, &mut |c| sum += c[0][0]).unwrap();
+            assert_eq!(n, 1_000_000);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        let py_s: f64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+        println!(
+            "{ext}: circmesh {:.2} M points/s ({best:.3} s), laspy {:.2} M points/s ({py_s:.3} s)",
+            1.0 / best,
+            1.0 / py_s
+        );
+    }
+}
