@@ -51,17 +51,17 @@ def main(out):
 
     small = sheet(30, 3)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(small))
-    encodings = {"ascii": dict(write_ascii=True), "binary": dict(),
-                 "compressed": dict(compressed=True)}
+    encodings = {"ascii": {"write_ascii": True}, "binary": {},
+                 "compressed": {"compressed": True}}
     for name, kw in encodings.items():
         path = out / f"pcd_{name}.pcd"
         assert o3d.io.write_point_cloud(str(path), cloud, **kw), path
         back = o3d.io.read_point_cloud(str(path))
         save_truth(path, np.asarray(back.points, dtype=np.float64))
 
-    for name, kw in (("cloud.ply", dict()), ("cloud.xyz", dict())):
+    for name in ("cloud.ply", "cloud.xyz"):
         path = out / name
-        assert o3d.io.write_point_cloud(str(path), cloud, **kw), path
+        assert o3d.io.write_point_cloud(str(path), cloud), path
         back = o3d.io.read_point_cloud(str(path))
         gz = out / (name + ".gz")
         with open(path, "rb") as src, gzip.open(gz, "wb") as dst:
