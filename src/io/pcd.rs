@@ -169,9 +169,9 @@ pub(crate) fn stream<R: BufRead>(
         return stream_ascii(r, columns, count, f);
     }
     let reader = DynReader::from_reader(r).map_err(pcd_error)?;
-    let mut chunk = Vec::with_capacity(CHUNK);
-    let mut done = 0u64;
+    let mut out = Batches::default();
     for record in reader {
+        let done = out.done;
         let record = record.map_err(|e| match pcd_error(e) {
             Fail::Format(FormatError::Pcd(msg)) => bad(format!("point {done}: {msg}")),
             other => other,
@@ -184,24 +184,9 @@ pub(crate) fn stream<R: BufRead>(
         let [Some(x), Some(y), Some(z)] = p else {
             return Err(bad(format!("point {done} has no x/y/z values")));
         };
-        chunk.push([x, y, z]);
-        done += 1;
-        if chunk.len() == CHUNK {
-            f(&chunk);
-            chunk.clear();
-        }
+        out.push([x, y, z], f);
     }
-    if !chunk.is_empty() {
-        f(&chunk);
-    }
-    if done != count {
-        return Err(Fail::Format(FormatError::Truncated {
-            what: "points".into(),
-            got: done,
-            expected: count,
-        }));
-    }
-    Ok(done)
+    out.finish(count, f)
 }
 
 /// ASCII data: the decimals are parsed straight to f64 (as Open3D reads them), not through
@@ -213,11 +198,11 @@ fn stream_ascii<R: BufRead>(
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, Fail> {
     PcdMeta::from_reader(&mut r).map_err(pcd_error)?;
-    let mut chunk = Vec::with_capacity(CHUNK);
-    let mut done = 0u64;
+    let mut out = Batches::default();
     let mut line = String::new();
     let last = columns.iter().copied().max().unwrap_or(0);
-    while done < count {
+    while out.done < count {
+        let done = out.done;
         line.clear();
         if r.read_line(&mut line)? == 0 {
             break;
@@ -239,24 +224,42 @@ fn stream_ascii<R: BufRead>(
                 .parse::<f64>()
                 .map_err(|_| bad(format!("point {done}: '{}' is not a number", toks[c])))?;
         }
-        chunk.push(p);
-        done += 1;
-        if chunk.len() == CHUNK {
-            f(&chunk);
-            chunk.clear();
+        out.push(p, f);
+    }
+    out.finish(count, f)
+}
+
+/// Points handed on in chunks of [`CHUNK`], counted against the header's declaration.
+#[derive(Default)]
+struct Batches {
+    chunk: Vec<[f64; 3]>,
+    done: u64,
+}
+
+impl Batches {
+    fn push(&mut self, p: [f64; 3], f: &mut dyn FnMut(&[[f64; 3]])) {
+        self.chunk.push(p);
+        self.done += 1;
+        if self.chunk.len() == CHUNK {
+            f(&self.chunk);
+            self.chunk.clear();
         }
     }
-    if !chunk.is_empty() {
-        f(&chunk);
+
+    /// Hands on the last chunk; a file with fewer points than declared is truncated.
+    fn finish(self, count: u64, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail> {
+        if !self.chunk.is_empty() {
+            f(&self.chunk);
+        }
+        if self.done != count {
+            return Err(Fail::Format(FormatError::Truncated {
+                what: "points".into(),
+                got: self.done,
+                expected: count,
+            }));
+        }
+        Ok(self.done)
     }
-    if done != count {
-        return Err(Fail::Format(FormatError::Truncated {
-            what: "points".into(),
-            got: done,
-            expected: count,
-        }));
-    }
-    Ok(done)
 }
 
 /// Reads every point of a PCD file.

@@ -3,7 +3,7 @@
 //! line on stderr that names the problem, no panic text, and no output (nor temporary) file; a
 //! "works" row compares the faces with those of the same cloud in its plain form.
 
-use crate::common::cli::run as circmesh;
+use crate::common::cli::mesh_cpu as mesh;
 use circmesh::io::{read_mesh, read_points};
 use circmesh::mesh::check_mesh;
 use std::path::{Path, PathBuf};
@@ -12,21 +12,6 @@ use std::process::Output;
 fn kitten() -> Vec<[f64; 3]> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");
     read_points(&p).unwrap().points
-}
-
-/// Runs `mesh input -o output --backend cpu -q extra...` and returns the process output.
-fn mesh(input: &Path, output: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "mesh",
-        input.to_str().unwrap(),
-        "-o",
-        output.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    circmesh(&args)
 }
 
 /// Asserts the one-line error contract, and that `dir` holds nothing but `keep`.

@@ -2,20 +2,10 @@
 //! stretches the tile grid: it is refused with its count and index, or, with
 //! `--drop-outliers`, left out, giving exactly the faces of the cloud without it.
 
+use crate::common::cli::mesh_cpu as mesh;
 use circmesh::io::{read_mesh, read_points, write_mesh};
 use circmesh::mesh::Mesh;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn mesh(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
-        .args(["--backend", "cpu", "-q"])
-        .args(extra)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .unwrap()
-}
 
 fn write_points(path: &Path, vertices: Vec<[f64; 3]>) {
     write_mesh(

@@ -3,7 +3,7 @@
 //! unchanged, in memory, in tiles and out of core; an output name circmesh cannot write is a
 //! usage error before any work.
 
-use crate::common::cli::run as circmesh;
+use crate::common::cli::{mesh_cpu, run as circmesh};
 use circmesh::io::{read_mesh, write_mesh};
 use circmesh::mesh::Mesh;
 use std::path::Path;
@@ -69,17 +69,7 @@ fn utm_coordinates_are_written_exactly_in_every_mode() {
         ("whole.obj", vec!["--tile-points", "0"]),
     ] {
         let out = dir.path().join(name);
-        let mut args = vec![
-            "mesh",
-            input.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--backend",
-            "cpu",
-            "-q",
-        ];
-        args.extend(extra);
-        let r = circmesh(&args);
+        let r = mesh_cpu(&input, &out, &extra);
         assert!(
             r.status.success(),
             "{name}: {}",

@@ -9,7 +9,7 @@
 //! ~/.cache/circmesh-venv/bin/python). Without one the fixture tests are skipped, as the
 //! metrics cross-check is; when `CIRCMESH_PYTHON` is set they must run.
 
-use crate::common::cli::run as circmesh;
+use crate::common::cli::{mesh_cpu, run as circmesh};
 use circmesh::io::{
     declared_points, read_input_from_bytes, read_mesh, read_points, stream_points,
     stream_points_from_bytes, InputError,
@@ -180,17 +180,7 @@ fn io_laz_meshes_end_to_end_with_exact_vertices() {
         ),
     ] {
         let out = dir.join(name);
-        let mut args = vec![
-            "mesh",
-            input.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--backend",
-            "cpu",
-            "-q",
-        ];
-        args.extend(extra);
-        let r = circmesh(&args);
+        let r = mesh_cpu(&input, &out, &extra);
         assert!(
             r.status.success(),
             "{name}: {}",

@@ -3,18 +3,12 @@
 //! hold, or more points than a mesh can index, is refused before anything is allocated; a
 //! model path that is a device or a huge file is refused before it is read.
 
+use crate::common::cli::mesh_cpu as mesh;
 use crate::common::cli::run as circmesh;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::process::Output;
 use std::time::{Duration, Instant};
-
-fn mesh(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec!["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()];
-    args.extend_from_slice(&["--backend", "cpu", "-q"]);
-    args.extend_from_slice(extra);
-    circmesh(&args)
-}
 
 fn assert_one_line(run: &Output, words: &[&str]) {
     let err = String::from_utf8_lossy(&run.stderr);
