@@ -33,6 +33,7 @@ mod output_targets;
 mod process_exits;
 mod reader_limits;
 mod resume_identity;
+mod run_entry;
 mod stream_ownership;
 mod tiling_cli;
 mod tiling_resume;
