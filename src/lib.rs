@@ -17,7 +17,7 @@ pub mod progress;
 pub mod run;
 pub mod tiling;
 
-pub use pipeline::{check_output_path, mesh_cloud, MeshError, MeshOptions, MeshSummary};
+pub use pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
 pub use run::{mesh_file, Decomposition, RunOptions, RunSummary};
 pub use tiling::{mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
 

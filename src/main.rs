@@ -8,8 +8,8 @@ use circmesh::model::shipped::load_or_shipped;
 use circmesh::model::Model;
 use circmesh::progress::{say, Progress, Verbosity};
 use circmesh::{io, RunSummary};
-use clap::Parser;
-use cli::{BackendArg, Cli, Command, EvalArgs, InfoArgs, MeshArgs};
+use clap::{Parser, ValueEnum};
+use cli::{Cli, Command, EvalArgs, InfoArgs, MeshArgs};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -73,7 +73,14 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         |w: &str| say(&format!("circmesh: warning: {w}")),
         |note: &str| progress.detail(note),
     )
-    .map_err(|e| format!("--backend {}: {e}", backend_name(args.backend)))?;
+    .map_err(|e| {
+        // the value as typed on the command line (clap's name for it)
+        let name = args
+            .backend
+            .to_possible_value()
+            .map(|v| v.get_name().to_owned());
+        format!("--backend {}: {e}", name.unwrap_or_default())
+    })?;
     let mut opts = args.run_options();
     opts.tiles.abort_after_tiles = test_hook("CIRCMESH_TEST_ABORT_AFTER_TILES");
     let summary = circmesh::mesh_file(
@@ -98,14 +105,6 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
         say(&format!("circmesh: {summary}"));
     }
     Ok(())
-}
-
-fn backend_name(b: BackendArg) -> &'static str {
-    match b {
-        BackendArg::Auto => "auto",
-        BackendArg::Cpu => "cpu",
-        BackendArg::Gpu => "gpu",
-    }
 }
 
 /// Test hooks are environment variables read here, never inside the library: the tests set

@@ -11,9 +11,6 @@ use crate::progress::{Progress, StageTimes};
 use std::fmt;
 use std::time::Instant;
 
-// The output-path checks live with the writer (io); callers of the pipeline find them here.
-pub use crate::io::{check_output_is_not_input, check_output_path};
-
 /// Options of one meshing run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshOptions {

@@ -110,8 +110,8 @@ pub fn mesh_file(
     progress: &Progress,
 ) -> Result<RunSummary, MeshError> {
     // fail on an unwritable destination before the (long) meshing, not after it
-    crate::check_output_path(output)?;
-    crate::pipeline::check_output_is_not_input(input, output)?;
+    crate::io::check_output_path(output)?;
+    crate::io::check_output_is_not_input(input, output)?;
     let tiles_allowed = match route(input, opts)? {
         Route::OutOfCore => {
             let summary =
