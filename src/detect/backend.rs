@@ -43,7 +43,7 @@ impl Backend {
         choice: BackendChoice,
         model: Model,
         opts: &BackendOptions,
-        warn: impl Fn(&str) + Send + Sync + Clone + 'static,
+        warn: impl Fn(&str) + Send + Sync + 'static,
         note: impl Fn(&str),
     ) -> Result<Backend, GpuError> {
         match choice {
