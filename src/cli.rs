@@ -28,6 +28,8 @@ pub enum Command {
     Eval(EvalArgs),
     /// Describe a point cloud, mesh or model file.
     Info(InfoArgs),
+    /// Watch a `--stream DIR` run in a web browser as its tiles appear, or look at a mesh.
+    View(ViewArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -118,6 +120,21 @@ pub struct EvalArgs {
 pub struct InfoArgs {
     /// A point cloud, mesh, or .onnx model file.
     pub file: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// A `--stream` directory (of a finished or a running `circmesh mesh`), or a mesh file.
+    pub path: PathBuf,
+    /// Port to listen on (0: any free port; the address is printed).
+    #[arg(long, default_value_t = 8000)]
+    pub port: u16,
+    /// Address to listen on; the default serves this machine only.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Open the page in the default browser.
+    #[arg(long)]
+    pub open: bool,
 }
 
 /// `--threshold`: a probability strictly between 0 and 1 (a usage error otherwise, exit 2).

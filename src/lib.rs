@@ -16,6 +16,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod run;
 pub mod tiling;
+pub mod view;
 
 pub use pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
 pub use run::{mesh_file, Decomposition, RunOptions, RunSummary};

@@ -9,7 +9,7 @@ use circmesh::model::Model;
 use circmesh::progress::{say, Progress, Verbosity};
 use circmesh::{io, RunSummary};
 use clap::{Parser, ValueEnum};
-use cli::{Cli, Command, EvalArgs, InfoArgs, MeshArgs};
+use cli::{Cli, Command, EvalArgs, InfoArgs, MeshArgs, ViewArgs};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Mesh(args) => run_mesh(args),
         Command::Eval(args) => run_eval(args),
         Command::Info(args) => run_info(args),
+        Command::View(args) => run_view(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -168,5 +169,24 @@ fn run_info(args: InfoArgs) -> CmdResult {
     } else {
         print_out(io::info(&args.file)?)?;
     }
+    Ok(())
+}
+
+/// `circmesh view`: binds the server, prints where it is, serves until interrupted.
+fn run_view(args: ViewArgs) -> CmdResult {
+    let viewer = circmesh::view::Viewer::bind(&args.path, args.bind, args.port)?;
+    let url = viewer.url();
+    print_out(format_args!(
+        "circmesh view: {} at {url} (Ctrl-C to stop)",
+        args.path.display()
+    ))?;
+    if args.open {
+        if let Err(e) = open::that_detached(&url) {
+            say(&format!(
+                "circmesh view: cannot open a browser ({e}); open {url} yourself"
+            ));
+        }
+    }
+    viewer.serve();
     Ok(())
 }

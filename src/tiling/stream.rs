@@ -63,6 +63,9 @@ pub struct TileStreamer {
     resumed: Vec<bool>,
     /// Halo widths of the resumed run.
     saved_halos: Option<Vec<u32>>,
+    /// When this run (or this resumed part of it) started: the manifest's `elapsed_s`, from
+    /// which a watcher estimates the time left.
+    started: std::time::Instant,
 }
 
 const STATE_DIR: &str = ".state";
@@ -126,6 +129,7 @@ impl TileStreamer {
             },
             resumed: vec![false; plan.tiles.len()],
             saved_halos: None,
+            started: std::time::Instant::now(),
         };
         let adopted = match (&old, resume) {
             (Some(old), true) => s.adopt_saved_run(old),
@@ -333,7 +337,18 @@ impl TileStreamer {
     }
 
     fn write_manifest(&self) -> io::Result<()> {
-        let json = serde_json::to_vec_pretty(&self.manifest).map_err(io::Error::other)?;
+        #[derive(serde::Serialize)]
+        struct Written<'a> {
+            #[serde(flatten)]
+            manifest: &'a Manifest,
+            /// Seconds since this run started.
+            elapsed_s: f64,
+        }
+        let written = Written {
+            manifest: &self.manifest,
+            elapsed_s: self.started.elapsed().as_secs_f64(),
+        };
+        let json = serde_json::to_vec_pretty(&written).map_err(io::Error::other)?;
         write_atomically(&self.dir.join("manifest.json"), |w| w.write_all(&json))
     }
 }

@@ -1,0 +1,260 @@
+// circmesh view: polls the stream's manifest, adds each final tile as it appears, draws the
+// boundary and non-manifold edges of what is final so far. Display only: tiles arrive
+// decimated to a face budget (?faces=N, total), the mesh files are never changed.
+'use strict';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+const FACE_BUDGET = Number(params.get('faces') || 4000000);
+const POLL_MS = Number(params.get('poll') || 1000);
+const BENCH_FRAMES = Number(params.get('bench') || 30);
+
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+renderer.setSize(window.innerWidth, window.innerHeight);
+document.body.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x20242a);
+const camera = new THREE.PerspectiveCamera(45, window.innerWidth / window.innerHeight, 1e-3, 1e7);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 0.65));
+const sun = new THREE.DirectionalLight(0xffffff, 0.55);
+sun.position.set(0.3, 0.5, 1);
+camera.add(sun);
+scene.add(camera);
+const controls = new THREE.OrbitControls(camera, renderer.domElement);
+controls.addEventListener('change', render);
+
+const tiles = new Map(); // id -> { group, entry, drawn, doneSeen }
+let edgeLines = { boundary: null, nonmanifold: null, perTile: new Map() };
+let finalSeen = -1;
+let fitted = false;
+let benchDone = false;
+let doneSeen = false;
+
+function render() { renderer.render(scene, camera); }
+window.addEventListener('resize', () => {
+  camera.aspect = window.innerWidth / window.innerHeight;
+  camera.updateProjectionMatrix();
+  renderer.setSize(window.innerWidth, window.innerHeight);
+  render();
+});
+
+function tileColour(id) {
+  const c = new THREE.Color();
+  c.setHSL(((id * 0.618033988749895) % 1 + 1) % 1, 0.55, 0.58);
+  return c;
+}
+
+function materials(id) {
+  const mode = $('colour').value;
+  if (mode === 'normal') return [new THREE.MeshNormalMaterial({ flatShading: true, side: THREE.DoubleSide })];
+  if (mode === 'winding') {
+    return [new THREE.MeshPhongMaterial({ color: 0x4a90d9, flatShading: true, side: THREE.FrontSide }),
+            new THREE.MeshPhongMaterial({ color: 0xd94a4a, flatShading: true, side: THREE.BackSide })];
+  }
+  return [new THREE.MeshPhongMaterial({ color: tileColour(id), flatShading: true, side: THREE.DoubleSide })];
+}
+
+function tileGroup(id, geometry) {
+  const g = new THREE.Group();
+  for (const m of materials(id)) {
+    const mesh = new THREE.Mesh(geometry, m);
+    mesh.userData.tile = id;
+    g.add(mesh);
+  }
+  return g;
+}
+
+function parseTile(buf) {
+  const head = new DataView(buf, 0, 16);
+  const magic = String.fromCharCode(...new Uint8Array(buf, 0, 4));
+  if (magic !== 'CMV1') throw new Error('not a tile buffer');
+  const nv = head.getUint32(4, true), nf = head.getUint32(8, true), full = head.getUint32(12, true);
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(buf, 16, nv * 3), 3));
+  geometry.setIndex(new THREE.BufferAttribute(new Uint32Array(buf, 16 + nv * 12, nf * 3), 1));
+  geometry.computeBoundingSphere();
+  return { geometry, faces: nf, full };
+}
+
+async function loadTile(entry, totalPoints) {
+  const share = totalPoints > 0 ? entry.points / totalPoints : 1;
+  const budget = Math.max(2000, Math.floor(FACE_BUDGET * share));
+  const r = await fetch(`api/tile/${entry.id}?faces=${budget}`, { cache: 'no-store' });
+  if (!r.ok) throw new Error(`tile ${entry.id}: ${(await r.text()).trim()}`);
+  const t = parseTile(await r.arrayBuffer());
+  const old = tiles.get(entry.id);
+  if (old) { scene.remove(old.group); old.group.children[0].geometry.dispose(); }
+  const group = tileGroup(entry.id, t.geometry);
+  scene.add(group);
+  tiles.set(entry.id, { group, entry, drawn: t.faces, full: t.full });
+}
+
+function segments(buf) {
+  const dv = new DataView(buf);
+  if (String.fromCharCode(...new Uint8Array(buf, 0, 4)) !== 'CME1') throw new Error('not an edge buffer');
+  const nb = dv.getUint32(4, true), nn = dv.getUint32(8, true);
+  const make = (first, n) => {
+    const pos = new Float32Array(n * 6);
+    const owner = new Uint32Array(n);
+    for (let i = 0; i < n; i++) {
+      const o = 12 + (first + i) * 28;
+      for (let k = 0; k < 6; k++) pos[i * 6 + k] = dv.getFloat32(o + 4 * k, true);
+      owner[i] = dv.getUint32(o + 24, true);
+    }
+    return { pos, owner, n };
+  };
+  return { boundary: make(0, nb), nonmanifold: make(nb, nn) };
+}
+
+function lines(s, colour) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(s.pos, 3));
+  const l = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: colour, depthTest: true }));
+  l.renderOrder = 1;
+  return l;
+}
+
+async function loadEdges() {
+  const r = await fetch('api/edges', { cache: 'no-store' });
+  if (!r.ok) return;
+  const s = segments(await r.arrayBuffer());
+  for (const k of ['boundary', 'nonmanifold']) {
+    if (edgeLines[k]) { scene.remove(edgeLines[k]); edgeLines[k].geometry.dispose(); }
+  }
+  edgeLines.boundary = lines(s.boundary, 0xff3030);
+  edgeLines.nonmanifold = lines(s.nonmanifold, 0xffff00);
+  edgeLines.boundary.visible = $('show-boundary').checked;
+  edgeLines.nonmanifold.visible = $('show-nonmanifold').checked;
+  scene.add(edgeLines.boundary, edgeLines.nonmanifold);
+  edgeLines.perTile = new Map();
+  for (const id of s.boundary.owner) edgeLines.perTile.set(id, (edgeLines.perTile.get(id) || 0) + 1);
+  $('boundary').textContent = s.boundary.n.toLocaleString('en');
+  $('nonmanifold').textContent = s.nonmanifold.n.toLocaleString('en');
+}
+
+function fit(m) {
+  const o = m.grid.origin;
+  const box = new THREE.Box3();
+  for (const t of m.tiles) {
+    box.expandByPoint(new THREE.Vector3(t.min[0] - o[0], t.min[1] - o[1], t.min[2] - o[2]));
+    box.expandByPoint(new THREE.Vector3(t.max[0] - o[0], t.max[1] - o[1], t.max[2] - o[2]));
+  }
+  const c = box.getCenter(new THREE.Vector3());
+  const r = box.getSize(new THREE.Vector3()).length() / 2 || 1;
+  controls.target.copy(c);
+  camera.position.copy(c).add(new THREE.Vector3(0.6, -1.2, 0.9).normalize().multiplyScalar(r * 2.6));
+  camera.up.set(0, 0, 1);
+  camera.near = r / 1000; camera.far = r * 100;
+  camera.updateProjectionMatrix();
+  controls.update();
+}
+
+function seconds(s) {
+  if (!isFinite(s)) return '–';
+  return s >= 90 ? `${Math.floor(s / 60)} min ${Math.round(s % 60)} s` : `${s.toFixed(1)} s`;
+}
+
+function panel(m) {
+  const finals = m.tiles.filter((t) => t.state === 'final');
+  const total = m.tiles.reduce((s, t) => s + t.points, 0);
+  const done = finals.reduce((s, t) => s + t.points, 0);
+  $('tiles-shown').textContent = tiles.size;
+  $('tiles-final').textContent = m.final_tiles;
+  $('tiles-total').textContent = m.total_tiles;
+  $('points').textContent = `${done.toLocaleString('en')} of ${total.toLocaleString('en')} in final tiles`;
+  $('faces').textContent = Number(m.total_faces).toLocaleString('en');
+  let drawn = 0;
+  for (const t of tiles.values()) drawn += t.drawn;
+  $('faces-drawn').textContent = drawn.toLocaleString('en');
+  if (m.elapsed_s !== undefined) {
+    $('elapsed').textContent = seconds(m.elapsed_s);
+    $('eta').textContent = m.done ? 'done' : done > 0 ? seconds(m.elapsed_s * (total - done) / done) : '–';
+  }
+  $('status').textContent = m.done ? 'finished' : 'running';
+  document.body.dataset.state = m.done ? 'done' : 'running';
+}
+
+async function serverClock() {
+  const r = await fetch('api/clock', { cache: 'no-store' });
+  return Number(await r.text()) / 1000;
+}
+
+async function measureFrames() {
+  // each frame drawn and read back (readPixels waits for the GPU), the camera turning; timed
+  // against the server's clock, since a headless browser on virtual time has a frozen page clock
+  const gl = renderer.getContext();
+  const px = new Uint8Array(4);
+  const t0 = await serverClock();
+  for (let i = 0; i < BENCH_FRAMES; i++) {
+    camera.position.sub(controls.target).applyAxisAngle(camera.up, 0.05).add(controls.target);
+    camera.lookAt(controls.target);
+    render();
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+  }
+  const t1 = await serverClock();
+  $('frame-ms').textContent = ((t1 - t0) / BENCH_FRAMES).toFixed(1);
+  document.body.dataset.frames = 'measured';
+}
+
+async function poll() {
+  try {
+    const r = await fetch('api/manifest', { cache: 'no-store' });
+    if (!r.ok) { $('status').textContent = `waiting: ${(await r.text()).trim()}`; return schedule(); }
+    const m = await r.json();
+    if (!fitted && m.tiles.length) { fit(m); fitted = true; }
+    const totalPoints = m.tiles.reduce((s, t) => s + t.points, 0);
+    const rewrite = m.done && !doneSeen; // final windings were applied to every tile
+    for (const t of m.tiles) {
+      if (t.state !== 'final' || !t.file) continue;
+      if (!tiles.has(t.id) || rewrite) await loadTile(t, totalPoints);
+    }
+    doneSeen = m.done;
+    if (m.final_tiles !== finalSeen || rewrite) { await loadEdges(); finalSeen = m.final_tiles; }
+    panel(m);
+    render();
+    if (m.done && tiles.size === m.final_tiles) {
+      if (!benchDone) { benchDone = true; await measureFrames(); render(); }
+      return; // nothing will change any more
+    }
+  } catch (e) {
+    $('status').textContent = `error: ${e.message}`;
+  }
+  schedule();
+}
+function schedule() { setTimeout(poll, POLL_MS); }
+
+function restyle() {
+  for (const [id, t] of tiles) {
+    const geometry = t.group.children[0].geometry;
+    scene.remove(t.group);
+    t.group = tileGroup(id, geometry);
+    scene.add(t.group);
+  }
+  render();
+}
+$('colour').addEventListener('change', restyle);
+$('show-boundary').addEventListener('change', (e) => { if (edgeLines.boundary) edgeLines.boundary.visible = e.target.checked; render(); });
+$('show-nonmanifold').addEventListener('change', (e) => { if (edgeLines.nonmanifold) edgeLines.nonmanifold.visible = e.target.checked; render(); });
+$('screenshot').addEventListener('click', () => {
+  render();
+  const a = $('download');
+  a.href = renderer.domElement.toDataURL('image/png');
+  a.textContent = 'save picture';
+  a.click();
+});
+renderer.domElement.addEventListener('click', (ev) => {
+  const ray = new THREE.Raycaster();
+  ray.setFromCamera(new THREE.Vector2((ev.clientX / window.innerWidth) * 2 - 1, -(ev.clientY / window.innerHeight) * 2 + 1), camera);
+  const meshes = [];
+  for (const t of tiles.values()) meshes.push(t.group.children[0]);
+  const hit = ray.intersectObjects(meshes)[0];
+  if (!hit) return;
+  const t = tiles.get(hit.object.userData.tile);
+  const e = t.entry;
+  $('tile-info').textContent = `tile ${e.id} (${e.file})\npoints ${e.points}, vertices ${e.vertices}\n` +
+    `faces ${e.faces} (${t.drawn} drawn), halo ${e.halo_cells} cells\n` +
+    `boundary edges ${edgeLines.perTile.get(e.id) || 0}`;
+});
+
+poll();
