@@ -38,3 +38,4 @@ mod stream_ownership;
 mod tiling_cli;
 mod tiling_resume;
 mod tiling_seams;
+mod view;
