@@ -257,4 +257,7 @@ renderer.domElement.addEventListener('click', (ev) => {
     `boundary edges ${edgeLines.perTile.get(e.id) || 0}`;
 });
 
+// the controls' starting values can come from the URL (?colour=normal&boundary=0&nonmanifold=0)
+if (params.has('colour')) $('colour').value = params.get('colour');
+for (const k of ['boundary', 'nonmanifold']) if (params.get(k) === '0') $(`show-${k}`).checked = false;
 poll();
