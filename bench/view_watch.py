@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tiling_bench import ROOT, sample, scene
 
 CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--use-angle=swiftshader",
-            "--enable-unsafe-swiftshader", "--window-size=1200,800", "--virtual-time-budget=60000"]
+            "--enable-unsafe-swiftshader", "--window-size=1200,800", "--virtual-time-budget=20000"]
 
 
 def shown(dom, key):
@@ -69,9 +69,10 @@ def main():
         time.sleep(0.5)
     view = subprocess.Popen([a.bin, "view", str(stream), "--port", "0"], stdout=subprocess.PIPE, text=True,
                             env=env)
-    url = re.search(r"http://\S+", view.stdout.readline()).group(0)
+    # one poll per look: the page loads what is final, draws once, and is photographed
+    url = re.search(r"http://\S+", view.stdout.readline()).group(0) + "?poll=60000"
     if a.faces:
-        url += f"?faces={a.faces}"
+        url += f"&faces={a.faces}"
     rows = []
     k = 0
     try:

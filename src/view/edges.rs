@@ -89,14 +89,31 @@ pub fn classify(tiles: &[(u32, &TileEdges)], origin: DVec3) -> (Vec<Segment>, Ve
     (boundary, nonmanifold)
 }
 
-/// `CME1`, boundary count, non-manifold count (u32), then per segment 6 f32 and the tile as
-/// u32, boundary first.
-pub fn encode(boundary: &[Segment], nonmanifold: &[Segment]) -> Vec<u8> {
-    let mut b = Vec::with_capacity(12 + 28 * (boundary.len() + nonmanifold.len()));
+/// Every k-th segment, so that at most `max` are drawn, spread over the whole scene.
+fn thinned(segments: &[Segment], max: usize) -> impl Iterator<Item = &Segment> {
+    let step = segments.len().div_ceil(max.max(1)).max(1);
+    segments.iter().step_by(step)
+}
+
+/// `CME1`, boundary and non-manifold counts, then the counts of segments that follow (at most
+/// `max` of each kind), then per segment 6 f32 and the tile as u32, boundary first; all u32
+/// little-endian.
+pub fn encode(boundary: &[Segment], nonmanifold: &[Segment], max: usize) -> Vec<u8> {
+    let (b_sent, n_sent): (Vec<_>, Vec<_>) = (
+        thinned(boundary, max).collect(),
+        thinned(nonmanifold, max).collect(),
+    );
+    let mut b = Vec::with_capacity(20 + 28 * (b_sent.len() + n_sent.len()));
     b.extend_from_slice(b"CME1");
-    b.extend_from_slice(&(boundary.len() as u32).to_le_bytes());
-    b.extend_from_slice(&(nonmanifold.len() as u32).to_le_bytes());
-    for s in boundary.iter().chain(nonmanifold) {
+    for n in [
+        boundary.len(),
+        nonmanifold.len(),
+        b_sent.len(),
+        n_sent.len(),
+    ] {
+        b.extend_from_slice(&(n as u32).to_le_bytes());
+    }
+    for s in b_sent.into_iter().chain(n_sent) {
         b.extend(s.a.iter().chain(&s.b).flat_map(|x| x.to_le_bytes()));
         b.extend_from_slice(&s.tile.to_le_bytes());
     }
@@ -123,6 +140,22 @@ mod tests {
         // with only the first tile, the diagonal is open for now
         let (bd, _) = classify(&[(0, &a)], DVec3::ZERO);
         assert_eq!(bd.len(), 3);
+    }
+
+    #[test]
+    fn encoding_thins_segments_but_keeps_the_counts() {
+        let s = |i: u32| Segment {
+            a: [i as f32; 3],
+            b: [0.0; 3],
+            tile: i,
+        };
+        let boundary: Vec<_> = (0..10).map(s).collect();
+        let b = encode(&boundary, &[s(7)], 3);
+        let word = |o: usize| u32::from_le_bytes(b[o..o + 4].try_into().unwrap());
+        assert_eq!([word(4), word(8), word(12), word(16)], [10, 1, 3, 1]);
+        assert_eq!(b.len(), 20 + 28 * 4);
+        // tiles of the boundary segments sent: 0, 4, 8
+        assert_eq!([word(20 + 24), word(48 + 24), word(76 + 24)], [0, 4, 8]);
     }
 
     #[test]

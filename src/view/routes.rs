@@ -48,7 +48,7 @@ pub fn respond(source: &Source, url: &str) -> Reply {
         "/api/manifest" => source
             .manifest()
             .map(|m| Reply::ok("application/json", serde_json::to_vec(&m).expect("json"))),
-        "/api/edges" => edges(source),
+        "/api/edges" => edges(source, query),
         "/api/clock" => Ok(Reply::ok("text/plain", clock_us().to_string().into_bytes())),
         _ => match (
             path.strip_prefix("/assets/"),
@@ -93,21 +93,32 @@ fn origin(manifest: &Value) -> DVec3 {
 
 fn tile(source: &Source, id: &str, query: &str) -> Result<Reply, Refusal> {
     let id: u64 = id.parse().map_err(|_| not_found(id))?;
-    let max_faces = query
-        .split('&')
-        .find_map(|kv| kv.strip_prefix("faces="))
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(DEFAULT_TILE_FACES);
+    let max_faces = query_number(query, "faces=").unwrap_or(DEFAULT_TILE_FACES);
     let manifest = source.manifest()?;
     let t = source.tile(&manifest, id)?;
     let d = display_mesh(&t.vertices, &t.faces, origin(&manifest), max_faces);
     Ok(Reply::ok("application/octet-stream", encode(&d)))
 }
 
-fn edges(source: &Source) -> Result<Reply, Refusal> {
+/// Segments drawn of each kind when the page does not say: a scan with holes everywhere has
+/// millions of boundary edges, more than a browser draws smoothly.
+const DEFAULT_MAX_SEGMENTS: usize = 400_000;
+
+fn edges(source: &Source, query: &str) -> Result<Reply, Refusal> {
+    let max = query_number(query, "max=").unwrap_or(DEFAULT_MAX_SEGMENTS);
     let manifest = source.manifest()?;
     let tiles = source.final_tile_edges(&manifest)?;
     let refs: Vec<_> = tiles.iter().map(|(i, e)| (*i, e.as_ref())).collect();
     let (b, n) = classify(&refs, origin(&manifest));
-    Ok(Reply::ok("application/octet-stream", encode_edges(&b, &n)))
+    Ok(Reply::ok(
+        "application/octet-stream",
+        encode_edges(&b, &n, max),
+    ))
+}
+
+fn query_number(query: &str, key: &str) -> Option<usize> {
+    query
+        .split('&')
+        .find_map(|kv| kv.strip_prefix(key))
+        .and_then(|n| n.parse().ok())
 }

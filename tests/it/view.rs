@@ -156,7 +156,11 @@ fn edges_drawn_are_the_output_meshes_boundary() {
     assert_eq!(&r.body[..4], b"CME1");
     assert_eq!(u32_at(&r.body, 4), boundary);
     assert_eq!(u32_at(&r.body, 8), nonmanifold);
-    assert_eq!(r.body.len(), 12 + 28 * (boundary + nonmanifold));
+    assert_eq!(r.body.len(), 20 + 28 * (boundary + nonmanifold));
+    // thinned for drawing, the totals unchanged
+    let r = respond(&Source::open(&stream).unwrap(), "/api/edges?max=10");
+    assert_eq!(u32_at(&r.body, 4), boundary);
+    assert!(u32_at(&r.body, 12) <= 10);
     // the same numbers for the finished mesh file shown alone
     let file = Source::open(&tmp.path().join("out.ply")).unwrap();
     let r = respond(&file, "/api/edges");

@@ -8,6 +8,7 @@ const params = new URLSearchParams(location.search);
 const FACE_BUDGET = Number(params.get('faces') || 4000000);
 const POLL_MS = Number(params.get('poll') || 1000);
 const BENCH_FRAMES = Number(params.get('bench') || 30);
+const MAX_SEGMENTS = Number(params.get('segments') || 400000);
 
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio);
@@ -93,18 +94,20 @@ async function loadTile(entry, totalPoints) {
 function segments(buf) {
   const dv = new DataView(buf);
   if (String.fromCharCode(...new Uint8Array(buf, 0, 4)) !== 'CME1') throw new Error('not an edge buffer');
+  // totals, then how many segments of each kind were sent (the server thins big sets)
   const nb = dv.getUint32(4, true), nn = dv.getUint32(8, true);
-  const make = (first, n) => {
+  const sb = dv.getUint32(12, true), sn = dv.getUint32(16, true);
+  const make = (first, n, total) => {
     const pos = new Float32Array(n * 6);
     const owner = new Uint32Array(n);
     for (let i = 0; i < n; i++) {
-      const o = 12 + (first + i) * 28;
+      const o = 20 + (first + i) * 28;
       for (let k = 0; k < 6; k++) pos[i * 6 + k] = dv.getFloat32(o + 4 * k, true);
       owner[i] = dv.getUint32(o + 24, true);
     }
-    return { pos, owner, n };
+    return { pos, owner, n: total, sent: n };
   };
-  return { boundary: make(0, nb), nonmanifold: make(nb, nn) };
+  return { boundary: make(0, sb, nb), nonmanifold: make(sb, sn, nn) };
 }
 
 function lines(s, colour) {
@@ -116,7 +119,7 @@ function lines(s, colour) {
 }
 
 async function loadEdges() {
-  const r = await fetch('api/edges', { cache: 'no-store' });
+  const r = await fetch(`api/edges?max=${MAX_SEGMENTS}`, { cache: 'no-store' });
   if (!r.ok) return;
   const s = segments(await r.arrayBuffer());
   for (const k of ['boundary', 'nonmanifold']) {
@@ -129,8 +132,9 @@ async function loadEdges() {
   scene.add(edgeLines.boundary, edgeLines.nonmanifold);
   edgeLines.perTile = new Map();
   for (const id of s.boundary.owner) edgeLines.perTile.set(id, (edgeLines.perTile.get(id) || 0) + 1);
-  $('boundary').textContent = s.boundary.n.toLocaleString('en');
-  $('nonmanifold').textContent = s.nonmanifold.n.toLocaleString('en');
+  const thin = (k) => (s[k].sent < s[k].n ? ` (${s[k].sent.toLocaleString('en')} drawn)` : '');
+  $('boundary').textContent = s.boundary.n.toLocaleString('en') + thin('boundary');
+  $('nonmanifold').textContent = s.nonmanifold.n.toLocaleString('en') + thin('nonmanifold');
 }
 
 function fit(m) {
@@ -205,14 +209,15 @@ async function poll() {
     if (!fitted && m.tiles.length) { fit(m); fitted = true; }
     const totalPoints = m.tiles.reduce((s, t) => s + t.points, 0);
     const rewrite = m.done && !doneSeen; // final windings were applied to every tile
+    let changed = rewrite;
     for (const t of m.tiles) {
       if (t.state !== 'final' || !t.file) continue;
-      if (!tiles.has(t.id) || rewrite) await loadTile(t, totalPoints);
+      if (!tiles.has(t.id) || rewrite) { await loadTile(t, totalPoints); changed = true; }
     }
     doneSeen = m.done;
     if (m.final_tiles !== finalSeen || rewrite) { await loadEdges(); finalSeen = m.final_tiles; }
     panel(m);
-    render();
+    if (changed) render(); // drawing a big scene in a software renderer takes seconds
     if (m.done && tiles.size === m.final_tiles) {
       if (!benchDone) { benchDone = true; await measureFrames(); render(); }
       return; // nothing will change any more
@@ -254,7 +259,7 @@ renderer.domElement.addEventListener('click', (ev) => {
   const e = t.entry;
   $('tile-info').textContent = `tile ${e.id} (${e.file})\npoints ${e.points}, vertices ${e.vertices}\n` +
     `faces ${e.faces} (${t.drawn} drawn), halo ${e.halo_cells} cells\n` +
-    `boundary edges ${edgeLines.perTile.get(e.id) || 0}`;
+    `boundary edges drawn ${edgeLines.perTile.get(e.id) || 0}`;
 });
 
 // the controls' starting values can come from the URL (?colour=normal&boundary=0&nonmanifold=0)
