@@ -270,6 +270,19 @@ fn headless(browser: &str, url: &str, what: &str) -> Vec<u8> {
     out.stdout
 }
 
+/// 12,345 as the page prints it.
+fn format_thousands(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// The text of the element with this id in a dumped DOM.
 fn shown(dom: &str, id: &str) -> String {
     let start = dom
@@ -323,6 +336,14 @@ fn headless_chromium_shows_tiles_as_the_run_adds_them() {
     assert_eq!(shown(&dom, "boundary"), "0");
     let frame_ms: f64 = shown(&dom, "frame-ms").parse().unwrap();
     assert!(frame_ms > 0.0, "frames timed against the server clock");
+    let faces = manifest(&stream)["total_faces"].as_u64().unwrap();
+    assert_eq!(shown(&dom, "faces-drawn"), format_thousands(faces));
+    // a frame budget no renderer meets: the page draws fewer faces (the files stay)
+    let slow = format!("{}?target_ms=0.001", server.url);
+    let dom = String::from_utf8(headless(browser, &slow, "--dump-dom")).unwrap();
+    let drawn: u64 = shown(&dom, "faces-drawn").replace(',', "").parse().unwrap();
+    assert!(drawn < faces / 2, "{drawn} of {faces} faces drawn");
+    assert_eq!(shown(&dom, "tiles-shown"), total.to_string());
     // the picture is not blank: many pixels differ from the background
     let shot = tmp.path().join("shot.png");
     headless(

@@ -5,7 +5,10 @@
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
-const FACE_BUDGET = Number(params.get('faces') || 4000000);
+let faceBudget = Number(params.get('faces') || 4000000);
+// a frame slower than this makes the page draw fewer faces (unless ?faces=N fixes the budget)
+const TARGET_MS = Number(params.get('target_ms') || 100);
+const MIN_BUDGET = 2000;
 const POLL_MS = Number(params.get('poll') || 1000);
 const BENCH_FRAMES = Number(params.get('bench') || 30);
 const MAX_SEGMENTS = Number(params.get('segments') || 400000);
@@ -80,7 +83,7 @@ function parseTile(buf) {
 
 async function loadTile(entry, totalPoints) {
   const share = totalPoints > 0 ? entry.points / totalPoints : 1;
-  const budget = Math.max(2000, Math.floor(FACE_BUDGET * share));
+  const budget = Math.max(64, Math.floor(faceBudget * share));
   const r = await fetch(`api/tile/${entry.id}?faces=${budget}`, { cache: 'no-store' });
   if (!r.ok) throw new Error(`tile ${entry.id}: ${(await r.text()).trim()}`);
   const t = parseTile(await r.arrayBuffer());
@@ -197,7 +200,21 @@ async function measureFrames() {
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
   }
   const t1 = await serverClock();
-  $('frame-ms').textContent = ((t1 - t0) / BENCH_FRAMES).toFixed(1);
+  return (t1 - t0) / BENCH_FRAMES;
+}
+
+// Level of detail: while a frame takes longer than TARGET_MS, reload the tiles with a face
+// budget scaled down to fit (display only), at most three times.
+async function settleDetail(m) {
+  const totalPoints = m.tiles.reduce((s, t) => s + t.points, 0);
+  let ms = await measureFrames();
+  for (let i = 0; i < 3 && ms > TARGET_MS && !params.has('faces') && faceBudget > MIN_BUDGET; i++) {
+    faceBudget = Math.max(MIN_BUDGET, Math.floor(faceBudget * Math.min(0.5, TARGET_MS / ms)));
+    for (const t of tiles.values()) await loadTile(t.entry, totalPoints);
+    panel(m);
+    ms = await measureFrames();
+  }
+  $('frame-ms').textContent = ms.toFixed(1);
   document.body.dataset.frames = 'measured';
 }
 
@@ -219,7 +236,7 @@ async function poll() {
     panel(m);
     if (changed) render(); // drawing a big scene in a software renderer takes seconds
     if (m.done && tiles.size === m.final_tiles) {
-      if (!benchDone) { benchDone = true; await measureFrames(); render(); }
+      if (!benchDone) { benchDone = true; await settleDetail(m); panel(m); render(); }
       return; // nothing will change any more
     }
   } catch (e) {
