@@ -14,6 +14,7 @@ use super::options::TileOptions;
 use super::source::{HaloPoints, TileSource};
 use crate::knn::{KnnIndex, PatchParams};
 use crate::pipeline::MeshError;
+use rayon::prelude::*;
 
 /// The grid, the tiles (in sweep order) and the cell-to-tile map.
 #[derive(Debug, Clone)]
@@ -119,24 +120,125 @@ pub fn plan_halo(
             continue;
         }
         let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params)?;
-        let mut nb = Vec::new();
-        let mut excess = 0.0f64;
-        for i in 0..halo.len() {
-            if !halo.usable[i] || plan.tile_of(&halo.pts[i]) as usize != ti {
-                continue;
-            }
-            index.neighbours_into(i as u32, &mut nb);
-            let dk = nb.last().map_or(0.0, |x| x.0.sqrt());
-            let bd = grid.inner_boundary_distance(&region, &halo.pts[i]) - 1e-9 * grid.cell;
-            if dk >= bd {
-                excess = excess.max(dk - bd);
-            }
-        }
+        let counts = CellCounts::new(grid, &region, &halo);
+        // The owned points' K-th neighbour distances, in parallel (a max: order-independent).
+        // A point whose cell-count bound already lies inside the region needs no query: its
+        // K-th distance is below the bound, so it adds no excess either way.
+        let excess = (0..halo.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .filter(|&i| halo.usable[i] && plan.tile_of(&halo.pts[i]) as usize == ti)
+            .map_init(Vec::new, |nb, i| {
+                let bd = grid.inner_boundary_distance(&region, &halo.pts[i]) - 1e-9 * grid.cell;
+                if counts.kth_bound(grid, &halo.pts[i], params.k) < bd {
+                    return 0.0;
+                }
+                index.neighbours_into(i as u32, nb);
+                let dk = nb.last().map_or(0.0, |x| x.0.sqrt());
+                if dk >= bd {
+                    dk - bd
+                } else {
+                    0.0
+                }
+            })
+            .reduce(|| 0.0f64, f64::max);
         if excess == 0.0 || region == whole {
             return Ok((m, growths));
         }
         m += ((excess / grid.cell).ceil() as u32).max(1);
         growths += 1;
+    }
+}
+
+/// Usable points per cell of a region, as a summed-volume table: any box of cells holding K + 1
+/// of them bounds a point's K-th neighbour distance by the box's farthest corner.
+pub struct CellCounts {
+    lo: [u32; 3],
+    /// Region size in cells, per axis.
+    dims: [usize; 3],
+    /// `sums[(z*(dy+1) + y)*(dx+1) + x]`: usable points in cells `[0, x) x [0, y) x [0, z)`.
+    sums: Vec<u32>,
+}
+
+/// Rings of cells tried around a point's cell before giving up on a bound.
+const BOUND_RINGS: usize = 3;
+
+impl CellCounts {
+    pub fn new(grid: &Grid, region: &CellBox, halo: &HaloPoints) -> CellCounts {
+        let dims: [usize; 3] = std::array::from_fn(|k| (region.hi[k] - region.lo[k]) as usize);
+        let (sx, sy) = (dims[0] + 1, dims[1] + 1);
+        let mut sums = vec![0u32; sx * sy * (dims[2] + 1)];
+        for (p, _) in halo.pts.iter().zip(&halo.usable).filter(|(_, &u)| u) {
+            let c = grid.cell_of(p);
+            let r: [usize; 3] = std::array::from_fn(|k| {
+                (c[k].saturating_sub(region.lo[k]) as usize).min(dims[k].saturating_sub(1))
+            });
+            sums[((r[2] + 1) * sy + r[1] + 1) * sx + r[0] + 1] += 1;
+        }
+        // prefix sums along x, then y, then z
+        for z in 0..=dims[2] {
+            for y in 0..=dims[1] {
+                for x in 1..=dims[0] {
+                    sums[(z * sy + y) * sx + x] += sums[(z * sy + y) * sx + x - 1];
+                }
+            }
+        }
+        for z in 0..=dims[2] {
+            for y in 1..=dims[1] {
+                for x in 0..=dims[0] {
+                    sums[(z * sy + y) * sx + x] += sums[(z * sy + y - 1) * sx + x];
+                }
+            }
+        }
+        for z in 1..=dims[2] {
+            for i in 0..sy * sx {
+                sums[z * sy * sx + i] += sums[(z - 1) * sy * sx + i];
+            }
+        }
+        CellCounts {
+            lo: region.lo,
+            dims,
+            sums,
+        }
+    }
+
+    /// Usable points in the relative cells `[a, b)`.
+    fn count(&self, a: [usize; 3], b: [usize; 3]) -> u32 {
+        let (sx, sy) = (self.dims[0] + 1, self.dims[1] + 1);
+        let s = |x: usize, y: usize, z: usize| self.sums[(z * sy + y) * sx + x] as i64;
+        let v =
+            s(b[0], b[1], b[2]) - s(a[0], b[1], b[2]) - s(b[0], a[1], b[2]) - s(b[0], b[1], a[2])
+                + s(a[0], a[1], b[2])
+                + s(a[0], b[1], a[2])
+                + s(b[0], a[1], a[2])
+                - s(a[0], a[1], a[2]);
+        v as u32
+    }
+
+    /// An upper bound of the distance from usable point `p` of the region to its `k`-th nearest
+    /// other usable point of the region (infinite when no small box around it holds `k + 1`).
+    pub fn kth_bound(&self, grid: &Grid, p: &[f64; 3], k: usize) -> f64 {
+        let c = grid.cell_of(p);
+        let rel: [usize; 3] = std::array::from_fn(|i| {
+            (c[i].saturating_sub(self.lo[i]) as usize).min(self.dims[i].saturating_sub(1))
+        });
+        for r in 1..=BOUND_RINGS {
+            let a: [usize; 3] = std::array::from_fn(|i| rel[i].saturating_sub(r));
+            let b: [usize; 3] = std::array::from_fn(|i| (rel[i] + r + 1).min(self.dims[i]));
+            if self.count(a, b) as usize > k {
+                let far2: f64 = (0..3)
+                    .map(|i| {
+                        let lo = grid.origin[i] + (self.lo[i] as usize + a[i]) as f64 * grid.cell;
+                        let hi = grid.origin[i] + (self.lo[i] as usize + b[i]) as f64 * grid.cell;
+                        let d = (p[i] - lo).max(hi - p[i]);
+                        d * d
+                    })
+                    .sum();
+                // margin for the rounding of cell assignment and of these sums
+                return far2.sqrt() + 1e-6 * grid.cell;
+            }
+        }
+        f64::INFINITY
     }
 }
 
@@ -191,5 +293,54 @@ impl Relations {
             reaches,
             near,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::Bbox;
+    use crate::tiling::options::target_cells;
+    use crate::tiling::source::MemorySource;
+
+    /// The cell-count bound is never below the true K-th neighbour distance (points on a
+    /// sphere, random order, a region that is part of the grid).
+    #[test]
+    fn kth_bound_is_an_upper_bound() {
+        let mut x: u64 = 7;
+        let mut rnd = move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let pts: Vec<[f64; 3]> = (0..20_000)
+            .map(|_| {
+                let (z, t) = (2.0 * rnd() - 1.0, std::f64::consts::TAU * rnd());
+                let r = (1.0 - z * z).sqrt();
+                [r * t.cos(), r * t.sin(), z]
+            })
+            .collect();
+        let usable = vec![true; pts.len()];
+        let grid = Grid::new(&Bbox::of(&pts).unwrap(), target_cells(pts.len()));
+        let mut src = MemorySource::new(&grid, &pts, &usable);
+        let whole = grid.whole();
+        let mut region = whole;
+        region.hi[0] = whole.hi[0] / 2 + 1;
+        let halo = gather(&mut src, &grid, &region).unwrap();
+        let params = PatchParams { k: 50, eta0: 0.01 };
+        let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params).unwrap();
+        let counts = CellCounts::new(&grid, &region, &halo);
+        let mut nb = Vec::new();
+        let mut bounded = 0;
+        for i in 0..halo.len() {
+            index.neighbours_into(i as u32, &mut nb);
+            let dk = nb.last().unwrap().0.sqrt();
+            let b = counts.kth_bound(&grid, &halo.pts[i], params.k);
+            assert!(dk <= b, "point {i}: K-th distance {dk} above the bound {b}");
+            bounded += b.is_finite() as usize;
+        }
+        // the bound is useful: most points get a finite one
+        assert!(bounded * 10 > halo.len() * 9, "{bounded} of {}", halo.len());
     }
 }
