@@ -5,6 +5,7 @@ use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
+use circmesh::pipeline::DetectScope;
 use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -40,6 +41,15 @@ pub enum BackendArg {
     Gpu,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DetectArg {
+    /// Run every point's patch through the detector.
+    All,
+    /// Detect an independent set of points first, then only points whose fan their
+    /// neighbours' confident triangles do not close.
+    Needed,
+}
+
 #[derive(Debug, clap::Args)]
 pub struct MeshArgs {
     /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
@@ -53,6 +63,9 @@ pub struct MeshArgs {
     /// Detector backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
+    /// Which points are detected.
+    #[arg(long, value_enum, default_value_t = DetectArg::All)]
+    pub detect: DetectArg,
     /// Cell confidence threshold in (0, 1); defaults to the model's.
     #[arg(long, value_parser = parse_threshold)]
     pub threshold: Option<f32>,
@@ -171,6 +184,10 @@ impl MeshArgs {
             threshold: self.threshold,
             drop_invalid: self.drop_invalid,
             drop_outliers: self.drop_outliers,
+            detect: match self.detect {
+                DetectArg::All => DetectScope::All,
+                DetectArg::Needed => DetectScope::Needed,
+            },
             ..MeshOptions::default()
         };
         mesh.assemble.max_hole = self.max_hole;

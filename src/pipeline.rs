@@ -3,13 +3,15 @@
 //! network's activations stays bounded whatever the cloud size.
 
 use crate::cloud::{CloudError, PointCloud, ValidateOptions};
-use crate::detect::{candidates, DetectError, Detector};
+use crate::detect::{DetectError, Detector};
 use crate::io::InputError;
 use crate::knn::{KnnError, KnnIndex, PatchParams};
-use crate::mesh::{assemble, AssembleOptions, Candidate, Mesh, MeshReport};
+use crate::mesh::{assemble, AssembleOptions, Mesh, MeshReport};
 use crate::progress::{Progress, StageTimes};
 use std::fmt;
-use std::time::Instant;
+
+pub mod needed;
+pub use needed::{detect_centres, CentreDetections, DetectRun, DetectScope};
 
 /// Options of one meshing run.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,6 +24,8 @@ pub struct MeshOptions {
     pub second_chance: Option<f32>,
     /// Points whose patches are detected together (bounds activation memory).
     pub batch_points: usize,
+    /// Detect every point, or only where the fans are not yet closed ([`DetectScope`]).
+    pub detect: DetectScope,
     /// Mark NaN/Inf points unusable instead of refusing the cloud.
     pub drop_invalid: bool,
     /// Leave far outliers ([`crate::cloud::outliers`]) out of meshing instead of refusing the cloud.
@@ -43,6 +47,7 @@ impl Default for MeshOptions {
             threshold: None,
             second_chance: Some(Self::DEFAULT_SECOND_CHANCE),
             batch_points: Self::DEFAULT_BATCH_POINTS,
+            detect: DetectScope::All,
             drop_invalid: false,
             drop_outliers: false,
             assemble: AssembleOptions::default(),
@@ -116,35 +121,30 @@ impl fmt::Display for MeshSummary {
     }
 }
 
-/// Detects the candidate triangles of every usable point of `points`.
+/// Detects the candidate triangles of the usable points of `points` (all of them, or only
+/// where needed: `run.scope`).
 pub fn detect_candidates(
     points: &[[f64; 3]],
     usable: &[bool],
-    detector: &dyn Detector,
-    threshold: f32,
-    batch_points: usize,
+    run: &DetectRun,
     progress: &Progress,
     times: &mut StageTimes,
-) -> Result<Vec<Candidate>, MeshError> {
-    let params = PatchParams::from_config(&detector.model().config);
+) -> Result<CentreDetections, MeshError> {
+    let params = PatchParams::from_config(&run.detector.model().config);
     let index = times.time("index", || KnnIndex::new(points, Some(usable), params))?;
     let centres: Vec<u32> = (0..points.len() as u32)
         .filter(|&i| usable[i as usize])
         .collect();
     let bar = progress.bar("detect", centres.len() as u64, "points");
-    let mut all = Vec::new();
-    for batch in centres.chunks(batch_points.max(1)) {
-        let t = Instant::now();
-        let patches = index.patches(batch)?;
-        times.add("knn", t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        let mut found = candidates(detector, &patches, threshold)?;
-        times.add("detect", t.elapsed().as_secs_f64());
-        all.append(&mut found);
-        bar.inc(batch.len() as u64);
-    }
+    let found = detect_centres(&index, &centres, run, times, &mut |n| bar.inc(n as u64))?;
     bar.finish_and_clear();
-    Ok(all)
+    progress.detail(&format!(
+        "detection: {} of {} points detected, {} fans closed by their neighbours' triangles",
+        found.detected,
+        centres.len(),
+        found.inferred
+    ));
+    Ok(found)
 }
 
 /// Validates `cloud` for `detector`'s model (at least K + 1 distinct usable points), timed as
@@ -182,15 +182,15 @@ pub fn mesh_cloud(
     let points = rescaled.as_deref().unwrap_or(&cloud.points);
     // second-chance cells: detected with the lower threshold, split again by confidence
     let low = opts.second_chance.filter(|&t| t > 0.0 && t < threshold);
-    let found = detect_candidates(
-        points,
-        &validated.usable,
+    let run = DetectRun {
         detector,
-        low.unwrap_or(threshold),
-        opts.batch_points,
-        progress,
-        &mut times,
-    )?;
+        threshold: low.unwrap_or(threshold),
+        confident: threshold,
+        scope: opts.detect,
+        batch_points: opts.batch_points,
+    };
+    let found =
+        detect_candidates(points, &validated.usable, &run, progress, &mut times)?.candidates;
     let mut aopts = opts.assemble.clone();
     if low.is_some() {
         aopts.confident_threshold = Some(threshold);

@@ -159,6 +159,11 @@ impl<'a> KnnIndex<'a> {
         self.params
     }
 
+    /// Number of points of the slice the index was built over (usable or not).
+    pub fn points_len(&self) -> usize {
+        self.points.len()
+    }
+
     /// Number of points in the tree.
     pub fn len(&self) -> usize {
         self.tree_to_point.len()
@@ -171,7 +176,13 @@ impl<'a> KnnIndex<'a> {
     /// The `K` nearest other usable points of point `i` as `(squared distance, index)`, sorted
     /// by distance then index; written into `out` (cleared first).
     pub fn neighbours_into(&self, i: u32, out: &mut Vec<(f64, u32)>) {
-        let k = self.params.k;
+        self.nearest_into(i, self.params.k, out);
+    }
+
+    /// The `k` nearest other usable points of point `i` (fewer when the tree holds fewer),
+    /// sorted by distance then index, as in [`KnnIndex::neighbours_into`].
+    pub fn nearest_into(&self, i: u32, k: usize, out: &mut Vec<(f64, u32)>) {
+        let k = k.max(1);
         let n_tree = self.tree_to_point.len();
         let p = self.points[i as usize];
         let mut n_query = (k + 1 + EXTRA).min(n_tree);

@@ -21,11 +21,10 @@ use super::options::EngineOptions;
 use super::plan::{gather, Halos, Relations, TilePlan};
 use super::route::Routing;
 use super::source::TileSource;
-use crate::detect::candidates;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
 use crate::mesh::{Candidate, HoleStats};
-use crate::pipeline::MeshError;
+use crate::pipeline::{detect_centres, DetectRun, MeshError};
 use crate::progress::StageTimes;
 use std::time::Instant;
 
@@ -40,6 +39,8 @@ pub struct TilingStats {
     /// Most tiles detected but not yet finalised at once.
     pub max_waiting_tiles: usize,
     pub candidates: usize,
+    /// Owned points run through the detector (all of them unless `--detect needed`).
+    pub detected_points: usize,
     pub soup_triangles: usize,
     /// Fixed faces a selection could not seed (expected 0).
     pub fixed_refused: usize,
@@ -170,7 +171,9 @@ impl<'a> Sweep<'a> {
             }
             None => {
                 let region = &self.rel.regions[ti];
-                let det = detect_tile(self.plan, source, ti, region, params, eo, times)?;
+                let (det, detected) =
+                    detect_tile(self.plan, source, ti, region, params, eo, times)?;
+                self.stats.detected_points += detected;
                 (det, false)
             }
         };
@@ -300,7 +303,8 @@ impl<'a> Sweep<'a> {
     }
 }
 
-/// Detects the owned points of tile `ti` with their halo: candidates in global indices.
+/// Detects the owned points of tile `ti` with their halo: candidates in global indices, and
+/// how many owned points went through the detector.
 fn detect_tile(
     plan: &TilePlan,
     source: &mut dyn TileSource,
@@ -309,7 +313,7 @@ fn detect_tile(
     params: PatchParams,
     eo: &EngineOptions,
     times: &mut StageTimes,
-) -> Result<DetectedTile, MeshError> {
+) -> Result<(DetectedTile, usize), MeshError> {
     let t = Instant::now();
     let halo = gather(source, &plan.grid, region)?;
     let centres: Vec<u32> = (0..halo.len() as u32)
@@ -321,31 +325,31 @@ fn detect_tile(
         ..Default::default()
     };
     if centres.is_empty() {
-        return Ok(det);
+        return Ok((det, 0));
     }
     let t = Instant::now();
     let index = KnnIndex::new(&halo.pts, Some(&halo.usable), params)?;
     times.add("index", t.elapsed().as_secs_f64());
     let mut used = vec![false; halo.len()];
-    for batch in centres.chunks(eo.batch_points.max(1)) {
-        let t = Instant::now();
-        let patches = index.patches(batch)?;
-        times.add("knn", t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        let found = candidates(eo.detector, &patches, eo.threshold)?;
-        times.add("detect", t.elapsed().as_secs_f64());
-        for c in found {
-            c.tri.iter().for_each(|&v| used[v as usize] = true);
-            det.cands.push(Candidate {
-                tri: c.tri.map(|v| halo.idx[v as usize]),
-                confidence: c.confidence,
-            });
-        }
+    let run = DetectRun {
+        detector: eo.detector,
+        threshold: eo.threshold,
+        confident: eo.threshold,
+        scope: eo.detect,
+        batch_points: eo.batch_points,
+    };
+    let found = detect_centres(&index, &centres, &run, times, &mut |_| {})?;
+    for c in found.candidates {
+        c.tri.iter().for_each(|&v| used[v as usize] = true);
+        det.cands.push(Candidate {
+            tri: c.tri.map(|v| halo.idx[v as usize]),
+            confidence: c.confidence,
+        });
     }
     det.coords = (0..halo.len())
         .filter(|&i| used[i])
         .map(|i| (halo.idx[i], halo.pts[i]))
         .collect();
     det.coords.sort_unstable_by_key(|c| c.0);
-    Ok(det)
+    Ok((det, found.detected))
 }

@@ -5,7 +5,7 @@
 
 use crate::detect::Detector;
 use crate::mesh::AssembleOptions;
-use crate::pipeline::MeshOptions;
+use crate::pipeline::{DetectScope, MeshOptions};
 use std::path::PathBuf;
 
 /// Grid cells per point: about 8 points per cell, so that a tile is made of many cells and
@@ -74,6 +74,8 @@ pub struct EngineOptions<'a> {
     pub detector: &'a dyn Detector,
     pub threshold: f32,
     pub batch_points: usize,
+    /// Which owned points of a tile are detected (`pipeline::DetectScope`).
+    pub detect: DetectScope,
     pub assemble: AssembleOptions,
 }
 
@@ -84,6 +86,7 @@ impl<'a> EngineOptions<'a> {
             detector,
             threshold: opts.threshold.unwrap_or(detector.model().threshold()),
             batch_points: opts.batch_points,
+            detect: opts.detect,
             assemble: opts.assemble.clone(),
         }
     }

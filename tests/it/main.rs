@@ -9,6 +9,7 @@ mod cloud_validate;
 mod decode_synthetic;
 mod detect_cpu;
 mod detect_parity;
+mod detect_scope;
 mod far_outliers;
 mod fuzz_regressions;
 mod gpu_fallback;
