@@ -1,12 +1,15 @@
 //! CPU detector throughput: `cargo run --release --example bench_detect -- [MODEL] [N_PATCHES]`.
 //!
 //! Builds N patches (default 20000) on a synthetic surface (a torus sampled uniformly), then times
-//! knn, detect and decode separately and prints patches per second.
+//! knn, detect and decode separately and prints patches per second. Then each detector stage
+//! alone on one thread (`stage_table`): patches per CPU second and GFLOP/s per stage, from the
+//! thread's CPU clock, so a loaded machine shows about the same rates.
 
 use std::time::Instant;
 
-use circmesh::detect::{CpuDetector, DetectOptions, Detector};
-use circmesh::knn::{KnnIndex, PatchParams};
+use circmesh::detect::cpu::{cell_logits, dense, encode, offsets, select, star_conv};
+use circmesh::detect::{logit_threshold, CpuDetector, DetectOptions, Detector};
+use circmesh::knn::{KnnIndex, PatchParams, Patches};
 use circmesh::model::Model;
 
 fn torus(n: usize) -> Vec<[f64; 3]> {
@@ -49,6 +52,151 @@ fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// This thread's CPU nanoseconds (`CLOCK_THREAD_CPUTIME_ID`; 0 off Linux).
+fn thread_cpu_ns() -> u64 {
+    #[cfg(target_os = "linux")]
+    {
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        extern "C" {
+            fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec into the valid pointer given.
+        if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
+        }
+    }
+    0
+}
+
+/// Per-stage CPU seconds and FLOPs over the first patches, one thread, in blocks like the CPU
+/// backend's (chunk of 256 patches, per-neighbour stages in blocks of 32, star conv in 4s).
+fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
+    let cfg = &model.config;
+    let w = &model.weights;
+    let (k, g, t_cells, s3) = (cfg.k, cfg.global_width(), cfg.n_cells(), cfg.s * 3);
+    let np_all = patches.len().min(8192);
+    let names = [
+        "encode",
+        "point MLP",
+        "star conv",
+        "global MLP",
+        "cell logits",
+        "select",
+        "offsets",
+        "(star conv's weight GEMM alone, as a dense layer)",
+    ];
+    let mut ns = [0u64; 8];
+    let mut flops = [0f64; 8];
+    let lt = logit_threshold(threshold);
+    let mut timed = |i: usize, f: &mut dyn FnMut()| {
+        let t = thread_cpu_ns();
+        f();
+        ns[i] += thread_cpu_ns() - t;
+    };
+    let mut n_sel = 0usize;
+    let offset_t = transposed_offsets(model);
+    for c0 in (0..np_all).step_by(256) {
+        let np = 256.min(np_all - c0);
+        let mut s = vec![0f32; np * w.star.n_out];
+        for p0 in (0..np).step_by(32) {
+            let nb = 32.min(np - p0);
+            let rows = patches.input(c0 + p0..c0 + p0 + nb);
+            let r = nb * k;
+            let mut h = vec![0f32; r * cfg.pe_width()];
+            timed(0, &mut || encode(rows, cfg.pe_levels, &mut h));
+            for layer in &w.point {
+                let mut out = vec![0f32; r * layer.n_out];
+                timed(1, &mut || dense(&h, r, layer, &mut out, true));
+                h = out;
+            }
+            let mut gbuf = vec![0f32; r * w.star.n_out];
+            timed(7, &mut || dense(&h, r, &w.star, &mut gbuf, true));
+            let s_block = &mut s[p0 * w.star.n_out..(p0 + nb) * w.star.n_out];
+            timed(2, &mut || {
+                star_conv(
+                    &h,
+                    nb,
+                    k,
+                    &w.star,
+                    cfg.widths.star_beta,
+                    4,
+                    &mut gbuf,
+                    s_block,
+                )
+            });
+        }
+        let mut z = s;
+        for layer in &w.global {
+            let mut out = vec![0f32; np * layer.n_out];
+            timed(3, &mut || dense(&z, np, layer, &mut out, true));
+            z = out;
+        }
+        let mut logits = vec![0f32; np * t_cells];
+        timed(4, &mut || cell_logits(&z, np, &w.logit, &mut logits));
+        let mut sel = Vec::new();
+        timed(5, &mut || select(&logits, np, t_cells, 0, lt, &mut sel));
+        let mut off = Vec::new();
+        timed(6, &mut || {
+            offsets(&z, g, 0, &sel, &offset_t, &w.offset.b, s3, &mut off)
+        });
+        n_sel += sel.len();
+    }
+    let np = np_all as f64;
+    let mac =
+        |l: &[circmesh::model::Dense]| l.iter().map(|d| (d.n_in * d.n_out) as f64).sum::<f64>();
+    flops[1] = 2.0 * np * k as f64 * mac(&w.point);
+    flops[2] = 2.0 * np * k as f64 * (mac(std::slice::from_ref(&w.star)) + w.star.n_out as f64);
+    flops[3] = 2.0 * np * mac(&w.global);
+    flops[4] = 2.0 * np * mac(std::slice::from_ref(&w.logit));
+    flops[6] = 2.0 * (n_sel * s3 * g) as f64;
+    flops[7] = 2.0 * np * k as f64 * mac(std::slice::from_ref(&w.star));
+    let total_s: f64 = ns[..7].iter().map(|&n| n as f64 * 1e-9).sum();
+    println!("\nper stage, one thread, {np_all} patches ({n_sel} selected cells):");
+    println!("| stage | CPU s | share | patches per CPU s | GFLOP/s |");
+    println!("|---|---:|---:|---:|---:|");
+    for i in 0..8 {
+        let sec = ns[i] as f64 * 1e-9;
+        let gf = if flops[i] > 0.0 {
+            format!("{:.1}", flops[i] / sec.max(1e-12) / 1e9)
+        } else {
+            "–".into()
+        };
+        println!(
+            "| {} | {sec:.3} | {:.1}% | {:.0} | {gf} |",
+            names[i],
+            100.0 * sec / total_s,
+            np / sec.max(1e-12)
+        );
+    }
+    println!(
+        "| all (without the last row) | {total_s:.3} | 100% | {:.0} | {:.1} |",
+        np / total_s,
+        flops[..7].iter().sum::<f64>() / total_s / 1e9
+    );
+}
+
+/// `head.offset.w` transposed per cell, as `CpuDetector` holds it.
+fn transposed_offsets(model: &Model) -> Vec<f32> {
+    let cfg = &model.config;
+    let (t_cells, s3, g) = (cfg.n_cells(), cfg.s * 3, cfg.global_width());
+    let w = &model.weights.offset;
+    let mut t = vec![0f32; t_cells * s3 * g];
+    for (n, d) in t.iter_mut().enumerate() {
+        let (col, i) = (n / g, n % g);
+        *d = w.at(i, col);
+    }
+    t
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let model_path = args.get(1).cloned().unwrap_or_else(|| {
@@ -82,6 +230,7 @@ fn main() {
     let patches = index.patches_range(0..n).unwrap();
     let t_knn = t0.elapsed().as_secs_f64();
 
+    stage_table(&model, &patches, threshold);
     let det = CpuDetector::new(model);
     // Warm-up (thread-local buffers, page faults).
     det.detect(

@@ -315,6 +315,7 @@ pub fn star_conv(
     let cb = star.n_out;
     let gbuf = grow(g, block * k * cb);
     let bias = &star.b;
+    let mut hexp = vec![0f32; cb];
     for p0 in (0..np).step_by(block) {
         let nb = block.min(np - p0);
         let rows = nb * k;
@@ -333,16 +334,14 @@ pub fn star_conv(
             for kk in 0..k {
                 let hk = &h[((p0 + q) * k + kk) * c_in..((p0 + q) * k + kk + 1) * c_in];
                 let gk = &gbuf[(q * k + kk) * cb..(q * k + kk + 1) * cb];
-                for (c, &hv) in hk.iter().enumerate() {
-                    if hv == 0.0 {
-                        continue;
-                    }
-                    let gs = &gk[c * beta..(c + 1) * beta];
-                    let bs = &bias[c * beta..(c + 1) * beta];
-                    let ss = &mut srow[c * beta..(c + 1) * beta];
-                    for j in 0..beta {
-                        ss[j] += (gs[j] + bs[j]).max(0.0) * hv;
-                    }
+                // h spread over the C*beta columns, so the update below is one row-long loop
+                // the compiler vectorises (beta-long inner loops stay scalar). Bit-identical to
+                // skipping h == 0: adding relu(.) * 0 = +0 leaves every partial sum unchanged.
+                for (hx, &hv) in hexp.chunks_exact_mut(beta).zip(hk) {
+                    hx.fill(hv);
+                }
+                for (((sv, &gv), &bv), &hv) in srow.iter_mut().zip(gk).zip(bias).zip(&*hexp) {
+                    *sv += (gv + bv).max(0.0) * hv;
                 }
             }
         }
