@@ -18,6 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import report
+import speed as speed_bench
 
 ROOT = Path(__file__).resolve().parent.parent
 ROWS = ROOT / "bench" / "results" / "rows.jsonl"
@@ -221,6 +222,9 @@ def region(latest: dict, info: dict) -> str:
                      f"({big['wall_x']:.2f}×), peak memory {big['rss']:.0f} vs {big['rss_afsr']:.0f} MiB; "
                      f"1-minute load average at the start {big['load']:.1f} / {big['load_afsr']:.1f} on 2 cores "
                      "(the machine was shared), so the time ratio is only as good as that.")
+    speed = speed_bench.summary_line(speed_bench.load_rows())
+    if speed:
+        lines += ["", speed]
     lines += ["",
               ("Per-patch detector quality of the shipped model and of the v2 training in progress: "
               "`training/REPORT.md`. Rerun: `python bench/run.py` (or `--kinds ...`), then "
