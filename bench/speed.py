@@ -24,6 +24,7 @@ import argparse
 import datetime as dt
 import json
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -39,7 +40,18 @@ RESULTS = ROOT / "bench" / "results"
 ROWS = RESULTS / "speed.jsonl"
 TABLE = RESULTS / "speed.md"
 # stages shown in the table, in pipeline order ("halo" is the tiled runs' halo planning)
-STAGES = ["read", "plan", "halo", "index", "knn", "detect", "assemble", "finalise", "write"]
+STAGES = ["read", "validate", "plan", "halo", "spill", "index", "knn", "detect", "assemble", "check", "write"]
+
+
+def stage_seconds(stderr: str) -> dict[str, float]:
+    """Stage seconds of circmesh's summary line; unlike bench/run.py's reader this also takes
+    the tiled runs' line, which ends in "(total ...s); N tiles, peak memory ...".
+    """
+    line = next((ln for ln in reversed(stderr.splitlines()) if ln.startswith("circmesh: ")), "")
+    if " (total" not in line:
+        return {}
+    stages = line.split(" (total")[0].rsplit("; ", 1)[-1]
+    return {m.group(1): float(m.group(2)) for m in re.finditer(r"([\w-]+) ([0-9.]+)s", stages)}
 
 
 def load_rows() -> list[dict]:
@@ -196,7 +208,8 @@ def measure(args) -> None:
         stderr = res.pop("stderr", "")
         row.update(res)
         if binary is not None and row["status"] == "ok":
-            row["stages_s"] = bench_run.stage_seconds(stderr)
+            row["stages_s"] = stage_seconds(stderr)
+            row["summary"] = next((ln for ln in reversed(stderr.splitlines()) if ln.startswith("circmesh: ")), "")
             row["detail"] = [ln.strip() for ln in stderr.splitlines() if ln.strip().startswith(("detection:", "tiling:"))]
         if row["status"] == "ok" and args.reference:
             evaluator = binary if binary is not None else next(b for _, b, _ in jobs if b is not None)
