@@ -468,9 +468,9 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     if plot_renders(plots / "renders.png"):
         out += [("![fandisk meshes](results/renders.png) — fandisk, clean 10k cloud; boundary edges "
                 "in red."), ""]
-    speed = plots / "speed.md"  # written by bench/speed.py
-    if speed.exists():
-        out += [speed.read_text()]
+    for name in ("speed.md", "detect-needed.md"):  # written by bench/speed.py
+        if (plots / name).exists():
+            out += [(plots / name).read_text()]
     notes = plots / "notes.md"
     if notes.exists():
         out += [notes.read_text()]

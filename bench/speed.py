@@ -130,7 +130,7 @@ def compare(path_a: Path, path_b: Path) -> str:
     args_a = next(iter(a.values()))["circmesh_args"]
     args_b = next(iter(b.values()))["circmesh_args"]
     kinds = sorted({k for k, _ in a})
-    out = [f"# `{args_a}` against `{args_b}` (issue 13)", "",
+    out = [f"## `{args_a}` against `{args_b}` (issue 13)", "",
            (f"Rows: `{path_a.name}`, `{path_b.name}` (`bench/run.py --tag`, same binary {next(iter(a.values()))['circmesh_sha']}), "
             "clouds of bench/run.py; means over the clouds both runs completed. ΔF1 = relative change "
             "of the mean F1; detect = circmesh's detection seconds (summed over the clouds; the machine "
