@@ -468,7 +468,7 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     if plot_renders(plots / "renders.png"):
         out += [("![fandisk meshes](results/renders.png) — fandisk, clean 10k cloud; boundary edges "
                 "in red."), ""]
-    for name in ("speed.md", "detect-needed.md"):  # written by bench/speed.py
+    for name in ("speed.md", "speed-notes.md", "detect-needed.md"):  # bench/speed.py and notes
         if (plots / name).exists():
             out += [(plots / name).read_text()]
     notes = plots / "notes.md"
