@@ -163,16 +163,15 @@ fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
     println!("\nper stage, one thread, {np_all} patches ({n_sel} selected cells):");
     println!("| stage | CPU s | share | patches per CPU s | GFLOP/s |");
     println!("|---|---:|---:|---:|---:|");
-    for i in 0..8 {
-        let sec = ns[i] as f64 * 1e-9;
-        let gf = if flops[i] > 0.0 {
-            format!("{:.1}", flops[i] / sec.max(1e-12) / 1e9)
+    for ((name, &n), &fl) in names.iter().zip(&ns).zip(&flops) {
+        let sec = n as f64 * 1e-9;
+        let gf = if fl > 0.0 {
+            format!("{:.1}", fl / sec.max(1e-12) / 1e9)
         } else {
             "–".into()
         };
         println!(
-            "| {} | {sec:.3} | {:.1}% | {:.0} | {gf} |",
-            names[i],
+            "| {name} | {sec:.3} | {:.1}% | {:.0} | {gf} |",
             100.0 * sec / total_s,
             np / sec.max(1e-12)
         );

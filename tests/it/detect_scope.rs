@@ -113,7 +113,11 @@ fn needed_keeps_the_mesh_in_memory_and_tiled() {
     let (tb, stb) = mesh_tiled(&cloud, &det, &needed, &topts, &hidden).unwrap();
     assert!(stb.tiling.tiles >= 3, "{:?}", stb.tiling);
     assert_eq!(sta.tiling.detected_points, cloud.len());
-    assert!(stb.tiling.detected_points < cloud.len() * 3 / 4, "{:?}", stb.tiling);
+    assert!(
+        stb.tiling.detected_points < cloud.len() * 3 / 4,
+        "{:?}",
+        stb.tiling
+    );
     assert_eq!(stb.mesh.report.non_manifold_edges, 0);
     let (ka, kb) = (keys(&ta.faces), keys(&tb.faces));
     let identical = ka.intersection(&kb).count() as f64 / ka.union(&kb).count() as f64;
