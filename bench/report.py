@@ -468,6 +468,9 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     if plot_renders(plots / "renders.png"):
         out += [("![fandisk meshes](results/renders.png) — fandisk, clean 10k cloud; boundary edges "
                 "in red."), ""]
+    for name in ("speed.md", "speed-notes.md", "detect-needed.md"):  # bench/speed.py and notes
+        if (plots / name).exists():
+            out += [(plots / name).read_text()]
     notes = plots / "notes.md"
     if notes.exists():
         out += [notes.read_text()]
