@@ -5,7 +5,7 @@ use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
-use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
+use circmesh::{MeshError, MeshOptions, RunOptions, TileOptions};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -175,10 +175,6 @@ impl MeshArgs {
         };
         mesh.assemble.max_hole = self.max_hole;
         let tiles = TileOptions {
-            tile_points: match self.tile_points {
-                Some(n) if n > 0 => n as usize,
-                _ => TileOptions::DEFAULT_TILE_POINTS,
-            },
             stream_dir: self.stream.clone(),
             resume: self.resume,
             spill_above: self
@@ -187,16 +183,13 @@ impl MeshArgs {
             max_memory: self.max_memory,
             ..TileOptions::default()
         };
-        let decomposition = match self.tile_points {
-            Some(0) => Decomposition::Whole,
-            Some(_) => Decomposition::Tiles,
-            None => Decomposition::Auto,
-        };
-        RunOptions {
+        let mut opts = RunOptions {
             mesh,
             tiles,
-            decomposition,
-        }
+            ..RunOptions::default()
+        };
+        opts.set_tile_points(self.tile_points);
+        opts
     }
 }
 

@@ -18,7 +18,7 @@ pub mod run;
 pub mod tiling;
 
 pub use pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
-pub use run::{mesh_file, Decomposition, RunOptions, RunSummary};
+pub use run::{mesh_file, mesh_points, Decomposition, RunOptions, RunSummary};
 pub use tiling::{mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
 
 /// A few lines describing a model file (`circmesh info model.onnx`).

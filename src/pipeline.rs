@@ -82,6 +82,9 @@ pub enum MeshError {
         needed: u64,
         budget: u64,
     },
+    /// The run's [`crate::progress::Cancel`] flag was set; nothing was written.
+    #[error("interrupted")]
+    Cancelled,
 }
 
 /// What a run produced, for the end-of-run summary line.
@@ -134,6 +137,9 @@ pub fn detect_candidates(
     let bar = progress.bar("detect", centres.len() as u64, "points");
     let mut all = Vec::new();
     for batch in centres.chunks(batch_points.max(1)) {
+        if progress.cancelled() {
+            return Err(MeshError::Cancelled);
+        }
         let t = Instant::now();
         let patches = index.patches(batch)?;
         times.add("knn", t.elapsed().as_secs_f64());
@@ -191,6 +197,9 @@ pub fn mesh_cloud(
         progress,
         &mut times,
     )?;
+    if progress.cancelled() {
+        return Err(MeshError::Cancelled);
+    }
     let mut aopts = opts.assemble.clone();
     if low.is_some() {
         aopts.confident_threshold = Some(threshold);

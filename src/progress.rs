@@ -3,6 +3,8 @@
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// How a run reports its progress.
@@ -13,11 +15,34 @@ pub enum Verbosity {
     Verbose,
 }
 
-/// Creates progress bars for long stages; hidden when stderr is not a terminal or when quiet.
+/// A request to stop a run, shared between the run and whoever may stop it (another thread, a
+/// signal watcher). A run asks [`Progress::cancelled`] between detection batches and tiles and
+/// then returns `MeshError::Cancelled`, dropping its temporaries and writing nothing.
+#[derive(Debug, Clone, Default)]
+pub struct Cancel(Arc<AtomicBool>);
+
+impl Cancel {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Asks every run holding this flag to stop at its next check.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// Creates progress bars for long stages (hidden when stderr is not a terminal or when quiet)
+/// and carries the run's [`Cancel`] flag to the places where a run can stop.
 #[derive(Debug, Clone)]
 pub struct Progress {
     verbosity: Verbosity,
     terminal: bool,
+    cancel: Option<Cancel>,
 }
 
 impl Progress {
@@ -25,6 +50,7 @@ impl Progress {
         Progress {
             verbosity,
             terminal: std::io::stderr().is_terminal(),
+            cancel: None,
         }
     }
 
@@ -33,7 +59,24 @@ impl Progress {
         Progress {
             verbosity: Verbosity::Quiet,
             terminal: false,
+            cancel: None,
         }
+    }
+
+    /// The same reporter, for a run that stops once `cancel` is set.
+    pub fn with_cancel(mut self, cancel: Cancel) -> Self {
+        self.cancel = Some(cancel);
+        self
+    }
+
+    /// The cancel flag this reporter carries, for parts of a run that outlive it.
+    pub fn cancel_flag(&self) -> Option<Cancel> {
+        self.cancel.clone()
+    }
+
+    /// Whether the run was asked to stop (see [`Cancel`]).
+    pub fn cancelled(&self) -> bool {
+        self.cancel.as_ref().is_some_and(Cancel::is_cancelled)
     }
 
     pub fn verbosity(&self) -> Verbosity {

@@ -3,7 +3,9 @@
 //! tiles, or out of core with two passes over the file) from [`RunOptions::decomposition`], as
 //! splashsurf's `SpatialDecomposition` does, and writes the mesh atomically.
 
+use crate::cloud::PointCloud;
 use crate::detect::Detector;
+use crate::mesh::Mesh;
 use crate::pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
 use crate::progress::Progress;
 use crate::tiling::{budget, mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
@@ -35,6 +37,23 @@ pub struct RunOptions {
     pub mesh: MeshOptions,
     pub tiles: TileOptions,
     pub decomposition: Decomposition,
+}
+
+impl RunOptions {
+    /// Sets the decomposition and tile size the way `--tile-points` does: `None` lets the
+    /// run choose (tiles of [`TileOptions::DEFAULT_TILE_POINTS`] above that many points),
+    /// `Some(0)` meshes in one piece, `Some(n)` meshes in tiles of `n`.
+    pub fn set_tile_points(&mut self, tile_points: Option<u64>) {
+        self.tiles.tile_points = match tile_points {
+            Some(n) if n > 0 => usize::try_from(n).unwrap_or(usize::MAX),
+            _ => TileOptions::DEFAULT_TILE_POINTS,
+        };
+        self.decomposition = match tile_points {
+            Some(0) => Decomposition::Whole,
+            Some(_) => Decomposition::Tiles,
+            None => Decomposition::Auto,
+        };
+    }
 }
 
 /// What a run produced: the summary line of the path it took.
@@ -123,13 +142,8 @@ pub fn mesh_file(
     let t = Instant::now();
     let cloud = crate::io::read_points(input)?;
     let read_s = t.elapsed().as_secs_f64();
-    let (mesh, mut summary) = if tiles_allowed && cloud.len() > opts.tiles.tile_points {
-        let (mesh, summary) = mesh_tiled(&cloud, detector, &opts.mesh, &opts.tiles, progress)?;
-        (mesh, RunSummary::Tiled(summary))
-    } else {
-        let (mesh, summary) = mesh_cloud(&cloud, detector, &opts.mesh, progress)?;
-        (mesh, RunSummary::Whole(summary))
-    };
+    let tiled = tiles_allowed && cloud.len() > opts.tiles.tile_points;
+    let (mesh, mut summary) = mesh_held(&cloud, tiled, detector, opts, progress)?;
     let t = Instant::now();
     crate::io::write_mesh(output, &mesh)?;
     let times = match &mut summary {
@@ -139,4 +153,41 @@ pub fn mesh_file(
     times.add("write", t.elapsed().as_secs_f64());
     times.add("read", read_s);
     Ok(summary)
+}
+
+/// Meshes a cloud the caller already holds (an array from Python, points made in memory), on
+/// the route [`mesh_file`] takes for a file of the same points read whole: `Auto` tiles it in
+/// memory when it has more than [`TileOptions::tile_points`] points, `Tiles` always tiles it,
+/// `Whole` meshes it in one piece. (Out of core has no meaning for points already in memory;
+/// a file of more than [`TileOptions::spill_above`] points goes there, with the same tiles.)
+/// The mesh's vertices are `cloud`'s points, in order.
+pub fn mesh_points(
+    cloud: &PointCloud,
+    detector: &dyn Detector,
+    opts: &RunOptions,
+    progress: &Progress,
+) -> Result<(Mesh, RunSummary), MeshError> {
+    let tiled = match opts.decomposition {
+        Decomposition::Whole => false,
+        Decomposition::Tiles => true,
+        Decomposition::Auto => cloud.len() > opts.tiles.tile_points,
+    };
+    mesh_held(cloud, tiled, detector, opts, progress)
+}
+
+/// One in-memory run, tiled or in one piece.
+fn mesh_held(
+    cloud: &PointCloud,
+    tiled: bool,
+    detector: &dyn Detector,
+    opts: &RunOptions,
+    progress: &Progress,
+) -> Result<(Mesh, RunSummary), MeshError> {
+    if tiled {
+        let (mesh, summary) = mesh_tiled(cloud, detector, &opts.mesh, &opts.tiles, progress)?;
+        Ok((mesh, RunSummary::Tiled(summary)))
+    } else {
+        let (mesh, summary) = mesh_cloud(cloud, detector, &opts.mesh, progress)?;
+        Ok((mesh, RunSummary::Whole(summary)))
+    }
 }

@@ -94,6 +94,9 @@ pub fn run(
     for ti in 0..plan.tiles.len() {
         sweep.detect(ti, source, params, eo, times, hooks)?;
         while let Some(tf) = sweep.next_ready() {
+            if eo.cancelled() {
+                return Err(MeshError::Cancelled);
+            }
             sweep.finalise(tf, eo, times, hooks)?;
             sweep.release(tf, hooks)?;
         }
@@ -328,6 +331,9 @@ fn detect_tile(
     times.add("index", t.elapsed().as_secs_f64());
     let mut used = vec![false; halo.len()];
     for batch in centres.chunks(eo.batch_points.max(1)) {
+        if eo.cancelled() {
+            return Err(MeshError::Cancelled);
+        }
         let t = Instant::now();
         let patches = index.patches(batch)?;
         times.add("knn", t.elapsed().as_secs_f64());

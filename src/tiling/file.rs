@@ -226,7 +226,7 @@ pub fn mesh_file_tiled(
     .map_err(out_err)?;
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
-    let eo = EngineOptions::new(detector, opts);
+    let eo = EngineOptions::new(detector, opts, progress);
     let key = run_key(&digest, detector, opts, topts);
     let (stats, flips, usable) = {
         // 16 bytes per face: 3 indices, then the winding fragment

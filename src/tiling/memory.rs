@@ -49,7 +49,7 @@ pub(crate) fn mesh_tiled_claimed(
     let plan = TilePlan::new(grid, &source.counts(), topts.tile_points.max(1));
     check_tiles_fit(&plan, topts)?;
     times.add("plan", t.elapsed().as_secs_f64());
-    let eo = EngineOptions::new(detector, opts);
+    let eo = EngineOptions::new(detector, opts, progress);
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut face_frags: Vec<u32> = Vec::new();
     let key = identity::run_key(

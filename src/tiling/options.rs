@@ -6,6 +6,7 @@
 use crate::detect::Detector;
 use crate::mesh::AssembleOptions;
 use crate::pipeline::MeshOptions;
+use crate::progress::{Cancel, Progress};
 use std::path::PathBuf;
 
 /// Grid cells per point: about 8 points per cell, so that a tile is made of many cells and
@@ -75,17 +76,30 @@ pub struct EngineOptions<'a> {
     pub threshold: f32,
     pub batch_points: usize,
     pub assemble: AssembleOptions,
+    /// The run's stop request, asked between tiles and detection batches.
+    pub cancel: Option<Cancel>,
 }
 
 impl<'a> EngineOptions<'a> {
-    /// Detection and assembly options of the tile engine, from the run's options.
-    pub fn new(detector: &'a dyn Detector, opts: &MeshOptions) -> EngineOptions<'a> {
+    /// Detection and assembly options of the tile engine, from the run's options (and the
+    /// cancel flag its `progress` carries).
+    pub fn new(
+        detector: &'a dyn Detector,
+        opts: &MeshOptions,
+        progress: &Progress,
+    ) -> EngineOptions<'a> {
         EngineOptions {
             detector,
             threshold: opts.threshold.unwrap_or(detector.model().threshold()),
             batch_points: opts.batch_points,
             assemble: opts.assemble.clone(),
+            cancel: progress.cancel_flag(),
         }
+    }
+
+    /// Whether the run was asked to stop.
+    pub fn cancelled(&self) -> bool {
+        self.cancel.as_ref().is_some_and(Cancel::is_cancelled)
     }
 }
 

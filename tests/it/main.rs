@@ -34,6 +34,7 @@ mod process_exits;
 mod reader_limits;
 mod resume_identity;
 mod run_entry;
+mod run_points;
 mod stream_ownership;
 mod tiling_cli;
 mod tiling_resume;
