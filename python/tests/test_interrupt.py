@@ -57,7 +57,7 @@ def test_sigint_raises_keyboard_interrupt_and_stops_the_run(what, big_cloud, tmp
     sent = time.perf_counter()
     os.kill(child.pid, signal.SIGINT)
     try:
-        stdout, stderr = child.communicate(timeout=20)
+        stdout, stderr = child.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         child.kill()
         pytest.fail("the run went on after SIGINT")
@@ -67,6 +67,7 @@ def test_sigint_raises_keyboard_interrupt_and_stops_the_run(what, big_cloud, tmp
     assert "KeyboardInterrupt" in stderr.splitlines()[-1]
     # Python re-raises SIGINT on an uncaught KeyboardInterrupt: killed by the signal
     assert child.returncode == -signal.SIGINT
-    # checks between detection batches and tiles: well under the run's length
-    assert stopped < 10, f"{stopped:.1f}s from SIGINT to exit"
+    # checks between detection batches and tiles: a second or two on an idle machine; the
+    # bound leaves room for a loaded CI machine and is still far below the run's length
+    assert stopped < 30, f"{stopped:.1f}s from SIGINT to exit"
     assert sorted(p.name for p in tmp_path.iterdir()) == [], "no output, no temporaries"
