@@ -34,7 +34,11 @@ def panel(ax, pts: np.ndarray, faces: np.ndarray, title: str) -> None:
                            edgecolor=(0, 0, 0, 0.25), antialiased=True)
     surf.set_facecolor(plt.cm.Greys_r(0.15 + 0.7 * shade))
     ax.set_title(title, fontsize=10)
-    ax.set_box_aspect(np.ptp(pts, axis=0))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo, zoom=1.05)
     ax.view_init(elev=15, azim=-60)
     ax.set_axis_off()
 
@@ -57,8 +61,8 @@ def main() -> None:
     theirs = circmesh.evaluate((np.asarray(bpa.vertices), bpa_faces))
 
     def caption(name: str, m: dict) -> str:
-        return (f"{name}: {m['faces']} faces\nboundary edges {m['boundary_edges_pct']:.1f}%, "
-                f"non-manifold edges {m['non_manifold_edges_pct']:.2f}%, "
+        return (f"{name}: {m['faces']} faces\nboundary edges {m['boundary_edges_pct']:.2f}%, "
+                f"non-manifold {m['non_manifold_edges_pct']:.2f}%\n"
                 f"points used {m['vertices_used_pct']:.1f}%")
 
     fig = plt.figure(figsize=(9, 4.6), dpi=90)

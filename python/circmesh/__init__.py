@@ -19,9 +19,14 @@ import them only when called.
 from __future__ import annotations
 
 import os
+import tempfile
 from typing import Any, Literal
 
 import numpy as np
+
+# The Vulkan loader behind backend="auto"/"gpu" complains on stderr when XDG_RUNTIME_DIR is
+# unset (containers, CI); set it as the CLI does, before the first adapter probe.
+os.environ.setdefault("XDG_RUNTIME_DIR", tempfile.gettempdir())
 
 from . import _native
 from ._interop import from_open3d, from_trimesh, to_open3d, to_trimesh
