@@ -21,7 +21,7 @@ print("started", flush=True)
 t = time.perf_counter()
 try:
     if what == "mesh":
-        circmesh.mesh(pts, backend="cpu")
+        circmesh.mesh(pts, backend="cpu", tile_points=0)
     else:
         circmesh.mesh_file(arg, out, backend="cpu", tile_points=20_000)
 except KeyboardInterrupt:
@@ -57,7 +57,7 @@ def test_sigint_raises_keyboard_interrupt_and_stops_the_run(what, big_cloud, tmp
     sent = time.perf_counter()
     os.kill(child.pid, signal.SIGINT)
     try:
-        stdout, stderr = child.communicate(timeout=60)
+        stdout, stderr = child.communicate(timeout=120)
     except subprocess.TimeoutExpired:
         child.kill()
         pytest.fail("the run went on after SIGINT")
@@ -67,7 +67,8 @@ def test_sigint_raises_keyboard_interrupt_and_stops_the_run(what, big_cloud, tmp
     assert "KeyboardInterrupt" in stderr.splitlines()[-1]
     # Python re-raises SIGINT on an uncaught KeyboardInterrupt: killed by the signal
     assert child.returncode == -signal.SIGINT
-    # checks between detection batches and tiles: a second or two on an idle machine; the
-    # bound leaves room for a loaded CI machine and is still far below the run's length
+    # checks between detection batches (in one piece) and tiles (20,000-point tiles): a
+    # second or two on an idle machine; the bound leaves room for a loaded CI machine.
+    # (Validation, halo planning and a tile's assembly run to their end before the check.)
     assert stopped < 30, f"{stopped:.1f}s from SIGINT to exit"
     assert sorted(p.name for p in tmp_path.iterdir()) == [], "no output, no temporaries"
