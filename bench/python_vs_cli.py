@@ -6,7 +6,10 @@ The cloud: N points sampled uniformly by area (numpy, seeded) on a CGAL demo mes
 float64 .npy for Python and as a binary PLY of doubles for the CLI, so both mesh exactly the
 same values. Each repeat runs the CLI and Python in fresh processes, alternately; peak RSS is
 each child's ru_maxrss. "python base" is a Python process that imports circmesh and loads the
-array but does not mesh: what Python holds before the library starts.
+array but does not mesh: what Python holds before the library starts; its peak less the
+array is the interpreter's own. The last column is what the Python process holds beyond the
+CLI and the interpreter, in copies of the points: at most 1 (the caller's array) is the
+target; below 0 means the CLI's own fixed overhead is the larger.
 
 Run with a Python that has the circmesh package (release build) installed, e.g.
 
@@ -137,7 +140,7 @@ def main() -> None:
           f"{base_rss / mb:.0f} MB peak RSS; faces identical: {same}")
     print()
     print("| run | CLI s | mesh() s | python process s | ratio mesh()/CLI | CLI peak MB "
-          "| python peak MB | extra MB | extra beyond base, in point copies |")
+          "| python peak MB | python - CLI MB | (python - CLI - interpreter) / points |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r, cli_s, py_s, py_wall, cli_rss, py_rss in rows:
         extra = py_rss - cli_rss
