@@ -87,6 +87,9 @@ pub enum MeshError {
         needed: u64,
         budget: u64,
     },
+    /// The run's [`crate::progress::Cancel`] flag was set; nothing was written.
+    #[error("interrupted")]
+    Cancelled,
 }
 
 /// What a run produced, for the end-of-run summary line.
@@ -188,9 +191,13 @@ pub fn mesh_cloud(
         confident: threshold,
         scope: opts.detect,
         batch_points: opts.batch_points,
+        cancel: progress.cancel_flag(),
     };
     let found =
         detect_candidates(points, &validated.usable, &run, progress, &mut times)?.candidates;
+    if progress.cancelled() {
+        return Err(MeshError::Cancelled);
+    }
     let mut aopts = opts.assemble.clone();
     if low.is_some() {
         aopts.confident_threshold = Some(threshold);

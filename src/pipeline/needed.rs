@@ -19,7 +19,7 @@ use super::MeshError;
 use crate::detect::{candidates, Detector};
 use crate::knn::KnnIndex;
 use crate::mesh::Candidate;
-use crate::progress::StageTimes;
+use crate::progress::{Cancel, StageTimes};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -49,7 +49,7 @@ pub struct CentreDetections {
 }
 
 /// Detection settings shared by the in-memory pipeline and the tile engine.
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 pub struct DetectRun<'a> {
     pub detector: &'a dyn Detector,
     /// Cells above this are candidates (the second-chance threshold when there is one).
@@ -58,6 +58,8 @@ pub struct DetectRun<'a> {
     pub confident: f32,
     pub scope: DetectScope,
     pub batch_points: usize,
+    /// Checked before each batch: a set flag ends the run with [`MeshError::Cancelled`].
+    pub cancel: Option<Cancel>,
 }
 
 /// Detects `centres` (point indices of `index`) in batches; `done` is told how many centres
@@ -111,6 +113,9 @@ fn detect_batches(
     out: &mut CentreDetections,
 ) -> Result<(), MeshError> {
     for batch in centres.chunks(run.batch_points.max(1)) {
+        if run.cancel.as_ref().is_some_and(Cancel::is_cancelled) {
+            return Err(MeshError::Cancelled);
+        }
         let t = Instant::now();
         let patches = index.patches(batch)?;
         times.add("knn", t.elapsed().as_secs_f64());

@@ -95,6 +95,9 @@ pub fn run(
     for ti in 0..plan.tiles.len() {
         sweep.detect(ti, source, params, eo, times, hooks)?;
         while let Some(tf) = sweep.next_ready() {
+            if eo.cancelled() {
+                return Err(MeshError::Cancelled);
+            }
             sweep.finalise(tf, eo, times, hooks)?;
             sweep.release(tf, hooks)?;
         }
@@ -337,6 +340,7 @@ fn detect_tile(
         confident: eo.threshold,
         scope: eo.detect,
         batch_points: eo.batch_points,
+        cancel: eo.cancel.clone(),
     };
     let found = detect_centres(&index, &centres, &run, times, &mut |_| {})?;
     for c in found.candidates {
