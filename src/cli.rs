@@ -3,6 +3,7 @@
 
 use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
+use circmesh::io::{MeshFormat, OutputError};
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
 use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
@@ -44,9 +45,14 @@ pub enum BackendArg {
 pub struct MeshArgs {
     /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
     pub input: PathBuf,
-    /// Output mesh: binary PLY (.ply, or a name without extension), or OBJ (.obj).
+    /// Output mesh, the format by extension: PLY (.ply, or a name without extension; binary
+    /// unless --ascii), OBJ (.obj), OFF (.off), STL (.stl; binary unless --ascii; float32, so
+    /// vertices that are not f32 values are rounded, with a warning).
     #[arg(short, long, value_parser = parse_output)]
     pub output: PathBuf,
+    /// Write PLY and STL as text instead of binary (OBJ and OFF are always text).
+    #[arg(long)]
+    pub ascii: bool,
     /// Detector model (ONNX exported by training/); defaults to the shipped model.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -94,6 +100,10 @@ pub struct MeshArgs {
     /// No progress bars and no summary line.
     #[arg(short, long, conflicts_with = "verbose")]
     pub quiet: bool,
+    /// Print the summary as one JSON object on stdout (instead of the summary line on
+    /// stderr); nothing else goes to stdout.
+    #[arg(long)]
+    pub json: bool,
     /// Per-stage details.
     #[arg(short, long)]
     pub verbose: bool,
@@ -118,6 +128,9 @@ pub struct EvalArgs {
 pub struct InfoArgs {
     /// A point cloud, mesh, or .onnx model file.
     pub file: PathBuf,
+    /// Machine-readable output: one JSON object on stdout (point clouds and meshes).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `--threshold`: a probability strictly between 0 and 1 (a usage error otherwise, exit 2).
@@ -134,12 +147,9 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
 /// otherwise, before any work: PLY bytes in `mesh.stl` would surprise every tool opening it).
 fn parse_output(s: &str) -> Result<PathBuf, String> {
     let path = PathBuf::from(s);
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase());
-    match ext.as_deref() {
-        None | Some("ply") | Some("obj") => Ok(path),
-        Some(_) => Err(format!("{s}: circmesh writes .ply or .obj meshes")),
+    match MeshFormat::for_output(&path, false) {
+        Some(_) => Ok(path),
+        None => Err(OutputError::UnknownFormat { path }.to_string()),
     }
 }
 
@@ -185,6 +195,7 @@ impl MeshArgs {
                 .spill_above
                 .map_or(TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
             max_memory: self.max_memory,
+            output_ascii: self.ascii,
             ..TileOptions::default()
         };
         let decomposition = match self.tile_points {

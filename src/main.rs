@@ -101,10 +101,22 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
             gpu.stats().stage_table()
         ));
     }
-    if verbosity != Verbosity::Quiet {
+    if args.json {
+        print_out(summary_json(&summary, &args)?)?;
+    } else if verbosity != Verbosity::Quiet {
         say(&format!("circmesh: {summary}"));
     }
     Ok(())
+}
+
+/// `mesh --json`: the run's summary with the input, the output and its format.
+fn summary_json(summary: &RunSummary, args: &MeshArgs) -> Result<String, serde_json::Error> {
+    let mut json = summary.to_json();
+    json["input"] = args.input.display().to_string().into();
+    json["output"] = args.output.display().to_string().into();
+    let format = io::MeshFormat::for_output(&args.output, args.ascii);
+    json["output_format"] = format.map(|f| f.name()).into();
+    serde_json::to_string(&json)
 }
 
 /// Test hooks are environment variables read here, never inside the library: the tests set
@@ -163,8 +175,13 @@ fn run_info(args: InfoArgs) -> CmdResult {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("onnx"));
     if is_onnx {
+        if args.json {
+            return Err("info --json describes point clouds and meshes, not models".into());
+        }
         let model = Model::load(&args.file)?;
         print_out(circmesh::model_summary(&model))?;
+    } else if args.json {
+        print_out(serde_json::to_string(&io::info(&args.file)?.to_json())?)?;
     } else {
         print_out(io::info(&args.file)?)?;
     }

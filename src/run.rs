@@ -4,6 +4,7 @@
 //! splashsurf's `SpatialDecomposition` does, and writes the mesh atomically.
 
 use crate::detect::Detector;
+use crate::io::{MeshFormat, OutputError};
 use crate::pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
 use crate::progress::Progress;
 use crate::tiling::{budget, mesh_file_tiled, mesh_tiled, TileOptions, TiledSummary};
@@ -53,6 +54,49 @@ impl fmt::Display for RunSummary {
     }
 }
 
+impl RunSummary {
+    /// The summary as one JSON object (`circmesh mesh --json`): the counts of the summary
+    /// line, the mesh checks, the stage times in seconds and, for a tiled run, the tiling
+    /// counters and the peak memory.
+    pub fn to_json(&self) -> serde_json::Value {
+        let (mesh, tiled) = match self {
+            RunSummary::Whole(s) => (s, None),
+            RunSummary::Tiled(s) => (&s.mesh, Some(s)),
+        };
+        let r = &mesh.report;
+        let times: serde_json::Map<String, serde_json::Value> = mesh
+            .times
+            .stages()
+            .iter()
+            .map(|(name, s)| (name.to_string(), (*s).into()))
+            .collect();
+        let mut out = serde_json::json!({
+            "decomposition": if tiled.is_some() { "tiled" } else { "whole" },
+            "points": mesh.points,
+            "usable_points": mesh.usable_points,
+            "used_points": mesh.points - r.unused_vertices,
+            "candidates": mesh.candidates,
+            "triangles": r.faces,
+            "edges": r.edges,
+            "boundary_edges": r.boundary_edges,
+            "non_manifold_edges": r.non_manifold_edges,
+            "non_manifold_vertices": r.non_manifold_vertices,
+            "inconsistent_edges": r.inconsistent_edges,
+            "components": r.components,
+            "filled_holes": mesh.filled_holes,
+            "backend": mesh.backend,
+            "seconds": times,
+            "total_seconds": mesh.times.total(),
+        });
+        if let Some(t) = tiled {
+            out["tiles"] = t.tiling.tiles.into();
+            out["resumed_tiles"] = t.tiling.resumed_tiles.into();
+            out["peak_memory_bytes"] = t.peak_rss.into();
+        }
+        out
+    }
+}
+
 /// The path [`mesh_file`] takes for an input, decided before any meshing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Route {
@@ -99,9 +143,10 @@ pub fn route(input: &Path, opts: &RunOptions) -> Result<Route, MeshError> {
     })
 }
 
-/// Meshes the cloud in `input` and writes the mesh to `output` (binary PLY, or OBJ by
-/// extension), atomically: on any error nothing is left at `output`. The output's vertices are
-/// the input points, in input order.
+/// Meshes the cloud in `input` and writes the mesh to `output` in the format of its extension
+/// ([`MeshFormat::for_output`]; an unknown one is refused before any work), atomically: on any
+/// error nothing is left at `output`. The output's vertices are the input points, in input
+/// order, bit for bit, except in STL, which stores float32 (a warning says how many moved).
 pub fn mesh_file(
     input: &Path,
     output: &Path,
@@ -110,10 +155,23 @@ pub fn mesh_file(
     progress: &Progress,
 ) -> Result<RunSummary, MeshError> {
     // fail on an unwritable destination before the (long) meshing, not after it
+    let format = MeshFormat::for_output(output, opts.tiles.output_ascii).ok_or_else(|| {
+        OutputError::UnknownFormat {
+            path: output.to_path_buf(),
+        }
+    })?;
     crate::io::check_output_path(output)?;
     crate::io::check_output_is_not_input(input, output)?;
     let tiles_allowed = match route(input, opts)? {
         Route::OutOfCore => {
+            if format.is_float32() {
+                // one extra pass, only for a float32 output, so the warning comes first
+                let mut rounded = 0;
+                let n = crate::io::stream_points(input, &mut |c| {
+                    rounded += crate::io::rounded_in_f32(c);
+                })?;
+                warn_rounded(rounded, n, progress);
+            }
             let summary =
                 mesh_file_tiled(input, output, detector, &opts.mesh, &opts.tiles, progress)?;
             return Ok(RunSummary::Tiled(summary));
@@ -130,8 +188,15 @@ pub fn mesh_file(
         let (mesh, summary) = mesh_cloud(&cloud, detector, &opts.mesh, progress)?;
         (mesh, RunSummary::Whole(summary))
     };
+    if format.is_float32() {
+        warn_rounded(
+            crate::io::rounded_in_f32(&mesh.vertices),
+            mesh.vertices.len() as u64,
+            progress,
+        );
+    }
     let t = Instant::now();
-    crate::io::write_mesh(output, &mesh)?;
+    crate::io::write_mesh_as(output, &mesh, format)?;
     let times = match &mut summary {
         RunSummary::Whole(s) => &mut s.times,
         RunSummary::Tiled(s) => &mut s.mesh.times,
@@ -139,4 +204,14 @@ pub fn mesh_file(
     times.add("write", t.elapsed().as_secs_f64());
     times.add("read", read_s);
     Ok(summary)
+}
+
+/// STL stores float32 whatever the input: says, unless quiet, how many vertices it rounds.
+fn warn_rounded(rounded: u64, points: u64, progress: &Progress) {
+    if rounded > 0 {
+        progress.note(&format!(
+            "warning: STL stores float32 coordinates: {rounded} of {points} vertices are \
+             rounded (.ply, .obj and .off keep the input points exactly)"
+        ));
+    }
 }

@@ -133,4 +133,6 @@ pub enum OutputError {
     },
     #[error("mesh too large for PLY int indices ({vertices} vertices, {faces} faces)")]
     TooLarge { vertices: usize, faces: usize },
+    #[error("{}: circmesh writes .ply, .obj, .off or .stl meshes", path.display())]
+    UnknownFormat { path: PathBuf },
 }

@@ -47,6 +47,28 @@ pub fn info(path: &Path) -> Result<FileInfo, InputError> {
     })
 }
 
+impl FileInfo {
+    /// The summary as one JSON object (`circmesh info --json`); coordinates as exact numbers.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "file": self.path.display().to_string(),
+            "format": self.format.to_string(),
+            "points": self.points,
+            "faces": self.faces,
+            "non_finite": self.non_finite,
+            "duplicates": self.duplicates,
+            "bbox": self.bbox.map(|b| serde_json::json!({
+                "min": b.min,
+                "max": b.max,
+                "diagonal": b.diagonal(),
+            })),
+            "mean_spacing": self.mean_spacing,
+            "meshable": self.problem.is_none(),
+            "problem": self.problem,
+        })
+    }
+}
+
 /// Plain decimals for everyday magnitudes, scientific notation for tiny or huge ones.
 fn num(x: f64) -> String {
     if x == 0.0 || (1e-3..1e7).contains(&x.abs()) {

@@ -7,19 +7,22 @@ mod error;
 mod gz;
 mod info;
 mod las;
+mod output_path;
 mod pcd;
 mod ply;
 mod ply_header;
+mod stl;
 mod text;
 mod tokens;
 mod write;
 
 pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
+pub use output_path::{check_output_is_not_input, check_output_path};
 pub use ply_header::Encoding as PlyEncoding;
 pub use write::{
-    check_output_is_not_input, check_output_path, encode_mesh, exact_in_f32, needs_double,
-    write_mesh, write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
+    encode_mesh, exact_in_f32, needs_double, rounded_in_f32, write_mesh, write_mesh_as,
+    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;

@@ -1,15 +1,16 @@
-//! The one mesh writer: binary little-endian PLY, or OBJ by extension. The in-memory mesh
-//! ([`write_mesh`]), the streamed output of an out-of-core run and the `--stream` tile files
-//! all encode through [`MeshEncoder`] and reach the disk through [`write_mesh_file`], which
+//! The one mesh writer: PLY (binary or ASCII), OBJ, OFF or STL (binary or ASCII), the format
+//! following the extension. The in-memory mesh ([`write_mesh`]), the streamed output of an
+//! out-of-core run and the `--stream` tile files all encode through [`MeshEncoder`] and reach the disk through [`write_mesh_file`], which
 //! checks the destination and writes with [`super::atomic::write_atomically`] (data synced,
-//! renamed into place, directory synced), so a failure leaves nothing partial. The checks a
-//! CLI run makes on its output path before any work are here too.
+//! renamed into place, directory synced), so a failure leaves nothing partial.
 
 use super::error::OutputError;
+use super::output_path::check_destination;
+use super::stl;
 use crate::mesh::Mesh;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The comment line of every output mesh (tile files name their tile instead).
 pub const OUTPUT_COMMENT: &str = "written by circmesh";
@@ -19,30 +20,72 @@ pub const OUTPUT_COMMENT: &str = "written by circmesh";
 pub enum MeshFormat {
     /// Binary little-endian PLY.
     Ply,
+    /// ASCII PLY (coordinates as shortest round-trip decimals).
+    PlyAscii,
     /// Wavefront OBJ text.
     Obj,
+    /// OFF text.
+    Off,
+    /// Binary STL: a triangle soup of float32 coordinates.
+    Stl,
+    /// ASCII STL: the same float32 triangle soup as text.
+    StlAscii,
 }
 
 impl MeshFormat {
-    /// OBJ when the extension is `.obj` (any case), binary PLY otherwise.
-    pub fn of_path(path: &Path) -> MeshFormat {
-        if path
+    /// The format an output name asks for: by its extension (any case), binary PLY without
+    /// one; `ascii` picks the text encoding of PLY and STL (OBJ and OFF are text anyway).
+    /// `None` for an extension circmesh does not write.
+    pub fn for_output(path: &Path, ascii: bool) -> Option<MeshFormat> {
+        let ext = path
             .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
-        {
-            MeshFormat::Obj
-        } else {
-            MeshFormat::Ply
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        Some(match (ext.as_deref(), ascii) {
+            (None | Some("ply"), false) => MeshFormat::Ply,
+            (None | Some("ply"), true) => MeshFormat::PlyAscii,
+            (Some("obj"), _) => MeshFormat::Obj,
+            (Some("off"), _) => MeshFormat::Off,
+            (Some("stl"), false) => MeshFormat::Stl,
+            (Some("stl"), true) => MeshFormat::StlAscii,
+            _ => return None,
+        })
+    }
+
+    /// [`Self::for_output`] in binary, PLY for an extension it does not know.
+    pub fn of_path(path: &Path) -> MeshFormat {
+        Self::for_output(path, false).unwrap_or(MeshFormat::Ply)
+    }
+
+    /// Whether the format stores float32 coordinates whatever the input (STL): vertices
+    /// that are not f32 values are rounded ([`rounded_in_f32`] counts them).
+    pub fn is_float32(self) -> bool {
+        matches!(self, MeshFormat::Stl | MeshFormat::StlAscii)
+    }
+
+    /// The name `mesh --json` reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeshFormat::Ply => "PLY (binary little endian)",
+            MeshFormat::PlyAscii => "PLY (ascii)",
+            MeshFormat::Obj => "OBJ",
+            MeshFormat::Off => "OFF",
+            MeshFormat::Stl => "STL (binary)",
+            MeshFormat::StlAscii => "STL (ascii)",
         }
+    }
+
+    fn is_ply(self) -> bool {
+        matches!(self, MeshFormat::Ply | MeshFormat::PlyAscii)
     }
 }
 
-/// What a mesh file declares before its body. PLY needs the counts in its header, so a writer
-/// that streams its vertices and faces must know them beforehand; the encoder holds it to them.
+/// What a mesh file declares before its body. PLY and OFF need the counts in their header
+/// (STL the face count), so a writer that streams its vertices and faces must know them
+/// beforehand; the encoder holds it to them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshLayout {
     pub format: MeshFormat,
-    /// The comment line (`comment ...` in PLY, `# ...` in OBJ).
+    /// The comment line (`comment ...` in PLY, `# ...` in OBJ, the STL header; OFF has none).
     pub comment: String,
     pub vertices: u64,
     pub faces: u64,
@@ -55,10 +98,10 @@ pub struct MeshLayout {
 }
 
 impl MeshLayout {
-    /// The layout of an output mesh at `path`: format by extension, no extra properties.
-    pub fn output(path: &Path, vertices: u64, faces: u64, double: bool) -> MeshLayout {
+    /// The layout of an output mesh in `format`, with no extra properties.
+    pub fn output(format: MeshFormat, vertices: u64, faces: u64, double: bool) -> MeshLayout {
         MeshLayout {
-            format: MeshFormat::of_path(path),
+            format,
             comment: OUTPUT_COMMENT.to_string(),
             vertices,
             faces,
@@ -69,16 +112,27 @@ impl MeshLayout {
     }
 
     fn write_header(&self, w: &mut impl Write) -> io::Result<()> {
-        if self.format == MeshFormat::Obj {
-            if self.vertex_ids || self.face_fragments {
-                return Err(invalid("OBJ files carry no vertex ids or face fragments"));
-            }
-            return writeln!(w, "# {}", self.comment);
+        if !self.format.is_ply() && (self.vertex_ids || self.face_fragments) {
+            return Err(invalid("only PLY files carry vertex ids or face fragments"));
         }
+        match self.format {
+            MeshFormat::Ply | MeshFormat::PlyAscii => self.write_ply_header(w),
+            MeshFormat::Obj => writeln!(w, "# {}", self.comment),
+            MeshFormat::Off => writeln!(w, "OFF\n{} {} 0", self.vertices, self.faces),
+            MeshFormat::Stl => stl::write_binary_header(w, &self.comment, self.faces),
+            MeshFormat::StlAscii => writeln!(w, "solid circmesh"),
+        }
+    }
+
+    fn write_ply_header(&self, w: &mut impl Write) -> io::Result<()> {
         let ty = if self.double { "double" } else { "float" };
+        let encoding = match self.format {
+            MeshFormat::PlyAscii => "ascii",
+            _ => "binary_little_endian",
+        };
         write!(
             w,
-            "ply\nformat binary_little_endian 1.0\ncomment {}\nelement vertex {}\n\
+            "ply\nformat {encoding} 1.0\ncomment {}\nelement vertex {}\n\
              property {ty} x\nproperty {ty} y\nproperty {ty} z\n",
             self.comment, self.vertices
         )?;
@@ -111,6 +165,15 @@ pub fn exact_in_f32(v: f64) -> bool {
     v.is_nan() || (v as f32) as f64 == v
 }
 
+/// How many of `points` a float32 format (STL) moves: points with a coordinate that is not an
+/// f32 value.
+pub fn rounded_in_f32<'a>(points: impl IntoIterator<Item = &'a [f64; 3]>) -> u64 {
+    points
+        .into_iter()
+        .filter(|p| !p.iter().all(|&c| exact_in_f32(c)))
+        .count() as u64
+}
+
 fn invalid(msg: impl Into<String>) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidInput, msg.into())
 }
@@ -122,6 +185,8 @@ pub struct MeshEncoder<'a, W: Write> {
     layout: &'a MeshLayout,
     vertices: u64,
     faces: u64,
+    /// STL only: the vertices as stored (float32), for the triangles that name them.
+    stl_vertices: Vec<[f32; 3]>,
 }
 
 impl<W: Write> MeshEncoder<'_, W> {
@@ -141,6 +206,14 @@ impl<W: Write> MeshEncoder<'_, W> {
         match self.layout.format {
             // `{}` prints the shortest representation that reads back to the same f64.
             MeshFormat::Obj => writeln!(self.w, "v {} {} {}", p[0], p[1], p[2]),
+            MeshFormat::Off => writeln!(self.w, "{} {} {}", p[0], p[1], p[2]),
+            MeshFormat::PlyAscii => {
+                write!(self.w, "{} {} {}", p[0], p[1], p[2])?;
+                match id {
+                    Some(g) => writeln!(self.w, " {g}"),
+                    None => writeln!(self.w),
+                }
+            }
             MeshFormat::Ply => {
                 for &c in p {
                     if self.layout.double {
@@ -153,6 +226,10 @@ impl<W: Write> MeshEncoder<'_, W> {
                     Some(g) => self.w.write_all(&g.to_le_bytes()),
                     None => Ok(()),
                 }
+            }
+            MeshFormat::Stl | MeshFormat::StlAscii => {
+                self.stl_vertices.push(p.map(|c| c as f32));
+                Ok(())
             }
         }
     }
@@ -179,6 +256,14 @@ impl<W: Write> MeshEncoder<'_, W> {
         self.faces += 1;
         match self.layout.format {
             MeshFormat::Obj => writeln!(self.w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1),
+            MeshFormat::Off => writeln!(self.w, "3 {} {} {}", f[0], f[1], f[2]),
+            MeshFormat::PlyAscii => {
+                write!(self.w, "3 {} {} {}", f[0], f[1], f[2])?;
+                match fragment {
+                    Some(fr) => writeln!(self.w, " {fr}"),
+                    None => writeln!(self.w),
+                }
+            }
             MeshFormat::Ply => {
                 let mut rec = [0u8; 17];
                 rec[0] = 3;
@@ -195,17 +280,28 @@ impl<W: Write> MeshEncoder<'_, W> {
                 };
                 self.w.write_all(&rec[..len])
             }
+            MeshFormat::Stl | MeshFormat::StlAscii => {
+                let tri = f.map(|i| self.stl_vertices[i as usize]);
+                if self.layout.format == MeshFormat::Stl {
+                    stl::write_binary_facet(self.w, &tri)
+                } else {
+                    stl::write_ascii_facet(self.w, &tri)
+                }
+            }
         }
     }
 
-    fn check_complete(&self) -> io::Result<()> {
-        if (self.vertices, self.faces) == (self.layout.vertices, self.layout.faces) {
-            return Ok(());
+    fn finish(&mut self) -> io::Result<()> {
+        if (self.vertices, self.faces) != (self.layout.vertices, self.layout.faces) {
+            return Err(invalid(format!(
+                "wrote {} of {} vertices and {} of {} faces",
+                self.vertices, self.layout.vertices, self.faces, self.layout.faces
+            )));
         }
-        Err(invalid(format!(
-            "wrote {} of {} vertices and {} of {} faces",
-            self.vertices, self.layout.vertices, self.faces, self.layout.faces
-        )))
+        match self.layout.format {
+            MeshFormat::StlAscii => writeln!(self.w, "endsolid circmesh"),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -222,9 +318,10 @@ pub fn encode_mesh<W: Write>(
         layout,
         vertices: 0,
         faces: 0,
+        stl_vertices: Vec::new(),
     };
     body(&mut enc)?;
-    enc.check_complete()
+    enc.finish()
 }
 
 /// Writes the mesh file `path` with the layout and body of [`encode_mesh`], atomically and
@@ -250,14 +347,20 @@ pub fn write_mesh_file(
     })
 }
 
-/// Writes `mesh` to `path` (OBJ when the extension is `.obj`, binary PLY otherwise).
+/// Writes `mesh` to `path` in the format of its extension ([`MeshFormat::of_path`]).
+pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
+    write_mesh_as(path, mesh, MeshFormat::of_path(path))
+}
+
+/// Writes `mesh` to `path` in `format`.
 ///
 /// PLY vertices are `float` when every coordinate is an f32 value, else `double`
-/// ([`needs_double`]): the output vertices are the input points bit for bit.
-pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
+/// ([`needs_double`]); OBJ and OFF print shortest round-trip decimals: the output vertices
+/// are the input points bit for bit. STL stores float32 ([`MeshFormat::is_float32`]).
+pub fn write_mesh_as(path: &Path, mesh: &Mesh, format: MeshFormat) -> Result<(), OutputError> {
     check_indices(mesh)?;
     let layout = MeshLayout::output(
-        path,
+        format,
         mesh.vertices.len() as u64,
         mesh.faces.len() as u64,
         needs_double(mesh.vertices.iter().flatten()),
@@ -279,70 +382,6 @@ fn check_indices(mesh: &Mesh) -> Result<(), OutputError> {
                 vertices: n,
             });
         }
-    }
-    Ok(())
-}
-
-/// The directory a file at `path` is created in.
-fn parent_dir(path: &Path) -> PathBuf {
-    match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
-}
-
-/// What every output write checks first: `path` is not a directory and its directory exists.
-fn check_destination(path: &Path) -> Result<(), OutputError> {
-    if path.is_dir() {
-        return Err(OutputError::IsDirectory {
-            path: path.to_path_buf(),
-        });
-    }
-    let dir = parent_dir(path);
-    if dir.is_dir() {
-        return Ok(());
-    }
-    Err(if dir.exists() {
-        OutputError::NotADirectory { dir }
-    } else {
-        OutputError::MissingDir { dir }
-    })
-}
-
-/// Fails early, with one line, when `output` cannot be created: its directory is missing or
-/// not writable, or it is a special file. Probes with a temporary file that is removed at once.
-pub fn check_output_path(output: &Path) -> Result<(), OutputError> {
-    check_destination(output)?;
-    let io_err = |err| OutputError::Io {
-        path: output.to_path_buf(),
-        err,
-    };
-    // devices, FIFOs and sockets are refused; a symbolic link is written through, so the
-    // probe goes where its target is
-    let target = super::atomic::replace_target(output).map_err(io_err)?;
-    let dir = parent_dir(&target);
-    crate::cleanup::track(|| tempfile::NamedTempFile::new_in(&dir))
-        .map(drop)
-        .map_err(io_err)
-}
-
-/// Fails when `output` names the file `input` (also through another path or a hard link):
-/// the run would replace its own input.
-pub fn check_output_is_not_input(input: &Path, output: &Path) -> Result<(), OutputError> {
-    let same = match (std::fs::metadata(input), std::fs::metadata(output)) {
-        #[cfg(unix)]
-        (Ok(a), Ok(b)) => {
-            use std::os::unix::fs::MetadataExt;
-            a.dev() == b.dev() && a.ino() == b.ino()
-        }
-        #[cfg(not(unix))]
-        (Ok(_), Ok(_)) => std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok(),
-        _ => false,
-    };
-    if same {
-        return Err(OutputError::SameAsInput {
-            path: output.to_path_buf(),
-        });
     }
     Ok(())
 }

@@ -253,7 +253,7 @@ pub fn mesh_file_tiled(
     let t = Instant::now();
     write_streamed(
         input,
-        output,
+        (output, topts.output_ascii),
         &digest,
         exact_in_f32,
         faces_tmp.path(),
@@ -297,14 +297,15 @@ fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
 /// Memory stays bounded: neither is held whole.
 fn write_streamed(
     input: &Path,
-    output: &Path,
+    (output, ascii): (&Path, bool),
     digest: &PointDigest,
     exact_in_f32: bool,
     faces: &Path,
     n_faces: u64,
     flips: &[bool],
 ) -> Result<(), MeshError> {
-    let layout = MeshLayout::output(output, digest.points(), n_faces, !exact_in_f32);
+    let format = io::MeshFormat::for_output(output, ascii).unwrap_or(io::MeshFormat::Ply);
+    let layout = MeshLayout::output(format, digest.points(), n_faces, !exact_in_f32);
     let mut input_result = Ok(0);
     let mut again = PointDigest::default();
     let written = io::write_mesh_file(output, &layout, |enc| {

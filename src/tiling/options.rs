@@ -40,6 +40,9 @@ pub struct TileOptions {
     /// (see [`super::budget`]); [`super::mesh_file_tiled`] refuses, before any work, a cloud
     /// it cannot fit.
     pub max_memory: Option<u64>,
+    /// Write the output in its format's text encoding (PLY, STL; `--ascii`); it does not
+    /// change the mesh (nor the run key).
+    pub output_ascii: bool,
     /// Testing hook: abort the process (no cleanup, like a kill) right after the N-th tile
     /// this run finalised was saved, so that tests can resume a killed run. The CLI sets it
     /// from `CIRCMESH_TEST_ABORT_AFTER_TILES`; it does not change the result (nor the run key).
@@ -64,6 +67,7 @@ impl Default for TileOptions {
             spill_dir: None,
             resume: false,
             max_memory: None,
+            output_ascii: false,
             abort_after_tiles: None,
         }
     }

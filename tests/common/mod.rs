@@ -4,3 +4,4 @@
 pub mod cli;
 pub mod detect;
 pub mod mesh;
+pub mod python;

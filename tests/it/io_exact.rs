@@ -116,11 +116,11 @@ fn float_exact_clouds_stay_float() {
 #[test]
 fn unknown_output_extension_is_a_usage_error_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("mesh.stl");
+    let out = dir.path().join("mesh.3mf");
     let kitten = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/kitten.ply");
     let r = circmesh(&["mesh", kitten, "-o", out.to_str().unwrap(), "-q"]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("mesh.stl") && err.contains(".ply"), "{err}");
+    assert!(err.contains("mesh.3mf") && err.contains(".stl"), "{err}");
     assert!(!out.exists());
 }

@@ -10,6 +10,7 @@
 //! metrics cross-check is; when `CIRCMESH_PYTHON` is set they must run.
 
 use crate::common::cli::{mesh_cpu, run as circmesh};
+use crate::common::python::{python, run_script};
 use circmesh::io::{
     declared_points, read_input_from_bytes, read_mesh, read_points, stream_points,
     stream_points_from_bytes, InputError,
@@ -17,38 +18,12 @@ use circmesh::io::{
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-fn python() -> Option<(PathBuf, bool)> {
-    if let Some(p) = std::env::var_os("CIRCMESH_PYTHON") {
-        return Some((PathBuf::from(p), true));
-    }
-    let p = PathBuf::from(std::env::var_os("HOME")?).join(".cache/circmesh-venv/bin/python");
-    p.exists().then_some((p, false))
-}
-
 /// The fixture directory, written once per test binary; `None` (skip) without python.
 fn fixtures() -> Option<&'static Path> {
     static DIR: OnceLock<Option<tempfile::TempDir>> = OnceLock::new();
     DIR.get_or_init(|| {
-        let (py, required) = python()?;
         let dir = tempfile::tempdir().unwrap();
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/scanner_fixtures.py");
-        let out = std::process::Command::new(&py)
-            .arg(script)
-            .arg(dir.path())
-            .output();
-        match out {
-            Ok(o) if o.status.success() => Some(dir),
-            Ok(o) if required => panic!(
-                "fixture script failed ({}): {}",
-                py.display(),
-                String::from_utf8_lossy(&o.stderr)
-            ),
-            Err(e) if required => panic!("cannot run {}: {e}", py.display()),
-            _ => {
-                println!("skipped: {} cannot write the fixtures", py.display());
-                None
-            }
-        }
+        run_script("scanner_fixtures.py", &[dir.path()]).then_some(dir)
     })
     .as_ref()
     .map(|d| d.path())

@@ -4,6 +4,7 @@
 mod common;
 
 mod bad_inputs;
+mod cli_json;
 mod cli_mesh;
 mod cloud_validate;
 mod decode_synthetic;
@@ -18,6 +19,7 @@ mod interrupt;
 mod io_exact;
 mod io_formats;
 mod io_scanners;
+mod io_writers;
 mod knn_frame;
 mod knn_patches;
 mod mesh_checks;
