@@ -90,6 +90,8 @@ pub enum FormatError {
     Las(String),
     #[error("bad PCD file: {0}")]
     Pcd(String),
+    #[error("bad E57 file: {0}")]
+    E57(String),
     #[error("gzip data is corrupt or truncated: {0}")]
     Gzip(String),
     #[error("{0} files hold no faces")]

@@ -10,7 +10,7 @@ use std::io::{Cursor, Read, Seek};
 const CHUNK: u64 = 65_536;
 
 /// A seekable LAS source: `las` needs `Read + Seek` (LAZ reads its chunk table at the end).
-pub(crate) enum LasSource<F> {
+pub(crate) enum Seekable<F> {
     File(F),
     Memory(Cursor<Vec<u8>>),
 }
@@ -99,7 +99,7 @@ fn stream_reader(
 
 /// Streams the points of a LAS/LAZ source in chunks; returns their number.
 pub(crate) fn stream<F>(
-    src: LasSource<F>,
+    src: Seekable<F>,
     file_bytes: Option<u64>,
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, Fail>
@@ -107,14 +107,14 @@ where
     F: Read + Seek + Send + Sync + 'static,
 {
     let (reader, count) = match src {
-        LasSource::File(r) => open(r, file_bytes)?,
-        LasSource::Memory(c) => open(c, file_bytes)?,
+        Seekable::File(r) => open(r, file_bytes)?,
+        Seekable::Memory(c) => open(c, file_bytes)?,
     };
     stream_reader(reader, count, f)
 }
 
 /// Reads every point of a LAS/LAZ source.
-pub(crate) fn read<F>(src: LasSource<F>, file_bytes: Option<u64>) -> Result<Vec<[f64; 3]>, Fail>
+pub(crate) fn read<F>(src: Seekable<F>, file_bytes: Option<u64>) -> Result<Vec<[f64; 3]>, Fail>
 where
     F: Read + Seek + Send + Sync + 'static,
 {

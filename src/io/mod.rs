@@ -3,6 +3,7 @@
 //! without `.gz` inside gzip); every failure becomes one [`InputError`] / [`OutputError`] line.
 
 pub mod atomic;
+mod e57;
 mod error;
 mod gz;
 mod info;
@@ -77,6 +78,8 @@ pub enum InputFormat {
     Las,
     /// PCD (ascii, binary or binary_compressed).
     Pcd,
+    /// E57 (every point set, posed).
+    E57,
 }
 
 impl fmt::Display for InputFormat {
@@ -88,6 +91,7 @@ impl fmt::Display for InputFormat {
             InputFormat::Obj => write!(f, "OBJ"),
             InputFormat::Las => write!(f, "LAS/LAZ"),
             InputFormat::Pcd => write!(f, "PCD"),
+            InputFormat::E57 => write!(f, "E57"),
         }
     }
 }
@@ -116,7 +120,7 @@ pub fn read_points(path: &Path) -> Result<PointCloud, InputError> {
 /// then chunked). Returns the number of points. Errors as [`read_points`].
 pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, InputError> {
     let (r, size) = open(path)?;
-    let n = match dispatch(r, path, size, Job::Stream(f), las_from_file) {
+    let n = match dispatch(r, path, size, Job::Stream(f), seekable_file) {
         Ok(Outcome::Streamed(n)) => n,
         Ok(_) => unreachable!("a stream job streams"),
         Err(e) => return Err(e.at(path)),
@@ -132,7 +136,7 @@ pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64,
 /// formats, whose size is known only by reading them.
 pub fn declared_points(path: &Path) -> Result<Option<u64>, InputError> {
     let (r, size) = open(path)?;
-    match dispatch(r, path, size, Job::Declared, las_from_file) {
+    match dispatch(r, path, size, Job::Declared, seekable_file) {
         Ok(Outcome::Declared(n)) => Ok(n),
         Ok(_) => unreachable!("a declared job declares"),
         Err(e) => Err(e.at(path)),
@@ -155,7 +159,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, InputError> {
 /// Reads a file, with faces when `want_faces`. Errors when the file holds no points.
 pub fn read_input(path: &Path, want_faces: bool) -> Result<InputData, InputError> {
     let (r, size) = open(path)?;
-    let data = match dispatch(r, path, size, Job::Read { want_faces }, las_from_file) {
+    let data = match dispatch(r, path, size, Job::Read { want_faces }, seekable_file) {
         Ok(Outcome::Data(data)) => data,
         Ok(_) => unreachable!("a read job reads"),
         Err(e) => return Err(e.at(path)),
@@ -197,26 +201,26 @@ enum Outcome {
     Declared(Option<u64>),
 }
 
-fn las_from_file(r: BufReader<File>) -> Result<las::LasSource<BufReader<File>>, Fail> {
-    Ok(las::LasSource::File(r))
+fn seekable_file(r: BufReader<File>) -> Result<las::Seekable<BufReader<File>>, Fail> {
+    Ok(las::Seekable::File(r))
 }
 
 /// LAS/LAZ from a reader that cannot seek (gzip, bytes): decompressed to memory.
-fn las_in_memory<R: Read>(mut r: R) -> Result<las::LasSource<Cursor<Vec<u8>>>, Fail> {
+fn seekable_in_memory<R: Read>(mut r: R) -> Result<las::Seekable<Cursor<Vec<u8>>>, Fail> {
     let mut bytes = Vec::new();
     r.read_to_end(&mut bytes)?;
-    Ok(las::LasSource::Memory(Cursor::new(bytes)))
+    Ok(las::Seekable::Memory(Cursor::new(bytes)))
 }
 
 /// Runs `job` on an input: a gzip stream is decompressed on the fly and its format chosen
 /// from its content and the name without `.gz`; otherwise the format is chosen from the
-/// content and `name`. `to_las` turns the (unconsumed) reader into a seekable LAS source.
+/// content and `name`. `to_seekable` turns the (unconsumed) reader into a seekable LAS source.
 fn dispatch<R, F>(
     mut r: R,
     name: &Path,
     size: Option<u64>,
     job: Job<'_>,
-    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+    to_seekable: impl FnOnce(R) -> Result<las::Seekable<F>, Fail>,
 ) -> Result<Outcome, Fail>
 where
     R: BufRead,
@@ -225,9 +229,9 @@ where
     if r.fill_buf()?.starts_with(&GZIP_MAGIC) {
         let inner = BufReader::with_capacity(READ_BUFFER, gz::GzRead::new(r));
         let inner_name = gz::inner_name(name);
-        return run(inner, &inner_name, None, job, las_in_memory);
+        return run(inner, &inner_name, None, job, seekable_in_memory);
     }
-    run(r, name, size, job, to_las)
+    run(r, name, size, job, to_seekable)
 }
 
 fn run<R, F>(
@@ -235,7 +239,7 @@ fn run<R, F>(
     name: &Path,
     size: Option<u64>,
     job: Job<'_>,
-    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+    to_seekable: impl FnOnce(R) -> Result<las::Seekable<F>, Fail>,
 ) -> Result<Outcome, Fail>
 where
     R: BufRead,
@@ -247,15 +251,17 @@ where
             InputFormat::Ply(_) => Some(ply::declared_vertices(&mut r, size)?),
             InputFormat::Las => Some(las::declared(&mut r, size)?),
             InputFormat::Pcd => Some(pcd::declared(&mut r, size)?),
+            InputFormat::E57 => Some(e57::declared(to_seekable(r)?)?),
             _ => None,
         })),
         Job::Stream(f) => Ok(Outcome::Streamed(match format {
             InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size)?,
             InputFormat::Xyz => text::stream_xyz(&mut r, f)?,
-            InputFormat::Las => las::stream(to_las(r)?, size, f)?,
+            InputFormat::Las => las::stream(to_seekable(r)?, size, f)?,
             InputFormat::Pcd => pcd::stream(&mut r, size, f)?,
+            InputFormat::E57 => e57::stream(to_seekable(r)?, f)?,
             InputFormat::Off | InputFormat::Obj => {
-                let data = read_detected(r, format, false, size, to_las)?;
+                let data = read_detected(r, format, false, size, to_seekable)?;
                 for c in data.points.chunks(8192) {
                     f(c);
                 }
@@ -263,7 +269,11 @@ where
             }
         })),
         Job::Read { want_faces } => Ok(Outcome::Data(read_detected(
-            r, format, want_faces, size, to_las,
+            r,
+            format,
+            want_faces,
+            size,
+            to_seekable,
         )?)),
     }
 }
@@ -273,7 +283,7 @@ fn read_detected<R, F>(
     format: InputFormat,
     want_faces: bool,
     file_bytes: Option<u64>,
-    to_las: impl FnOnce(R) -> Result<las::LasSource<F>, Fail>,
+    to_seekable: impl FnOnce(R) -> Result<las::Seekable<F>, Fail>,
 ) -> Result<InputData, Fail>
 where
     R: BufRead,
@@ -292,8 +302,9 @@ where
             data.faces = ply.faces;
         }
         InputFormat::Xyz => data.points = text::read_xyz(&mut r)?,
-        InputFormat::Las => data.points = las::read(to_las(r)?, file_bytes)?,
+        InputFormat::Las => data.points = las::read(to_seekable(r)?, file_bytes)?,
         InputFormat::Pcd => data.points = pcd::read(&mut r, file_bytes)?,
+        InputFormat::E57 => data.points = e57::read(to_seekable(r)?)?,
         InputFormat::Off | InputFormat::Obj => {
             let (points, faces) = if format == InputFormat::Off {
                 text::read_off(&mut r, want_faces)?
@@ -327,6 +338,9 @@ fn detect<R: BufRead>(r: &mut R, path: &Path) -> Result<InputFormat, Fail> {
     if head.starts_with(b"LASF") {
         return Ok(InputFormat::Las);
     }
+    if head.starts_with(e57::MAGIC) {
+        return Ok(InputFormat::E57);
+    }
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -337,6 +351,9 @@ fn detect<R: BufRead>(r: &mut R, path: &Path) -> Result<InputFormat, Fail> {
             "not a LAS/LAZ file (it does not start with 'LASF')".into(),
         ))),
         "pcd" => Ok(InputFormat::Pcd),
+        "e57" => Err(Fail::Format(FormatError::E57(
+            "not an E57 file (it does not start with 'ASTM-E57')".into(),
+        ))),
         "off" => Ok(InputFormat::Off),
         "obj" => Ok(InputFormat::Obj),
         "xyz" | "xyzn" | "xyzrgb" | "txt" | "pts" | "asc" | "csv" => Ok(InputFormat::Xyz),
@@ -367,7 +384,13 @@ pub fn read_input_from_bytes(
     want_faces: bool,
 ) -> Result<InputData, InputError> {
     let size = Some(bytes.len() as u64);
-    let data = match dispatch(bytes, name, size, Job::Read { want_faces }, las_in_memory) {
+    let data = match dispatch(
+        bytes,
+        name,
+        size,
+        Job::Read { want_faces },
+        seekable_in_memory,
+    ) {
         Ok(Outcome::Data(data)) => data,
         Ok(_) => unreachable!("a read job reads"),
         Err(e) => return Err(e.at(name)),
@@ -386,7 +409,7 @@ pub fn stream_points_from_bytes(
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, InputError> {
     let size = Some(bytes.len() as u64);
-    let n = match dispatch(bytes, name, size, Job::Stream(f), las_in_memory) {
+    let n = match dispatch(bytes, name, size, Job::Stream(f), seekable_in_memory) {
         Ok(Outcome::Streamed(n)) => n,
         Ok(_) => unreachable!("a stream job streams"),
         Err(e) => return Err(e.at(name)),

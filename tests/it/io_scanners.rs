@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The fixture directory, written once per test binary; `None` (skip) without python.
-fn fixtures() -> Option<&'static Path> {
+pub(crate) fn fixtures() -> Option<&'static Path> {
     static DIR: OnceLock<Option<tempfile::TempDir>> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
@@ -29,7 +29,7 @@ fn fixtures() -> Option<&'static Path> {
     .map(|d| d.path())
 }
 
-fn truth(file: &Path) -> Vec<[f64; 3]> {
+pub(crate) fn truth(file: &Path) -> Vec<[f64; 3]> {
     let mut name = file.as_os_str().to_owned();
     name.push(".f64");
     let bytes = std::fs::read(PathBuf::from(name)).unwrap();
@@ -42,7 +42,7 @@ fn truth(file: &Path) -> Vec<[f64; 3]> {
         .collect()
 }
 
-fn assert_same_bits(name: &str, got: &[[f64; 3]], want: &[[f64; 3]]) {
+pub(crate) fn assert_same_bits(name: &str, got: &[[f64; 3]], want: &[[f64; 3]]) {
     assert_eq!(got.len(), want.len(), "{name}: point count");
     let moved = got
         .iter()
@@ -54,7 +54,7 @@ fn assert_same_bits(name: &str, got: &[[f64; 3]], want: &[[f64; 3]]) {
 
 /// Reads `name` whole and streamed (from the file and from its bytes) and compares each with
 /// what the writing tool reads back.
-fn check(name: &str) {
+pub(crate) fn check(name: &str) {
     let Some(dir) = fixtures() else { return };
     let path = dir.join(name);
     let want = truth(&path);
@@ -192,6 +192,7 @@ fn fuzz_truncated_and_corrupt_scanner_files() {
         "pcd_compressed.pcd",
         "cloud.ply.gz",
         "v4_f6.laz.gz",
+        "scans.e57",
     ] {
         let bytes = std::fs::read(dir.join(name)).unwrap();
         let path = Path::new(name);

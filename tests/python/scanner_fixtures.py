@@ -10,6 +10,7 @@ from pathlib import Path
 import laspy
 import numpy as np
 import open3d as o3d
+import pye57
 
 
 def sheet(n_side, seed):
@@ -38,6 +39,66 @@ def write_las(path, pts, version, fmt):
     save_truth(path, np.column_stack([back.x, back.y, back.z]))
 
 
+def quat_matrix(q):
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def write_e57(path, pts, structured_invalid):
+    """Two scans of `pts` (halves), each stored in its own frame with a pose (rotation and
+    UTM-like translation) that maps it back; the second scan is structured (row/column
+    indices), with every `structured_invalid`-th record marked invalid when given.
+    The truth is what pye57 reads back posed, invalid records left out."""
+    half = len(pts) // 2
+    poses = [
+        (
+            np.array([0.9238795325112867, 0.0, 0.0, 0.3826834323650898]),
+            np.array([512_345.25, 4_123_456.5, 100.125]),
+        ),
+        (
+            np.array([0.7071067811865476, 0.0, 0.7071067811865476, 0.0]),
+            np.array([512_360.0, 4_123_470.0, 99.5]),
+        ),
+    ]
+    e = pye57.E57(str(path), mode="w")
+    keep = []
+    for k, (part, (q, t)) in enumerate(zip((pts[:half], pts[half:]), poses)):
+        local = (part - t) @ quat_matrix(q)  # R^T (p - t), row-wise
+        data = {
+            "cartesianX": local[:, 0],
+            "cartesianY": local[:, 1],
+            "cartesianZ": local[:, 2],
+        }
+        valid = np.ones(len(part), dtype=bool)
+        if k == 1:
+            n = len(part)
+            data["rowIndex"] = (np.arange(n) // 20).astype(np.int32)
+            data["columnIndex"] = (np.arange(n) % 20).astype(np.int32)
+            if structured_invalid:
+                state = np.zeros(n, dtype=np.int8)
+                state[::structured_invalid] = 2
+                data["cartesianInvalidState"] = state
+                valid = state != 2
+        e.write_scan_raw(data, rotation=q, translation=t)
+        keep.append(valid)
+    e.close()
+    back = pye57.E57(str(path))
+    posed = []
+    for k in range(back.scan_count):
+        d = back.read_scan(k, transform=True, ignore_missing_fields=True)
+        xyz = np.column_stack([d["cartesianX"], d["cartesianY"], d["cartesianZ"]])
+        # pye57 leaves the invalid records out itself
+        assert len(xyz) == keep[k].sum(), (len(xyz), keep[k].sum())
+        posed.append(xyz)
+    save_truth(path, np.vstack(posed))
+
+
 def main(out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -51,8 +112,11 @@ def main(out):
 
     small = sheet(30, 3)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(small))
-    encodings = {"ascii": {"write_ascii": True}, "binary": {},
-                 "compressed": {"compressed": True}}
+    encodings = {
+        "ascii": {"write_ascii": True},
+        "binary": {},
+        "compressed": {"compressed": True},
+    }
     for name, kw in encodings.items():
         path = out / f"pcd_{name}.pcd"
         assert o3d.io.write_point_cloud(str(path), cloud, **kw), path
@@ -67,8 +131,10 @@ def main(out):
         with open(path, "rb") as src, gzip.open(gz, "wb") as dst:
             shutil.copyfileobj(src, dst)
         save_truth(gz, np.asarray(back.points, dtype=np.float64))
-    # LAS and PCD inside gzip too
-    for name in ("v4_f6.laz", "v2_f1.las", "pcd_binary.pcd"):
+    write_e57(out / "scans.e57", sheet(30, 5), 37)
+    write_e57(out / "mesh.e57", sheet(50, 6), None)
+    # LAS, PCD and E57 inside gzip too
+    for name in ("v4_f6.laz", "v2_f1.las", "pcd_binary.pcd", "scans.e57"):
         gz = out / (name + ".gz")
         with open(out / name, "rb") as src, gzip.open(gz, "wb") as dst:
             shutil.copyfileobj(src, dst)
