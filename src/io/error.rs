@@ -33,7 +33,7 @@ pub enum FormatError {
     #[error("file is empty")]
     Empty,
     #[error(
-        "unsupported input format '{0}' (expected .ply, .xyz, .off, .obj, .las, .laz or .pcd, \
+        "unsupported input format '{0}' (expected .ply, .xyz, .csv, .txt, .pts, .off, .obj, .las, .laz, .pcd or .e57, \
          optionally gzip-compressed as .gz)"
     )]
     UnknownExtension(String),

@@ -3,6 +3,7 @@
 //! without `.gz` inside gzip); every failure becomes one [`InputError`] / [`OutputError`] line.
 
 pub mod atomic;
+mod columns;
 mod e57;
 mod error;
 mod gz;
@@ -71,7 +72,10 @@ impl Fail {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputFormat {
     Ply(PlyEncoding),
+    /// Point columns: XYZ, CSV, TXT (header lines may name the columns).
     Xyz,
+    /// Leica PTS: point columns after each scan's count line.
+    Pts,
     Off,
     Obj,
     /// LAS 1.0–1.4 or LAZ.
@@ -87,6 +91,7 @@ impl fmt::Display for InputFormat {
         match self {
             InputFormat::Ply(e) => write!(f, "PLY ({})", e.name()),
             InputFormat::Xyz => write!(f, "XYZ text"),
+            InputFormat::Pts => write!(f, "Leica PTS"),
             InputFormat::Off => write!(f, "OFF"),
             InputFormat::Obj => write!(f, "OBJ"),
             InputFormat::Las => write!(f, "LAS/LAZ"),
@@ -147,7 +152,7 @@ pub fn declared_points(path: &Path) -> Result<Option<u64>, InputError> {
 /// A file without faces gives a mesh with no faces; XYZ files are refused.
 pub fn read_mesh(path: &Path) -> Result<Mesh, InputError> {
     let data = read_input(path, true)?;
-    if data.format == InputFormat::Xyz {
+    if matches!(data.format, InputFormat::Xyz | InputFormat::Pts) {
         return Err(FormatError::NoFaceSupport("XYZ").at(path));
     }
     Ok(Mesh {
@@ -256,7 +261,8 @@ where
         })),
         Job::Stream(f) => Ok(Outcome::Streamed(match format {
             InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size)?,
-            InputFormat::Xyz => text::stream_xyz(&mut r, f)?,
+            InputFormat::Xyz => columns::stream_columns(&mut r, false, f)?,
+            InputFormat::Pts => columns::stream_columns(&mut r, true, f)?,
             InputFormat::Las => las::stream(to_seekable(r)?, size, f)?,
             InputFormat::Pcd => pcd::stream(&mut r, size, f)?,
             InputFormat::E57 => e57::stream(to_seekable(r)?, f)?,
@@ -301,7 +307,8 @@ where
             data.points = ply.points;
             data.faces = ply.faces;
         }
-        InputFormat::Xyz => data.points = text::read_xyz(&mut r)?,
+        InputFormat::Xyz => data.points = columns::read_columns(&mut r, false)?,
+        InputFormat::Pts => data.points = columns::read_columns(&mut r, true)?,
         InputFormat::Las => data.points = las::read(to_seekable(r)?, file_bytes)?,
         InputFormat::Pcd => data.points = pcd::read(&mut r, file_bytes)?,
         InputFormat::E57 => data.points = e57::read(to_seekable(r)?)?,
@@ -356,7 +363,8 @@ fn detect<R: BufRead>(r: &mut R, path: &Path) -> Result<InputFormat, Fail> {
         ))),
         "off" => Ok(InputFormat::Off),
         "obj" => Ok(InputFormat::Obj),
-        "xyz" | "xyzn" | "xyzrgb" | "txt" | "pts" | "asc" | "csv" => Ok(InputFormat::Xyz),
+        "xyz" | "xyzn" | "xyzrgb" | "txt" | "asc" | "csv" => Ok(InputFormat::Xyz),
+        "pts" => Ok(InputFormat::Pts),
         _ if text::looks_like_off(head) => Ok(InputFormat::Off),
         "" => Err(Fail::Format(FormatError::UnknownExtension(
             "(no extension)".into(),

@@ -1,4 +1,5 @@
-//! Line-based text formats: XYZ (first three columns), OFF and OBJ (vertices, optional faces).
+//! Line-based mesh text formats: OFF and OBJ (vertices, optional faces); point columns
+//! (XYZ, CSV, PTS) are `super::columns`.
 
 use super::error::FormatError;
 use super::tokens::read_line_capped;
@@ -49,40 +50,6 @@ fn first_three<'a>(mut toks: impl Iterator<Item = &'a str>, line: usize) -> Resu
         *c = parse_f64(tok, line)?;
     }
     Ok(p)
-}
-
-/// XYZ: one point per line, whitespace or comma separated; columns after the third are ignored.
-pub fn read_xyz<R: BufRead>(r: R) -> Result<Vec<[f64; 3]>, Fail> {
-    let mut points = Vec::new();
-    for_each_line(r, |line, content| {
-        let toks = content
-            .split(|c: char| c.is_whitespace() || c == ',')
-            .filter(|t| !t.is_empty());
-        points.push(first_three(toks, line)?);
-        Ok(true)
-    })?;
-    Ok(points)
-}
-
-/// Streams the points of an XYZ file in chunks to `f`; returns the point count.
-pub fn stream_xyz<R: BufRead>(r: R, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail> {
-    let mut points = Vec::with_capacity(8192);
-    let mut count = 0u64;
-    for_each_line(r, |line, content| {
-        let toks = content
-            .split(|c: char| c.is_whitespace() || c == ',')
-            .filter(|t| !t.is_empty());
-        points.push(first_three(toks, line)?);
-        if points.len() >= 8192 {
-            count += points.len() as u64;
-            f(&points);
-            points.clear();
-        }
-        Ok(true)
-    })?;
-    count += points.len() as u64;
-    f(&points);
-    Ok(count)
 }
 
 /// OFF header keyword: `[ST][C][N]OFF`; 4D and n-dimensional variants are refused.

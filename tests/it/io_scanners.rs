@@ -193,6 +193,8 @@ fn fuzz_truncated_and_corrupt_scanner_files() {
         "cloud.ply.gz",
         "v4_f6.laz.gz",
         "scans.e57",
+        "scans.pts",
+        "cc.csv.gz",
     ] {
         let bytes = std::fs::read(dir.join(name)).unwrap();
         let path = Path::new(name);

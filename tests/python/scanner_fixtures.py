@@ -99,6 +99,53 @@ def write_e57(path, pts, structured_invalid):
     save_truth(path, np.vstack(posed))
 
 
+def write_text_clouds(out):
+    """Leica PTS written by Open3D (two scans, each with its count line: two files
+    concatenated), CloudCompare-style CSV (`//X,Y,Z,R,G,B`, NumPy's savetxt) and a TXT with a
+    title line and named columns in another order. The truth of the PTS is its text parsed by
+    Python's float (Open3D writes 10 decimals), of the others the exact values written."""
+    scans = []
+    for k, part in enumerate(np.array_split(sheet(30, 7), 2)):
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(part))
+        cloud.colors = o3d.utility.Vector3dVector(
+            np.full((len(part), 3), 0.25 * (k + 1))
+        )
+        path = out / f"scan{k}.pts"
+        assert o3d.io.write_point_cloud(str(path), cloud), path
+        scans.append(path.read_text())
+    text = "".join(scans)
+    (out / "scans.pts").write_text(text)
+    rows = [ln.split() for ln in text.splitlines()]
+    save_truth(
+        out / "scans.pts",
+        np.array([[float(v) for v in r[:3]] for r in rows if len(r) > 1]),
+    )
+
+    cc = sheet(40, 8)
+    rgb = np.arange(len(cc) * 3).reshape(-1, 3) % 256
+    np.savetxt(
+        out / "cc.csv",
+        np.hstack([cc, rgb]),
+        delimiter=",",
+        header="X,Y,Z,R,G,B",
+        comments="//",
+        fmt=["%.17g"] * 3 + ["%d"] * 3,
+    )
+    save_truth(out / "cc.csv", cc)
+
+    named = sheet(20, 9)
+    intensity = np.linspace(0, 1, len(named))
+    cols = np.column_stack([intensity, named[:, 2], named[:, 0], named[:, 1]])
+    np.savetxt(
+        out / "named.txt",
+        cols,
+        header="scan export\nintensity z x y",
+        comments="",
+        fmt="%.17g",
+    )
+    save_truth(out / "named.txt", named)
+
+
 def main(out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,8 +180,17 @@ def main(out):
         save_truth(gz, np.asarray(back.points, dtype=np.float64))
     write_e57(out / "scans.e57", sheet(30, 5), 37)
     write_e57(out / "mesh.e57", sheet(50, 6), None)
-    # LAS, PCD and E57 inside gzip too
-    for name in ("v4_f6.laz", "v2_f1.las", "pcd_binary.pcd", "scans.e57"):
+    write_text_clouds(out)
+    # LAS, PCD, E57 and the text clouds inside gzip too
+    gz_too = (
+        "v4_f6.laz",
+        "v2_f1.las",
+        "pcd_binary.pcd",
+        "scans.e57",
+        "scans.pts",
+        "cc.csv",
+    )
+    for name in gz_too:
         gz = out / (name + ".gz")
         with open(out / name, "rb") as src, gzip.open(gz, "wb") as dst:
             shutil.copyfileobj(src, dst)
