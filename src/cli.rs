@@ -3,7 +3,7 @@
 
 use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
-use circmesh::io::{MeshFormat, OutputError};
+use circmesh::io::{MeshFormat, OutputError, STDIN_FORMATS};
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
 use circmesh::{Decomposition, MeshError, MeshOptions, RunOptions, TileOptions};
@@ -23,7 +23,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Triangulate a point cloud (PLY, XYZ, OFF, OBJ) into an edge-manifold mesh.
+    /// Triangulate a point cloud (PLY, XYZ/CSV/PTS, OFF, OBJ, LAS/LAZ, PCD, E57) into an
+    /// edge-manifold mesh.
     Mesh(MeshArgs),
     /// Compare a mesh against a reference mesh (CD1, CD2, F1, NC, NR, ECD1, EF1, mesh checks).
     Eval(EvalArgs),
@@ -43,8 +44,12 @@ pub enum BackendArg {
 
 #[derive(Debug, clap::Args)]
 pub struct MeshArgs {
-    /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
+    /// Input point cloud: .ply, .xyz/.csv/.txt, .pts, .off, .obj, .las/.laz, .pcd, .e57
+    /// (any of them gzip-compressed), or `-` for standard input.
     pub input: PathBuf,
+    /// The format of standard input (`-`) when its content does not say (text formats).
+    #[arg(long, value_name = "FORMAT", value_parser = clap::builder::PossibleValuesParser::new(STDIN_FORMATS))]
+    pub input_format: Option<String>,
     /// Output mesh, the format by extension: PLY (.ply, or a name without extension; binary
     /// unless --ascii), OBJ (.obj), OFF (.off), STL (.stl; binary unless --ascii; float32, so
     /// vertices that are not f32 values are rounded, with a warning).
@@ -126,8 +131,11 @@ pub struct EvalArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
-    /// A point cloud, mesh, or .onnx model file.
+    /// A point cloud, mesh, or .onnx model file; `-` for standard input.
     pub file: PathBuf,
+    /// The format of standard input (`-`) when its content does not say (text formats).
+    #[arg(long, value_name = "FORMAT", value_parser = clap::builder::PossibleValuesParser::new(STDIN_FORMATS))]
+    pub input_format: Option<String>,
     /// Machine-readable output: one JSON object on stdout (point clouds and meshes).
     #[arg(long)]
     pub json: bool,

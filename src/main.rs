@@ -10,6 +10,7 @@ use circmesh::progress::{say, Progress, Verbosity};
 use circmesh::{io, RunSummary};
 use clap::{Parser, ValueEnum};
 use cli::{Cli, Command, EvalArgs, InfoArgs, MeshArgs};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -45,8 +46,42 @@ fn print_out(text: impl std::fmt::Display) -> CmdResult {
     }
 }
 
+/// The input file of a command: the path itself, or standard input (`-`) spilled to a
+/// temporary file that lives as long as the returned guard. `--input-format` names only
+/// standard input's format: a file's comes from its content and name.
+fn input_file(
+    input: &Path,
+    format: Option<&str>,
+) -> Result<(PathBuf, Option<io::StdinFile>), String> {
+    if input != Path::new("-") {
+        if format.is_some() {
+            return Err(
+                "--input-format names the format of standard input (-); a file's \
+                        format comes from its content and extension"
+                    .into(),
+            );
+        }
+        return Ok((input.to_path_buf(), None));
+    }
+    let spilled = io::spill_stdin(std::io::stdin().lock(), format).map_err(|e| e.to_string())?;
+    Ok((spilled.path().to_path_buf(), Some(spilled)))
+}
+
+/// An error line with the temporary copy of standard input named as what the user gave.
+fn stdin_named(msg: String, spilled: &Option<io::StdinFile>) -> String {
+    match spilled {
+        Some(s) if msg.contains("unsupported input format") => format!(
+            "{}; --input-format names it",
+            msg.replace(&s.path().display().to_string(), "standard input")
+        ),
+        Some(s) => msg.replace(&s.path().display().to_string(), "standard input"),
+        None => msg,
+    }
+}
+
 /// `circmesh mesh`: options from the arguments, the backend, one library run, the summary.
 fn run_mesh(args: MeshArgs) -> CmdResult {
+    let (input, spilled) = input_file(&args.input, args.input_format.as_deref())?;
     if let Some(n) = args.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n as usize)
@@ -83,16 +118,13 @@ fn run_mesh(args: MeshArgs) -> CmdResult {
     })?;
     let mut opts = args.run_options();
     opts.tiles.abort_after_tiles = test_hook("CIRCMESH_TEST_ABORT_AFTER_TILES");
-    let summary = circmesh::mesh_file(
-        &args.input,
-        &args.output,
-        backend.detector(),
-        &opts,
-        &progress,
-    )
-    .map_err(|e| match cli::hint(&e) {
-        Some(hint) => format!("{e}; {hint}"),
-        None => e.to_string(),
+    let summary = circmesh::mesh_file(&input, &args.output, backend.detector(), &opts, &progress)
+        .map_err(|e| {
+        let line = match cli::hint(&e) {
+            Some(hint) => format!("{e}; {hint}"),
+            None => e.to_string(),
+        };
+        stdin_named(line, &spilled)
     })?;
     if let (Some(gpu), RunSummary::Whole(_)) = (backend.gpu(), &summary) {
         progress.detail(&format!(
@@ -179,11 +211,15 @@ fn run_info(args: InfoArgs) -> CmdResult {
             return Err("info --json describes point clouds and meshes, not models".into());
         }
         let model = Model::load(&args.file)?;
-        print_out(circmesh::model_summary(&model))?;
-    } else if args.json {
-        print_out(serde_json::to_string(&io::info(&args.file)?.to_json())?)?;
-    } else {
-        print_out(io::info(&args.file)?)?;
+        return print_out(circmesh::model_summary(&model));
     }
-    Ok(())
+    let (file, spilled) = input_file(&args.file, args.input_format.as_deref())?;
+    let mut info = io::info(&file).map_err(|e| stdin_named(e.to_string(), &spilled))?;
+    // name standard input as it was given, not by its temporary copy
+    info.path = args.file.clone();
+    if args.json {
+        print_out(serde_json::to_string(&info.to_json())?)
+    } else {
+        print_out(info)
+    }
 }

@@ -13,6 +13,7 @@ mod output_path;
 mod pcd;
 mod ply;
 mod ply_header;
+mod stdin;
 mod stl;
 mod text;
 mod tokens;
@@ -22,6 +23,7 @@ pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
 pub use output_path::{check_output_is_not_input, check_output_path};
 pub use ply_header::Encoding as PlyEncoding;
+pub use stdin::{spill_stdin, StdinFile, STDIN_FORMATS};
 pub use write::{
     encode_mesh, exact_in_f32, needs_double, rounded_in_f32, write_mesh, write_mesh_as,
     write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,

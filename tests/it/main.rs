@@ -20,6 +20,7 @@ mod io_e57;
 mod io_exact;
 mod io_formats;
 pub(crate) mod io_scanners;
+mod io_stdin;
 mod io_text_clouds;
 mod io_writers;
 mod knn_frame;
