@@ -106,7 +106,7 @@ fn stdin_errors_name_standard_input_and_leave_nothing() {
         (
             vec!["mesh", "-", "-o", o],
             &b"0 0 0\n1 0 0\n0 1 0\n"[..],
-            "standard input",
+            "standard input: unsupported input format '(no extension)' (expected .ply, .xyz, .csv, .txt, .pts, .off, .obj, .las, .laz, .pcd or .e57, optionally gzip-compressed as .gz); --input-format names it",
         ),
         // a bad line
         (
