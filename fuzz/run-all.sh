@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(state_record ply xyz off obj model_import)
+[ ${#targets[@]} -eq 0 ] && targets=(state_record ply xyz off obj model_import e57 pts csv)
 logdir=${LOGDIR:-/tmp/fuzz-logs}
 mkdir -p "$logdir"
 # Build once, then run the binaries: a source edit mid-campaign does not trigger rebuilds.
@@ -20,7 +20,7 @@ for t in "${targets[@]}"; do
         state_record) dict=state.dict ;;
         *) dict=text.dict ;;
     esac
-    mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t"
+    mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t" "fuzz/seeds/$t"
     echo "== $t: ${secs}s, log $logdir/$t.log"
     "$bin/$t" -artifact_prefix="fuzz/artifacts/$t/" -max_total_time="$secs" \
         -rss_limit_mb=2048 -timeout=10 -dict="fuzz/dicts/$dict" -print_final_stats=1 \
