@@ -58,3 +58,60 @@ fn io_e57_meshes_end_to_end_with_exact_vertices() {
         );
     }
 }
+
+/// Reading speed of a 1M-point E57 (one unstructured scan, with a pose): circmesh streamed
+/// against pye57's `read_scan(transform=True)` on the same file, best of 3 each.
+/// `cargo test --release --test it -- --ignored io_e57_read_speed --nocapture`.
+#[test]
+#[ignore]
+fn io_e57_read_speed_1m_points() {
+    let Some((py, _)) = crate::common::python::python() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let script = r#"
+import sys, time, numpy as np, pye57
+path = sys.argv[1] + "/big.e57"
+n = 1_000_000
+rng = np.random.default_rng(5)
+p = rng.uniform(-50, 50, (n, 3))
+e = pye57.E57(path, mode="w")
+e.write_scan_raw({"cartesianX": p[:, 0], "cartesianY": p[:, 1], "cartesianZ": p[:, 2]},
+                 rotation=np.array([0.9238795325112867, 0, 0, 0.3826834323650898]),
+                 translation=np.array([512345.25, 4123456.5, 100.125]))
+e.close()
+best = 1e9
+for _ in range(3):
+    t = time.perf_counter()
+    d = pye57.E57(path).read_scan(0, transform=True, ignore_missing_fields=True)
+    best = min(best, time.perf_counter() - t)
+print(best)
+"#;
+    let out = std::process::Command::new(&py)
+        .args(["-c", script])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let pye57_s: f64 = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap();
+    let path = dir.path().join("big.e57");
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = std::time::Instant::now();
+        let n = circmesh::io::stream_points(&path, &mut |_| {}).unwrap();
+        best = best.min(t.elapsed().as_secs_f64());
+        assert_eq!(n, 1_000_000);
+    }
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("| reader | seconds | points/s |\n|---|---|---|");
+    println!("| circmesh (e57 crate) | {best:.3} | {:.2e} |", 1e6 / best);
+    println!("| pye57 read_scan | {pye57_s:.3} | {:.2e} |", 1e6 / pye57_s);
+    println!(
+        "ratio circmesh/pye57 time: {:.2}; load {load}",
+        best / pye57_s
+    );
+}
