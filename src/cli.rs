@@ -3,6 +3,7 @@
 
 use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
+use circmesh::io::{MeshFormat, OutputError, STDIN_FORMATS};
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
 use circmesh::pipeline::DetectScope;
@@ -23,7 +24,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Triangulate a point cloud (PLY, XYZ, OFF, OBJ) into an edge-manifold mesh.
+    /// Triangulate a point cloud (PLY, XYZ/CSV/PTS, OFF, OBJ, LAS/LAZ, PCD, E57) into an
+    /// edge-manifold mesh.
     Mesh(MeshArgs),
     /// Compare a mesh against a reference mesh (CD1, CD2, F1, NC, NR, ECD1, EF1, mesh checks).
     Eval(EvalArgs),
@@ -54,11 +56,20 @@ pub enum DetectArg {
 
 #[derive(Debug, clap::Args)]
 pub struct MeshArgs {
-    /// Input point cloud: .ply (ascii/binary), .xyz/.txt, .off, .obj.
+    /// Input point cloud: .ply, .xyz/.csv/.txt, .pts, .off, .obj, .las/.laz, .pcd, .e57
+    /// (any of them gzip-compressed), or `-` for standard input.
     pub input: PathBuf,
-    /// Output mesh: binary PLY (.ply, or a name without extension), or OBJ (.obj).
+    /// The format of standard input (`-`) when its content does not say (text formats).
+    #[arg(long, value_name = "FORMAT", value_parser = clap::builder::PossibleValuesParser::new(STDIN_FORMATS))]
+    pub input_format: Option<String>,
+    /// Output mesh, the format by extension: PLY (.ply, or a name without extension; binary
+    /// unless --ascii), OBJ (.obj), OFF (.off), STL (.stl; binary unless --ascii; float32, so
+    /// vertices that are not f32 values are rounded, with a warning).
     #[arg(short, long, value_parser = parse_output)]
     pub output: PathBuf,
+    /// Write PLY and STL as text instead of binary (OBJ and OFF are always text).
+    #[arg(long)]
+    pub ascii: bool,
     /// Detector model (ONNX exported by training/); defaults to the shipped model.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -109,6 +120,10 @@ pub struct MeshArgs {
     /// No progress bars and no summary line.
     #[arg(short, long, conflicts_with = "verbose")]
     pub quiet: bool,
+    /// Print the summary as one JSON object on stdout (instead of the summary line on
+    /// stderr); nothing else goes to stdout.
+    #[arg(long)]
+    pub json: bool,
     /// Per-stage details.
     #[arg(short, long)]
     pub verbose: bool,
@@ -131,8 +146,14 @@ pub struct EvalArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
-    /// A point cloud, mesh, or .onnx model file.
+    /// A point cloud, mesh, or .onnx model file; `-` for standard input.
     pub file: PathBuf,
+    /// The format of standard input (`-`) when its content does not say (text formats).
+    #[arg(long, value_name = "FORMAT", value_parser = clap::builder::PossibleValuesParser::new(STDIN_FORMATS))]
+    pub input_format: Option<String>,
+    /// Machine-readable output: one JSON object on stdout (point clouds and meshes).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -164,12 +185,9 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
 /// otherwise, before any work: PLY bytes in `mesh.stl` would surprise every tool opening it).
 fn parse_output(s: &str) -> Result<PathBuf, String> {
     let path = PathBuf::from(s);
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase());
-    match ext.as_deref() {
-        None | Some("ply") | Some("obj") => Ok(path),
-        Some(_) => Err(format!("{s}: circmesh writes .ply or .obj meshes")),
+    match MeshFormat::for_output(&path, false) {
+        Some(_) => Ok(path),
+        None => Err(OutputError::UnknownFormat { path }.to_string()),
     }
 }
 
@@ -215,6 +233,7 @@ impl MeshArgs {
                 .spill_above
                 .map_or(TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
             max_memory: self.max_memory,
+            output_ascii: self.ascii,
             ..TileOptions::default()
         };
         let mut opts = RunOptions {

@@ -33,7 +33,7 @@ pub enum FormatError {
     #[error("file is empty")]
     Empty,
     #[error(
-        "unsupported input format '{0}' (expected .ply, .xyz, .off, .obj, .las, .laz or .pcd, \
+        "unsupported input format '{0}' (expected .ply, .xyz, .csv, .txt, .pts, .off, .obj, .las, .laz, .pcd or .e57, \
          optionally gzip-compressed as .gz)"
     )]
     UnknownExtension(String),
@@ -90,6 +90,8 @@ pub enum FormatError {
     Las(String),
     #[error("bad PCD file: {0}")]
     Pcd(String),
+    #[error("bad E57 file: {0}")]
+    E57(String),
     #[error("gzip data is corrupt or truncated: {0}")]
     Gzip(String),
     #[error("{0} files hold no faces")]
@@ -133,4 +135,6 @@ pub enum OutputError {
     },
     #[error("mesh too large for PLY int indices ({vertices} vertices, {faces} faces)")]
     TooLarge { vertices: usize, faces: usize },
+    #[error("{}: circmesh writes .ply, .obj, .off or .stl meshes", path.display())]
+    UnknownFormat { path: PathBuf },
 }

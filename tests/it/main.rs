@@ -4,6 +4,7 @@
 mod common;
 
 mod bad_inputs;
+mod cli_json;
 mod cli_mesh;
 mod cloud_validate;
 mod decode_synthetic;
@@ -16,9 +17,13 @@ mod gpu_fallback;
 mod gpu_parity;
 mod gpu_shaders;
 mod interrupt;
+mod io_e57;
 mod io_exact;
 mod io_formats;
-mod io_scanners;
+pub(crate) mod io_scanners;
+mod io_stdin;
+mod io_text_clouds;
+mod io_writers;
 mod knn_frame;
 mod knn_patches;
 mod mesh_checks;
