@@ -106,7 +106,7 @@ impl std::fmt::Display for FaceSources {
 
 /// Candidates split by `threshold` into the confident soup and the second-chance soup (the
 /// triangles predicted only below it).
-fn split_soups(
+pub fn split_soups(
     candidates: &[Candidate],
     threshold: Option<f32>,
 ) -> (TriangleSoup, Option<TriangleSoup>) {
@@ -176,6 +176,7 @@ pub fn assemble(
             c,
             &mopts,
             &mut stats.complete,
+            None,
         );
         tags.resize(faces.len(), GEOMETRIC);
     }
@@ -189,6 +190,7 @@ pub fn assemble(
             c,
             &mopts,
             &mut stats.complete,
+            None,
         );
     }
     let t2b = Instant::now();

@@ -18,6 +18,17 @@ use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
 use super::soup::TriangleSoup;
 
+/// Which offered triangles a stage may add (a tile adds only the triangles it owns, see
+/// `tiling::finalise`); `None` accepts every one.
+pub type Accept<'a> = Option<&'a (dyn Fn([u32; 3]) -> bool + Sync)>;
+
+/// Drops the triangles of `soup` that `accept` refuses.
+fn retain_accepted(soup: &mut TriangleSoup, accept: Accept) {
+    if let Some(a) = accept {
+        soup.triangles.retain(|t| a(t.key));
+    }
+}
+
 /// Source tags of faces (see [`super::FaceSources`]).
 pub const CONFIDENT: u8 = 0;
 pub const SECOND_CHANCE: u8 = 1;
@@ -122,8 +133,10 @@ fn proposal_round(
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
     rims: Option<&Boundary>,
+    accept: Accept,
 ) -> usize {
     let mut soup = propose(vertices, index, open, seeds, popts);
+    retain_accepted(&mut soup, accept);
     if let Some(b) = rims {
         soup.triangles.retain(|t| {
             !b.on_rim(t.key, RIM_SPAN) || max_angle_cos(vertices, t.key) > RIM_MAX_ANGLE_COS
@@ -160,6 +173,7 @@ fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
 /// rim of a loop longer than `max_hole` (all three vertices within a few steps along it, an
 /// angle over 100 degrees) are left out: that is where openings would be eaten one sliver at
 /// a time; cracks are closed by the crack stage instead.
+#[allow(clippy::too_many_arguments)]
 pub fn geometric(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -168,6 +182,7 @@ pub fn geometric(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    accept: Accept,
 ) {
     for _ in 0..opts.rounds {
         let open = open_vertices(vertices.len(), faces);
@@ -189,6 +204,7 @@ pub fn geometric(
             mopts,
             stats,
             Some(&rims),
+            accept,
         );
         if added == 0 {
             break;
@@ -240,10 +256,11 @@ pub fn cut_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    accept: Accept,
 ) {
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, accept);
         if round == 0 {
             (stats.long_loops, stats.crack_loops) = cracks;
         }
@@ -253,7 +270,9 @@ pub fn cut_cracks(
     }
     tags.resize(faces.len(), GEOMETRIC);
     for _ in 0..opts.erode_rounds {
-        if !erode_cracks(vertices, faces, tags, index, max_hole, opts, mopts, stats) {
+        if !erode_cracks(
+            vertices, faces, tags, index, max_hole, opts, mopts, stats, accept,
+        ) {
             break;
         }
     }
@@ -294,6 +313,7 @@ fn erode_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    accept: Accept,
 ) -> bool {
     let nv = vertices.len();
     let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
@@ -351,12 +371,13 @@ fn erode_cracks(
             mopts,
             stats,
             None,
+            accept,
         );
         if added == 0 {
             break;
         }
     }
-    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, accept);
     tags.resize(faces.len(), GEOMETRIC);
     if boundary_edge_count(faces) < b0 {
         stats.eroded_faces += removed;
@@ -368,6 +389,7 @@ fn erode_cracks(
 }
 
 /// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.
+#[allow(clippy::too_many_arguments)]
 fn cut_cracks_once(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -376,6 +398,7 @@ fn cut_cracks_once(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    accept: Accept,
 ) -> (usize, usize) {
     let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
     let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
@@ -405,7 +428,8 @@ fn cut_cracks_once(
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
         zipper_candidates(vertices, index, &used, &boundary, *l, &opts.crack, &mut zip);
     }
-    let zip = TriangleSoup::from_candidates(&zip);
+    let mut zip = TriangleSoup::from_candidates(&zip);
+    retain_accepted(&mut zip, accept);
     stats.geometric_offered += zip.len();
     let n0 = faces.len();
     let m = extend_manifold(vertices, faces, &zip, mopts);
@@ -414,7 +438,7 @@ fn cut_cracks_once(
     let open = open_vertices(vertices.len(), faces);
     seeds.retain(|&v| open[v as usize]);
     proposal_round(
-        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None,
+        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None, accept,
     );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts
