@@ -9,8 +9,8 @@ use super::fragments::FragOp;
 use crate::mesh::{Candidate, SoupTriangle};
 use std::io;
 
-const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x02\x00";
-const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x02\x00";
+const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x03\x00";
+const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x03\x00";
 const CHECKSUM_BYTES: usize = 32;
 
 fn invalid(what: &str) -> io::Error {

@@ -82,11 +82,12 @@ pub(crate) fn run_key(
     topts: &TileOptions,
 ) -> String {
     let text = format!(
-        "points {} model {} threshold {:?} assemble {:?} drop_invalid {} drop_outliers {} \
-         tile_points {}",
+        "points {} model {} threshold {:?} second_chance {:?} assemble {:?} drop_invalid {} \
+         drop_outliers {} tile_points {}",
         input.summary(),
         model_digest(detector.model()).to_hex(),
         opts.threshold,
+        opts.second_chance,
         opts.assemble,
         opts.drop_invalid,
         opts.drop_outliers,

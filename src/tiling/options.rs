@@ -72,6 +72,8 @@ impl Default for TileOptions {
 /// Settings of the engine.
 pub struct EngineOptions<'a> {
     pub detector: &'a dyn Detector,
+    /// Detection threshold: the second-chance one when there is one
+    /// (`assemble.confident_threshold` is then the run's threshold).
     pub threshold: f32,
     pub batch_points: usize,
     pub assemble: AssembleOptions,
@@ -79,12 +81,20 @@ pub struct EngineOptions<'a> {
 
 impl<'a> EngineOptions<'a> {
     /// Detection and assembly options of the tile engine, from the run's options.
+    /// As in memory (`pipeline::mesh_cloud`): with second-chance cells, tiles are detected
+    /// at the low threshold and the assembly splits the candidates by the run's threshold.
     pub fn new(detector: &'a dyn Detector, opts: &MeshOptions) -> EngineOptions<'a> {
+        let threshold = opts.threshold.unwrap_or(detector.model().threshold());
+        let low = opts.second_chance.filter(|&t| t > 0.0 && t < threshold);
+        let mut assemble = opts.assemble.clone();
+        if low.is_some() {
+            assemble.confident_threshold = Some(threshold);
+        }
         EngineOptions {
             detector,
-            threshold: opts.threshold.unwrap_or(detector.model().threshold()),
+            threshold: low.unwrap_or(threshold),
             batch_points: opts.batch_points,
-            assemble: opts.assemble.clone(),
+            assemble,
         }
     }
 }
