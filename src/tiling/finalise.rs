@@ -8,12 +8,16 @@
 //!    nor re-wound).
 //! 3. [`select`]: manifold selection around the fixed faces, windings free across fragments
 //!    (see `fragments`), each new face given its component's fragment.
-//! 4. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
+//! 4. [`complete_owned`]: the in-memory completion stages (`mesh::complete`: second chance,
+//!    geometric proposals, crack cuts) over the tile's neighbourhood, the fixed faces and the
+//!    competitors the selection accepted taken as they are; only triangles the tile owns (owner
+//!    rule of `route`) whose vertices' stars are complete are added.
+//! 5. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
 //!    vertices are *settled* (no pending triangle touches them and every tile that could add
 //!    one is detected).
-//! 5. [`keep_single_fans`]: dropping competitors can split a vertex's fan; the fan with the
+//! 6. [`keep_single_fans`]: dropping competitors can split a vertex's fan; the fan with the
 //!    fixed faces (else the largest) is kept, so final faces stay vertex-manifold.
-//! 6. [`record`]: the tile's final faces, their vertices, and the lost triangles handed on
+//! 7. [`record`]: the tile's final faces, their vertices, and the lost triangles handed on
 //!    to the competitors' tiles (`route::carry_lost`).
 
 use super::checkpoint::FinalRecord;
@@ -22,6 +26,9 @@ use super::fragments::{orient_added, Fragments};
 use super::options::{EngineOptions, COMPETITOR_RINGS};
 use super::plan::TilePlan;
 use super::route::{carry_lost, Pending, Routing};
+use crate::mesh::assemble::split_soups;
+use crate::mesh::complete::{cut_cracks, geometric, second_chance, CompleteStats};
+use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
     enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
@@ -46,6 +53,8 @@ pub struct FinaliseCounts {
     /// Fixed faces the selection could not seed (expected 0).
     pub fixed_refused: usize,
     pub holes: HoleStats,
+    /// Completion stages (second chance, proposals, crack cuts) on the tile's own triangles.
+    pub complete: CompleteStats,
     /// New faces removed to keep vertices single-fanned at seams.
     pub seam_removed: usize,
 }
@@ -59,10 +68,11 @@ pub fn finalise_tile(
     frags: &mut Fragments,
 ) -> (FinalRecord, FinaliseCounts) {
     let mut counts = FinaliseCounts::default();
-    let soup = TileSoup::gather(routing, tf);
-    counts.soup_triangles = soup.own.len();
+    let soup = TileSoup::gather(routing, tf, ctx.eo.assemble.confident_threshold);
+    counts.soup_triangles = soup.own.len() + soup.low.len();
     let local = Local::new(&soup, ctx.fixed);
     let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
+    complete_owned(ctx, tf, &local, &mut sel, frags, &mut counts);
     fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
     let alive = keep_single_fans(&local, &sel, &mut counts);
     (record(&local, &soup, &sel, &alive, frags), counts)
@@ -70,8 +80,10 @@ pub fn finalise_tile(
 
 /// A tile's own triangles and its competitors.
 struct TileSoup {
-    /// Own triangles, sorted by key.
+    /// Own triangles, sorted by key (the confident ones when there are second-chance ones).
     own: Vec<SoupTriangle>,
+    /// Own second-chance triangles (below the confident threshold, not in `own`).
+    low: Vec<SoupTriangle>,
     own_coords: FxMap<u32, [f64; 3]>,
     competitors: Vec<SoupTriangle>,
     /// Keys of the competitors (sorted triples).
@@ -82,13 +94,15 @@ struct TileSoup {
 }
 
 impl TileSoup {
-    fn gather(routing: &mut Routing, tf: usize) -> TileSoup {
+    fn gather(routing: &mut Routing, tf: usize, confident: Option<f32>) -> TileSoup {
         let Pending {
             cands,
             mut carried,
             coords,
         } = routing.take(tf);
-        let mut own = TriangleSoup::from_candidates(&cands).triangles;
+        let (own, low) = split_soups(&cands, confident);
+        let mut own = own.triangles;
+        let low = low.map_or_else(Vec::new, |l| l.triangles);
         drop(cands);
         // carried triangles are owned by finalised tiles, so their keys are never in `own`
         own.append(&mut carried);
@@ -98,19 +112,28 @@ impl TileSoup {
         own_verts.dedup();
         let mut soup = TileSoup {
             own,
+            low,
             own_coords: coords,
             competitors: Vec::new(),
             tentative: HashSet::new(),
             owner: fx_map_with_capacity(1024),
             comp_coords: fx_map_with_capacity(1024),
         };
-        soup.gather_competitors(routing, tf, own_verts);
+        soup.gather_competitors(routing, tf, own_verts, confident);
         soup
     }
 
     /// The pending triangles of other tiles within [`COMPETITOR_RINGS`] rings of `reach`
     /// (the tile's vertices). Their votes may still be incomplete.
-    fn gather_competitors(&mut self, routing: &Routing, tf: usize, mut reach: Vec<u32>) {
+    /// Competitors below `confident` are left out (their own tiles offer them as second
+    /// chance).
+    fn gather_competitors(
+        &mut self,
+        routing: &Routing,
+        tf: usize,
+        mut reach: Vec<u32>,
+        confident: Option<f32>,
+    ) {
         let mut cands = Vec::new();
         let mut carried: Vec<SoupTriangle> = Vec::new();
         let mut taken: Vec<Vec<bool>> = routing
@@ -146,7 +169,7 @@ impl TileSoup {
             reach.sort_unstable();
             reach.dedup();
         }
-        self.competitors = TriangleSoup::from_candidates(&cands).triangles;
+        self.competitors = split_soups(&cands, confident).0.triangles;
         self.competitors.append(&mut carried);
         self.tentative = self.competitors.iter().map(|t| t.key).collect();
     }
@@ -171,6 +194,8 @@ struct Local {
     coords: Vec<[f64; 3]>,
     /// Own triangles and competitors.
     soup: TriangleSoup,
+    /// Own second-chance triangles.
+    low: TriangleSoup,
     /// Fixed faces at the soup's vertices and at their fixed neighbours, as stored.
     fixed: Vec<[u32; 3]>,
     fixed_frag: Vec<u32>,
@@ -181,7 +206,12 @@ struct Local {
 impl Local {
     fn new(soup: &TileSoup, fixed: &Fixed) -> Local {
         let mut all = soup.all();
+        let mut low = TriangleSoup {
+            triangles: soup.low.clone(),
+            dropped: 0,
+        };
         let mut soup_verts: Vec<u32> = all.triangles.iter().flat_map(|t| t.key).collect();
+        soup_verts.extend(low.triangles.iter().flat_map(|t| t.key));
         soup_verts.sort_unstable();
         soup_verts.dedup();
         let (codes, ring1) = fixed_faces_around(fixed, &soup_verts);
@@ -201,7 +231,7 @@ impl Local {
         };
         let coords: Vec<[f64; 3]> = verts.iter().map(|&v| coord(v)).collect();
         let local = |v: u32| verts.binary_search(&v).map_or(u32::MAX, |i| i as u32);
-        for t in &mut all.triangles {
+        for t in all.triangles.iter_mut().chain(low.triangles.iter_mut()) {
             t.key = t.key.map(local);
         }
         let complete: Vec<bool> = verts
@@ -213,6 +243,7 @@ impl Local {
             verts,
             coords,
             soup: all,
+            low,
             fixed_frag,
             complete,
         }
@@ -256,6 +287,8 @@ struct Selection {
     n_fixed: usize,
     /// Competitors the selection accepted (global sorted keys): their tiles decide them.
     won: Vec<[u32; 3]>,
+    /// The same as selected (local indices, wound).
+    won_tris: Vec<[u32; 3]>,
 }
 
 /// Manifold selection of the soup around the fixed faces. Fixed faces enter in their fragment
@@ -302,6 +335,7 @@ fn select(
         frags: Vec::with_capacity(sel.faces.len()),
         n_fixed: 0,
         won: Vec::new(),
+        won_tris: Vec::new(),
     };
     for f in sel.faces.iter().filter(|f| f.fixed.is_some()) {
         let nf = *label_frag.entry(f.label).or_insert_with(|| frags.add());
@@ -316,6 +350,7 @@ fn select(
         k.sort_unstable();
         if soup.tentative.contains(&k) {
             out.won.push(k);
+            out.won_tris.push(f.tri);
             continue;
         }
         out.faces.push(f.tri);
@@ -323,6 +358,90 @@ fn select(
             .push(*label_frag.entry(f.label).or_insert_with(|| frags.add()));
     }
     out
+}
+
+/// The completion stages of the in-memory assembly (`mesh::complete`) on the tile's
+/// neighbourhood: second chance (the tile's own cells below the threshold), geometric
+/// proposals and crack cuts (erosion, which removes faces, is left out). The fixed faces and
+/// the competitors the selection accepted are the mesh they grow; only triangles the tile owns
+/// (smallest vertex in the tile) with every vertex's star complete are offered. The added
+/// faces are wound like their neighbours, each starts a fragment.
+fn complete_owned(
+    ctx: &Context,
+    tf: usize,
+    local: &Local,
+    sel: &mut Selection,
+    frags: &mut Fragments,
+    counts: &mut FinaliseCounts,
+) {
+    let a = &ctx.eo.assemble;
+    let c = &a.complete;
+    if local.low.is_empty() && !c.proposals && !c.close_cracks {
+        return;
+    }
+    let mopts = ManifoldOptions {
+        min_dihedral_deg: a.min_dihedral_deg,
+        min_quality: a.min_quality,
+        repair_pinches: a.repair_pinches,
+        ..Default::default()
+    };
+    let lv = &local.coords;
+    let plan = ctx.plan;
+    let owned = |t: [u32; 3]| -> bool {
+        let m = t.iter().copied().min().unwrap_or(u32::MAX) as usize;
+        t.iter().all(|&l| {
+            local.complete.get(l as usize).copied().unwrap_or(false)
+                && lv[l as usize].iter().all(|x| x.is_finite())
+        }) && plan.tile_of(&lv[m]) as usize == tf
+    };
+    let mut faces = sel.faces.clone();
+    faces.extend_from_slice(&sel.won_tris);
+    let n0 = faces.len();
+    let st = &mut counts.complete;
+    if !local.low.is_empty() {
+        let mut low = local.low.clone();
+        low.triangles.retain(|t| owned(t.key));
+        second_chance(lv, &mut faces, low, &mopts, st);
+    }
+    if c.proposals || c.close_cracks {
+        let index = PointIndex::new(lv);
+        if c.proposals {
+            geometric(
+                lv,
+                &mut faces,
+                &index,
+                a.max_hole,
+                c,
+                &mopts,
+                st,
+                Some(&owned),
+            );
+        }
+        if c.close_cracks {
+            let copts = crate::mesh::CompleteOptions {
+                erode_rounds: 0,
+                ..c.clone()
+            };
+            let mut tags = vec![0u8; faces.len()];
+            cut_cracks(
+                lv,
+                &mut faces,
+                &mut tags,
+                &index,
+                a.max_hole,
+                &copts,
+                &mopts,
+                st,
+                Some(&owned),
+            );
+        }
+    }
+    let n_sel = sel.faces.len();
+    sel.faces.extend_from_slice(&faces[n0..]);
+    orient_added(&mut sel.faces, n_sel);
+    // their fragments are tied to their neighbours' by the shared edges (hole filling)
+    sel.frags
+        .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
 }
 
 /// Closes holes over the fixed and new faces whose loops are settled and complete; the fills
