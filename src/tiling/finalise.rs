@@ -27,7 +27,7 @@ use super::options::{EngineOptions, COMPETITOR_RINGS};
 use super::plan::TilePlan;
 use super::route::{carry_lost, Pending, Routing};
 use crate::mesh::assemble::split_soups;
-use crate::mesh::complete::{cut_cracks, geometric, second_chance, CompleteStats};
+use crate::mesh::complete::{cut_cracks, geometric, long_loops, second_chance, CompleteStats};
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
@@ -53,6 +53,8 @@ pub struct FinaliseCounts {
     /// Fixed faces the selection could not seed (expected 0).
     pub fixed_refused: usize,
     pub holes: HoleStats,
+    /// Long crack loops closed by hole filling (after `holes`).
+    pub crack_holes: HoleStats,
     /// Completion stages (second chance, proposals, crack cuts) on the tile's own triangles.
     pub complete: CompleteStats,
     /// New faces removed to keep vertices single-fanned at seams.
@@ -471,6 +473,30 @@ fn fill_settled_holes(
         ..Default::default()
     };
     counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, settled);
+    let c = &ctx.eo.assemble.complete;
+    if c.close_cracks {
+        // as in memory: what is left of a near-planar crack, whatever its length
+        let index = PointIndex::new(lv);
+        let (boundary, _, long) = long_loops(lv, &sel.faces, &index, hopts.max_hole, &c.crack);
+        let mut closable: Vec<u32> = long
+            .into_iter()
+            .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
+            .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
+            .collect();
+        closable.sort_unstable();
+        if !closable.is_empty() {
+            let all = HoleOptions {
+                max_hole: usize::MAX,
+                ..hopts.clone()
+            };
+            counts.crack_holes = fill_holes_where(lv, &mut sel.faces, &all, |lp| {
+                lp.iter()
+                    .min()
+                    .is_some_and(|v| closable.binary_search(v).is_ok())
+                    && settled(lp)
+            });
+        }
+    }
     orient_added(&mut sel.faces, n_sel);
     sel.frags
         .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
