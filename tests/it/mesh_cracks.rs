@@ -297,3 +297,80 @@ fn open_cap_keeps_its_rim() {
     }
     assert!(length >= rim_len * 0.9, "rim loop {length} of {rim_len}");
 }
+
+fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
+    use circmesh::{mesh_tiled, TileOptions};
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let cloud = sphere_white_noise(4000, 21);
+    let dir = tempfile::tempdir().unwrap();
+    let topts = TileOptions {
+        tile_points: 800,
+        stream_dir: Some(dir.path().join("tiles")),
+        ..Default::default()
+    };
+    let (tiled, ts) = mesh_tiled(&cloud, &det, opts, &topts, &Progress::hidden()).unwrap();
+    assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
+    let rt = assert_manifold("tiled", &tiled);
+    assert_eq!(ts.mesh.report, rt);
+    // each face once
+    let mut keys: Vec<[u32; 3]> = tiled
+        .faces
+        .iter()
+        .map(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    keys.sort_unstable();
+    let n = keys.len();
+    keys.dedup();
+    assert_eq!(keys.len(), n);
+    (rt, ts.tiling.tiles)
+}
+
+/// Tiled runs run the completion stages too (issue 12, "Seams"): the white-noise sphere meshed
+/// in tiles ends with far fewer boundary edges than the tiled v1 assembly (what tiled runs
+/// gave before: the stages did not run there), manifold, each face once.
+#[test]
+fn tiled_white_noise_sphere_is_finished() {
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let cloud = sphere_white_noise(4000, 21);
+    let (whole, _) = mesh_cloud(&cloud, &det, &v1_options(true), &Progress::hidden()).unwrap();
+    let rw = assert_manifold("in memory", &whole);
+    let (r0, tiles) = tiled_sphere(&v1_options(false));
+    let (r1, _) = tiled_sphere(&v1_options(true));
+    eprintln!(
+        "white-noise sphere, {tiles} tiles: boundary edges in memory {}, tiled v1 {}, tiled \
+         finished {}",
+        rw.boundary_edges, r0.boundary_edges, r1.boundary_edges
+    );
+    assert!(
+        r1.boundary_edges * 2 <= r0.boundary_edges,
+        "{} -> {}",
+        r0.boundary_edges,
+        r1.boundary_edges
+    );
+    assert!(r1.faces > r0.faces);
+}
+
+/// The target of issue 12 for seams: a tiled mesh has no more boundary edges than the
+/// in-memory mesh, +0.1 % of the edges. Not met yet (see bench/results/cracks.md, "Tiled
+/// runs"); run with `--ignored`.
+#[test]
+#[ignore]
+fn tiled_white_noise_sphere_matches_in_memory() {
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let cloud = sphere_white_noise(4000, 21);
+    let opts = v1_options(true);
+    let (whole, _) = mesh_cloud(&cloud, &det, &opts, &Progress::hidden()).unwrap();
+    let rw = assert_manifold("in memory", &whole);
+    let (rt, _) = tiled_sphere(&opts);
+    let margin = (rw.edges / 1000).max(1);
+    assert!(
+        rt.boundary_edges <= rw.boundary_edges + margin,
+        "tiled {} vs in memory {} (+{margin} allowed)",
+        rt.boundary_edges,
+        rw.boundary_edges
+    );
+}
