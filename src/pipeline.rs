@@ -11,9 +11,6 @@ use crate::progress::{Progress, StageTimes};
 use std::fmt;
 use std::time::Instant;
 
-// The output-path checks live with the writer (io); callers of the pipeline find them here.
-pub use crate::io::{check_output_is_not_input, check_output_path};
-
 /// Options of one meshing run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshOptions {
@@ -66,11 +63,14 @@ pub enum MeshError {
     Detect(#[from] DetectError),
     #[error("tiling: {0}")]
     Tiling(String),
-    /// A `--stream DIR` problem; the message names the directory.
+    /// A stream directory problem; the message names the directory.
     #[error("{0}")]
     Stream(String),
     #[error("{0}")]
     Output(#[from] crate::io::OutputError),
+    /// The memory budget cannot hold the run (too small for any tile, or a tile too dense).
+    #[error("{0}")]
+    Budget(String),
     /// Meshing in one piece was asked for, but the cloud does not fit the memory budget.
     #[error(
         "meshing {points} points in one piece needs about {} MB, more than the {} MB budget",
