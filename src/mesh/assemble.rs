@@ -2,7 +2,7 @@
 //! chance → geometric proposals → cracks → hole filling → orientation (see [`super::complete`]).
 
 use super::checks::{check_faces, MeshReport};
-use super::complete::{cut_cracks, geometric, long_loops, second_chance};
+use super::complete::{cut_cracks, geometric, long_loops, second_chance, Scope};
 use super::complete::{CompleteOptions, CompleteStats};
 use super::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
 use super::holes::{fill_holes, fill_holes_where, HoleOptions, HoleStats};
@@ -94,6 +94,28 @@ pub struct FaceSources {
     pub hole_filling: usize,
 }
 
+impl FaceSources {
+    /// Counts one face of source `tag` ([`CONFIDENT`], [`SECOND_CHANCE`], [`GEOMETRIC`], any
+    /// other: hole filling).
+    pub fn count(&mut self, tag: u8) {
+        let n = match tag {
+            CONFIDENT => &mut self.confident,
+            SECOND_CHANCE => &mut self.second_chance,
+            GEOMETRIC => &mut self.geometric,
+            _ => &mut self.hole_filling,
+        };
+        *n += 1;
+    }
+
+    /// Adds the counts of `o`.
+    pub fn add(&mut self, o: &FaceSources) {
+        self.confident += o.confident;
+        self.second_chance += o.second_chance;
+        self.geometric += o.geometric;
+        self.hole_filling += o.hole_filling;
+    }
+}
+
 impl std::fmt::Display for FaceSources {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
@@ -163,7 +185,14 @@ pub fn assemble(
     let t2 = Instant::now();
     let c = &opts.complete;
     if let Some(low) = low {
-        second_chance(vertices, &mut faces, low, &mopts, &mut stats.complete);
+        second_chance(
+            vertices,
+            &mut faces,
+            low,
+            &mopts,
+            &mut stats.complete,
+            Scope::default(),
+        );
         tags.resize(faces.len(), SECOND_CHANCE);
     }
     let index = (c.proposals || c.close_cracks).then(|| PointIndex::new(vertices));
@@ -176,7 +205,7 @@ pub fn assemble(
             c,
             &mopts,
             &mut stats.complete,
-            None,
+            Scope::default(),
         );
         tags.resize(faces.len(), GEOMETRIC);
     }
@@ -190,7 +219,7 @@ pub fn assemble(
             c,
             &mopts,
             &mut stats.complete,
-            None,
+            Scope::default(),
         );
     }
     let t2b = Instant::now();
@@ -244,13 +273,7 @@ pub fn assemble(
     }
     stats.report = report;
     for &t in &tags {
-        let n = match t {
-            CONFIDENT => &mut stats.sources.confident,
-            SECOND_CHANCE => &mut stats.sources.second_chance,
-            GEOMETRIC => &mut stats.sources.geometric,
-            _ => &mut stats.sources.hole_filling,
-        };
-        *n += 1;
+        stats.sources.count(t);
     }
     let t5 = Instant::now();
     stats.seconds = StageSeconds {

@@ -22,10 +22,33 @@ use super::soup::TriangleSoup;
 /// `tiling::finalise`); `None` accepts every one.
 pub type Accept<'a> = Option<&'a (dyn Fn([u32; 3]) -> bool + Sync)>;
 
-/// Drops the triangles of `soup` that `accept` refuses.
-fn retain_accepted(soup: &mut TriangleSoup, accept: Accept) {
-    if let Some(a) = accept {
-        soup.triangles.retain(|t| a(t.key));
+/// What a stage works within besides the selection rules: all defaults in memory; a tile
+/// (`tiling::finalise`) sees only part of the mesh.
+#[derive(Clone, Copy, Default)]
+pub struct Scope<'a> {
+    /// Which offered triangles may be added.
+    pub accept: Accept<'a>,
+    /// Orientation group per vertex (`u32::MAX`: none), for faces tied together outside the
+    /// faces given (see [`extend_manifold`]); the faces must be wound consistently within each.
+    pub groups: Option<&'a [u32]>,
+}
+
+impl Scope<'_> {
+    /// Drops the triangles of `soup` that `accept` refuses.
+    fn retain_accepted(&self, soup: &mut TriangleSoup) {
+        if let Some(a) = self.accept {
+            soup.triangles.retain(|t| a(t.key));
+        }
+    }
+
+    fn extend(
+        &self,
+        vertices: &[[f64; 3]],
+        faces: &mut Vec<[u32; 3]>,
+        extra: &TriangleSoup,
+        mopts: &ManifoldOptions,
+    ) -> ManifoldStats {
+        extend_manifold(vertices, faces, extra, mopts, self.groups)
     }
 }
 
@@ -111,12 +134,14 @@ pub fn second_chance(
     mut second: TriangleSoup,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) {
     let open = open_vertices(vertices.len(), faces);
     retain_open(&mut second, &open);
+    scope.retain_accepted(&mut second);
     stats.second_offered = second.len();
     let before = faces.len();
-    let m = extend_manifold(vertices, faces, &second, mopts);
+    let m = scope.extend(vertices, faces, &second, mopts);
     stats.count(&m);
     stats.second_faces = faces.len() - before;
 }
@@ -133,10 +158,10 @@ fn proposal_round(
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
     rims: Option<&Boundary>,
-    accept: Accept,
+    scope: Scope,
 ) -> usize {
     let mut soup = propose(vertices, index, open, seeds, popts);
-    retain_accepted(&mut soup, accept);
+    scope.retain_accepted(&mut soup);
     if let Some(b) = rims {
         soup.triangles.retain(|t| {
             !b.on_rim(t.key, RIM_SPAN) || max_angle_cos(vertices, t.key) > RIM_MAX_ANGLE_COS
@@ -144,7 +169,7 @@ fn proposal_round(
     }
     stats.geometric_offered += soup.len();
     let before = faces.len();
-    let m = extend_manifold(vertices, faces, &soup, mopts);
+    let m = scope.extend(vertices, faces, &soup, mopts);
     stats.count(&m);
     let added = faces.len() - before;
     stats.geometric_faces += added;
@@ -182,7 +207,7 @@ pub fn geometric(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
-    accept: Accept,
+    scope: Scope,
 ) {
     for _ in 0..opts.rounds {
         let open = open_vertices(vertices.len(), faces);
@@ -204,7 +229,7 @@ pub fn geometric(
             mopts,
             stats,
             Some(&rims),
-            accept,
+            scope,
         );
         if added == 0 {
             break;
@@ -256,11 +281,11 @@ pub fn cut_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
-    accept: Accept,
+    scope: Scope,
 ) {
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, accept);
+        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
         if round == 0 {
             (stats.long_loops, stats.crack_loops) = cracks;
         }
@@ -271,7 +296,7 @@ pub fn cut_cracks(
     tags.resize(faces.len(), GEOMETRIC);
     for _ in 0..opts.erode_rounds {
         if !erode_cracks(
-            vertices, faces, tags, index, max_hole, opts, mopts, stats, accept,
+            vertices, faces, tags, index, max_hole, opts, mopts, stats, scope,
         ) {
             break;
         }
@@ -313,7 +338,7 @@ fn erode_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
-    accept: Accept,
+    scope: Scope,
 ) -> bool {
     let nv = vertices.len();
     let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
@@ -371,13 +396,13 @@ fn erode_cracks(
             mopts,
             stats,
             None,
-            accept,
+            scope,
         );
         if added == 0 {
             break;
         }
     }
-    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, accept);
+    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
     tags.resize(faces.len(), GEOMETRIC);
     if boundary_edge_count(faces) < b0 {
         stats.eroded_faces += removed;
@@ -398,7 +423,7 @@ fn cut_cracks_once(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
-    accept: Accept,
+    scope: Scope,
 ) -> (usize, usize) {
     let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
     let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
@@ -429,16 +454,16 @@ fn cut_cracks_once(
         zipper_candidates(vertices, index, &used, &boundary, *l, &opts.crack, &mut zip);
     }
     let mut zip = TriangleSoup::from_candidates(&zip);
-    retain_accepted(&mut zip, accept);
+    scope.retain_accepted(&mut zip);
     stats.geometric_offered += zip.len();
     let n0 = faces.len();
-    let m = extend_manifold(vertices, faces, &zip, mopts);
+    let m = scope.extend(vertices, faces, &zip, mopts);
     stats.count(&m);
     stats.geometric_faces += faces.len() - n0;
     let open = open_vertices(vertices.len(), faces);
     seeds.retain(|&v| open[v as usize]);
     proposal_round(
-        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None, accept,
+        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None, scope,
     );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts

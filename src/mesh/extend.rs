@@ -6,7 +6,9 @@
 //! every other vertex is frozen (takes no new face, not even a pinch repair), so the pass costs
 //! in proportion to the open region, not to the mesh. Each fixed face's orientation group is
 //! its connected component in the whole mesh, so a new face that would make a component
-//! non-orientable through a path outside the open region is still refused.
+//! non-orientable through a path outside the open region is still refused. A caller that
+//! knows more of the mesh than `faces` (a tile, whose faces are tied to others through earlier
+//! tiles) passes orientation groups per vertex: vertices of one group count as one component.
 
 use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
 use super::soup::TriangleSoup;
@@ -61,12 +63,15 @@ pub fn retain_open(soup: &mut TriangleSoup, open: &[bool]) {
 /// Grows `faces` (edge- and vertex-manifold, consistently wound within each connected
 /// component) by the triangles of `extra` that the selection rules accept, in `extra`'s
 /// priority order, after all of `faces`. `faces` stays manifold and consistently wound (whole
-/// components may be flipped). Returns the selection counters; `faces` counts the faces added.
+/// components may be flipped). `groups` (per vertex, `u32::MAX` for none): vertices with the
+/// same group are in one component whatever `faces` connects, so `faces` must be consistently
+/// wound across each group too. Returns the selection counters; `faces` counts the faces added.
 pub fn extend_manifold(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
     extra: &TriangleSoup,
     opts: &ManifoldOptions,
+    groups: Option<&[u32]>,
 ) -> ManifoldStats {
     let nv = vertices.len();
     if extra.is_empty() {
@@ -87,6 +92,15 @@ pub fn extend_manifold(
         if t.iter().all(|&v| (v as usize) < nv) {
             uf.union(t[0], t[1]);
             uf.union(t[0], t[2]);
+        }
+    }
+    if let Some(g) = groups {
+        let mut first: super::topo::FxMap<u32, u32> = super::topo::fx_map_with_capacity(64);
+        for (v, &id) in g.iter().enumerate().take(nv) {
+            if id != u32::MAX {
+                let rep = *first.entry(id).or_insert(v as u32);
+                uf.union(rep, v as u32);
+            }
         }
     }
     let touching: Vec<u32> = faces
@@ -126,4 +140,49 @@ pub fn extend_manifold(
             .map(|f| f.tri),
     );
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::SoupTriangle;
+
+    /// A strip of four triangles; the two end ones are given, the two middle ones offered.
+    /// The ends are wound against each other: unrelated, the middle joins them (one end is
+    /// flipped); tied in one group (connected elsewhere the way they are wound), joining them
+    /// would make the surface non-orientable: the second middle face is refused, and the first
+    /// alone would leave a pinched vertex, so nothing is added.
+    #[test]
+    fn groups_tie_components_not_connected_here() {
+        let v = [
+            [0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [2.0, 1.0, 0.0],
+        ];
+        let ends = vec![[0, 2, 1], [3, 5, 4]];
+        // three votes each: a one-vote triangle may not start a second fan at vertex 3
+        let middle = TriangleSoup {
+            triangles: [[1, 2, 3], [2, 3, 4]]
+                .map(|key| SoupTriangle {
+                    key,
+                    votes: 3,
+                    confidence: 1.0,
+                })
+                .to_vec(),
+            dropped: 0,
+        };
+        let opts = ManifoldOptions::default();
+        let mut free = ends.clone();
+        extend_manifold(&v, &mut free, &middle, &opts, None);
+        assert_eq!(free.len(), 4, "{free:?}");
+        let mut tied = ends.clone();
+        let groups = [7; 6];
+        let st = extend_manifold(&v, &mut tied, &middle, &opts, Some(&groups));
+        assert_eq!(tied.len(), 2, "{tied:?}");
+        assert!(st.refused_orientation >= 1, "{st:?}");
+        assert_eq!(&tied[..2], &ends[..], "a tied group is not flipped apart");
+    }
 }

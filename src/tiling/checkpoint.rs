@@ -6,11 +6,11 @@
 //! is treated as absent (the work is redone).
 
 use super::fragments::FragOp;
-use crate::mesh::{Candidate, SoupTriangle};
+use crate::mesh::{Candidate, FaceSources, SoupTriangle};
 use std::io;
 
 const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x03\x00";
-const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x03\x00";
+const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x04\x00";
 const CHECKSUM_BYTES: usize = 32;
 
 fn invalid(what: &str) -> io::Error {
@@ -85,6 +85,8 @@ pub struct FinalRecord {
     pub vertices: Vec<(u32, [f64; 3])>,
     pub ops: Vec<FragOp>,
     pub carried: Vec<Carried>,
+    /// How many of `faces` came from each source (`-v` counts resumed tiles too).
+    pub sources: FaceSources,
 }
 
 struct Enc(Vec<u8>);
@@ -249,6 +251,10 @@ impl FinalRecord {
             e.f32(c.tri.confidence);
             c.coords.iter().for_each(|&p| e.p3(p));
         }
+        let s = &self.sources;
+        for n in [s.confident, s.second_chance, s.geometric, s.hole_filling] {
+            e.u64(n as u64);
+        }
         seal(e.0)
     }
 
@@ -292,7 +298,17 @@ impl FinalRecord {
                 coords,
             });
         }
-        if !d.0.is_empty() {
+        let mut n = [0usize; 4];
+        for x in &mut n {
+            *x = usize::try_from(d.u64()?).map_err(|_| bad())?;
+        }
+        let sources = FaceSources {
+            confident: n[0],
+            second_chance: n[1],
+            geometric: n[2],
+            hole_filling: n[3],
+        };
+        if !d.0.is_empty() || n.iter().sum::<usize>() != faces.len() {
             return Err(bad());
         }
         check_ascending(&vertices)?;
@@ -303,6 +319,7 @@ impl FinalRecord {
             vertices,
             ops,
             carried,
+            sources,
         })
     }
 }
@@ -344,6 +361,10 @@ mod tests {
                 },
                 coords: [[0.0; 3], [1.0; 3], [2.0; 3]],
             }],
+            sources: FaceSources {
+                geometric: 1,
+                ..Default::default()
+            },
         };
         let b = rec.encode();
         assert_eq!(FinalRecord::decode(&b).unwrap(), rec);
@@ -361,6 +382,10 @@ mod tests {
             vertices: vec![(1, [0.0; 3]), (2, [1.0; 3]), (3, [2.0; 3])],
             ops: vec![FragOp::Add],
             carried: vec![],
+            sources: FaceSources {
+                confident: 1,
+                ..Default::default()
+            },
         };
         let b = rec.encode();
         for i in 0..b.len() {

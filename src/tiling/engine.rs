@@ -24,7 +24,7 @@ use super::source::TileSource;
 use crate::detect::candidates;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
-use crate::mesh::{Candidate, HoleStats};
+use crate::mesh::{Candidate, FaceSources, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
 use std::time::Instant;
@@ -45,6 +45,8 @@ pub struct TilingStats {
     pub fixed_refused: usize,
     pub holes: HoleStats,
     pub faces: usize,
+    /// How many of `faces` came from each source (resumed tiles included).
+    pub sources: FaceSources,
     /// Most fixed faces held in memory at once.
     pub max_fixed_faces: usize,
     /// New faces removed to keep vertices single-fanned at seams.
@@ -240,6 +242,7 @@ impl<'a> Sweep<'a> {
         times.add("assemble", t.elapsed().as_secs_f64());
         self.state[tf] = TileState::Final;
         self.stats.faces += rec.faces.len();
+        self.stats.sources.add(&rec.sources);
         self.stats.resumed_tiles += resumed as usize;
         let t = Instant::now();
         self.report(tf, &rec, resumed, hooks)?;

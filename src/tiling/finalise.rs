@@ -23,18 +23,20 @@
 use super::checkpoint::FinalRecord;
 use super::fixed::Fixed;
 use super::fragments::{orient_added, Fragments};
-use super::options::{EngineOptions, COMPETITOR_RINGS};
+use super::options::EngineOptions;
 use super::plan::TilePlan;
-use super::route::{carry_lost, Pending, Routing};
-use crate::mesh::assemble::split_soups;
-use crate::mesh::complete::{cut_cracks, geometric, long_loops, second_chance, CompleteStats};
+use super::route::{carry_lost, Routing};
+use super::tile_soup::TileSoup;
+use crate::mesh::complete::{
+    cut_cracks, geometric, long_loops, second_chance, CompleteStats, Scope,
+};
+use crate::mesh::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
-    ManifoldOptions, SoupTriangle, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, FaceSources,
+    HoleOptions, HoleStats, ManifoldOptions, TriangleSoup,
 };
-use std::collections::HashSet;
 
 /// What the finalisation of a tile reads besides the tile's own triangles.
 pub struct Context<'a> {
@@ -78,114 +80,6 @@ pub fn finalise_tile(
     fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
     let alive = keep_single_fans(&local, &sel, &mut counts);
     (record(&local, &soup, &sel, &alive, frags), counts)
-}
-
-/// A tile's own triangles and its competitors.
-struct TileSoup {
-    /// Own triangles, sorted by key (the confident ones when there are second-chance ones).
-    own: Vec<SoupTriangle>,
-    /// Own second-chance triangles (below the confident threshold, not in `own`).
-    low: Vec<SoupTriangle>,
-    own_coords: FxMap<u32, [f64; 3]>,
-    competitors: Vec<SoupTriangle>,
-    /// Keys of the competitors (sorted triples).
-    tentative: HashSet<[u32; 3]>,
-    /// Owner tile of each competitor (where a triangle lost to it is handed on).
-    owner: FxMap<[u32; 3], u32>,
-    comp_coords: FxMap<u32, [f64; 3]>,
-}
-
-impl TileSoup {
-    fn gather(routing: &mut Routing, tf: usize, confident: Option<f32>) -> TileSoup {
-        let Pending {
-            cands,
-            mut carried,
-            coords,
-        } = routing.take(tf);
-        let (own, low) = split_soups(&cands, confident);
-        let mut own = own.triangles;
-        let low = low.map_or_else(Vec::new, |l| l.triangles);
-        drop(cands);
-        // carried triangles are owned by finalised tiles, so their keys are never in `own`
-        own.append(&mut carried);
-        own.sort_unstable_by_key(|t| t.key);
-        let mut own_verts: Vec<u32> = own.iter().flat_map(|t| t.key).collect();
-        own_verts.sort_unstable();
-        own_verts.dedup();
-        let mut soup = TileSoup {
-            own,
-            low,
-            own_coords: coords,
-            competitors: Vec::new(),
-            tentative: HashSet::new(),
-            owner: fx_map_with_capacity(1024),
-            comp_coords: fx_map_with_capacity(1024),
-        };
-        soup.gather_competitors(routing, tf, own_verts, confident);
-        soup
-    }
-
-    /// The pending triangles of other tiles within [`COMPETITOR_RINGS`] rings of `reach`
-    /// (the tile's vertices). Their votes may still be incomplete.
-    /// Competitors below `confident` are left out (their own tiles offer them as second
-    /// chance).
-    fn gather_competitors(
-        &mut self,
-        routing: &Routing,
-        tf: usize,
-        mut reach: Vec<u32>,
-        confident: Option<f32>,
-    ) {
-        let mut cands = Vec::new();
-        let mut carried: Vec<SoupTriangle> = Vec::new();
-        let mut taken: Vec<Vec<bool>> = routing
-            .tiles
-            .iter()
-            .map(|q| vec![false; q.cands.len() + q.carried.len()])
-            .collect();
-        for _ in 0..COMPETITOR_RINGS {
-            let mut next: Vec<u32> = Vec::new();
-            for (o, q) in routing.tiles.iter().enumerate() {
-                if o == tf {
-                    continue;
-                }
-                for (i, tri) in q.keys().enumerate() {
-                    if taken[o][i] || !tri.iter().any(|v| reach.binary_search(v).is_ok()) {
-                        continue;
-                    }
-                    taken[o][i] = true;
-                    match q.cands.get(i) {
-                        Some(c) => cands.push(*c),
-                        None => carried.push(q.carried[i - q.cands.len()]),
-                    }
-                    let mut k = tri;
-                    k.sort_unstable();
-                    self.owner.entry(k).or_insert(o as u32);
-                    for v in tri {
-                        self.comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
-                        next.push(v);
-                    }
-                }
-            }
-            reach.extend(next);
-            reach.sort_unstable();
-            reach.dedup();
-        }
-        self.competitors = split_soups(&cands, confident).0.triangles;
-        self.competitors.append(&mut carried);
-        self.tentative = self.competitors.iter().map(|t| t.key).collect();
-    }
-
-    /// Own triangles and competitors together, sorted by key.
-    fn all(&self) -> TriangleSoup {
-        let mut triangles = self.own.clone();
-        triangles.extend_from_slice(&self.competitors);
-        triangles.sort_unstable_by_key(|t| t.key);
-        TriangleSoup {
-            triangles,
-            dropped: 0,
-        }
-    }
 }
 
 /// The tile's neighbourhood in local indices: the soup's vertices and those of the fixed faces
@@ -286,11 +180,17 @@ fn fixed_faces_around(fixed: &Fixed, verts: &[u32]) -> (Vec<u64>, Vec<u32>) {
 struct Selection {
     faces: Vec<[u32; 3]>,
     frags: Vec<u32>,
+    /// Source of each face (`mesh::complete` tags).
+    tags: Vec<u8>,
     n_fixed: usize,
     /// Competitors the selection accepted (global sorted keys): their tiles decide them.
     won: Vec<[u32; 3]>,
     /// The same as selected (local indices, wound).
     won_tris: Vec<[u32; 3]>,
+    /// Their selection labels (their windings agree within a label, as `faces`' do).
+    won_labels: Vec<u32>,
+    /// Fragment of each label with a fixed or new face.
+    label_frag: FxMap<u32, u32>,
 }
 
 /// Manifold selection of the soup around the fixed faces. Fixed faces enter in their fragment
@@ -335,9 +235,12 @@ fn select(
     let mut out = Selection {
         faces: Vec::with_capacity(sel.faces.len()),
         frags: Vec::with_capacity(sel.faces.len()),
+        tags: Vec::new(),
         n_fixed: 0,
         won: Vec::new(),
         won_tris: Vec::new(),
+        won_labels: Vec::new(),
+        label_frag: FxMap::default(),
     };
     for f in sel.faces.iter().filter(|f| f.fixed.is_some()) {
         let nf = *label_frag.entry(f.label).or_insert_with(|| frags.add());
@@ -353,13 +256,43 @@ fn select(
         if soup.tentative.contains(&k) {
             out.won.push(k);
             out.won_tris.push(f.tri);
+            out.won_labels.push(f.label);
             continue;
         }
         out.faces.push(f.tri);
         out.frags
             .push(*label_frag.entry(f.label).or_insert_with(|| frags.add()));
     }
+    out.label_frag = label_frag;
+    out.tags = vec![CONFIDENT; out.faces.len()];
     out
+}
+
+/// Orientation group of every local vertex with a face in `sel` (`u32::MAX`: none): the root
+/// of its faces' fragment, or for competitors of a label without fragment a group of their
+/// own. Faces of one root may be connected only through faces of earlier tiles this tile does
+/// not hold, yet their windings are tied: the completion stages must treat them as one
+/// component (a face joining them the other way round would make the surface non-orientable
+/// and leave inconsistently wound edges after the final flips).
+fn orientation_groups(n: usize, sel: &Selection, frags: &mut Fragments) -> Vec<u32> {
+    let mut group = vec![u32::MAX; n];
+    for (t, &fr) in sel.faces.iter().zip(&sel.frags) {
+        let root = frags.find(fr).0;
+        t.iter().for_each(|&v| group[v as usize] = root);
+    }
+    let mut own: FxMap<u32, u32> = fx_map_with_capacity(16);
+    let next = frags.len() as u32;
+    for (t, label) in sel.won_tris.iter().zip(&sel.won_labels) {
+        let g = match sel.label_frag.get(label) {
+            Some(&fr) => frags.find(fr).0,
+            None => {
+                let k = own.len() as u32;
+                *own.entry(*label).or_insert(next + k)
+            }
+        };
+        t.iter().for_each(|&v| group[v as usize] = g);
+    }
+    group
 }
 
 /// The completion stages of the in-memory assembly (`mesh::complete`) on the tile's
@@ -399,25 +332,20 @@ fn complete_owned(
     let mut faces = sel.faces.clone();
     faces.extend_from_slice(&sel.won_tris);
     let n0 = faces.len();
+    let groups = orientation_groups(lv.len(), sel, frags);
+    let scope = Scope {
+        accept: Some(&owned),
+        groups: Some(&groups),
+    };
     let st = &mut counts.complete;
     if !local.low.is_empty() {
-        let mut low = local.low.clone();
-        low.triangles.retain(|t| owned(t.key));
-        second_chance(lv, &mut faces, low, &mopts, st);
+        second_chance(lv, &mut faces, local.low.clone(), &mopts, st, scope);
     }
+    let n_second = faces.len();
     if c.proposals || c.close_cracks {
         let index = PointIndex::new(lv);
         if c.proposals {
-            geometric(
-                lv,
-                &mut faces,
-                &index,
-                a.max_hole,
-                c,
-                &mopts,
-                st,
-                Some(&owned),
-            );
+            geometric(lv, &mut faces, &index, a.max_hole, c, &mopts, st, scope);
         }
         if c.close_cracks {
             let copts = crate::mesh::CompleteOptions {
@@ -426,20 +354,19 @@ fn complete_owned(
             };
             let mut tags = vec![0u8; faces.len()];
             cut_cracks(
-                lv,
-                &mut faces,
-                &mut tags,
-                &index,
-                a.max_hole,
-                &copts,
-                &mopts,
-                st,
-                Some(&owned),
+                lv, &mut faces, &mut tags, &index, a.max_hole, &copts, &mopts, st, scope,
             );
         }
     }
     let n_sel = sel.faces.len();
     sel.faces.extend_from_slice(&faces[n0..]);
+    sel.tags.extend((n0..faces.len()).map(|f| {
+        if f < n_second {
+            SECOND_CHANCE
+        } else {
+            GEOMETRIC
+        }
+    }));
     orient_added(&mut sel.faces, n_sel);
     // their fragments are tied to their neighbours' by the shared edges (hole filling)
     sel.frags
@@ -498,6 +425,7 @@ fn fill_settled_holes(
         }
     }
     orient_added(&mut sel.faces, n_sel);
+    sel.tags.resize(sel.faces.len(), HOLE_FILLING);
     sel.frags
         .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
     frags.join_shared_edges(&sel.faces, &sel.frags);
@@ -527,7 +455,9 @@ fn record(
 ) -> FinalRecord {
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
     let mut face_frags: Vec<u32> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
+    let mut sources = FaceSources::default();
     for f in (sel.n_fixed..sel.faces.len()).filter(|&f| alive[f]) {
+        sources.count(sel.tags[f]);
         let tri = sel.faces[f];
         frags.add_volume(sel.frags[f], tri.map(|l| local.coords[l as usize]));
         faces.push(tri.map(|l| local.global(l)));
@@ -554,5 +484,6 @@ fn record(
         vertices,
         ops: frags.take_log(),
         carried,
+        sources,
     }
 }

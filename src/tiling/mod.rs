@@ -6,7 +6,8 @@
 //! By stage: `options` (every option and default), `grid` and `plan` (tiles, halos, how tiles
 //! reach each other), `engine` (scheduling: detect, when to finalise, release) with `route`
 //! (pending triangles per owner tile), `fixed` (final faces kept for later tiles) and
-//! `finalise` (one tile's selection around fixed faces, hole filling, carried triangles),
+//! `finalise` (one tile's selection around fixed faces, completion, hole filling, carried
+//! triangles) with `tile_soup` (its own triangles and competitors),
 //! `fragments` (windings across tiles). Where points come from: `source`, `spill`; where
 //! results go: `hooks`, `run_hooks`, `stream` with `tile_file`, `checkpoint` and `stream_dir`
 //! (`--stream DIR`, `--resume`). Entries: `memory` ([`mesh_tiled`]) and `file`
@@ -35,6 +36,7 @@ pub mod stream;
 pub mod stream_dir;
 pub mod summary;
 pub mod tile_file;
+mod tile_soup;
 
 pub use engine::TilingStats;
 pub use file::mesh_file_tiled;

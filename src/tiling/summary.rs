@@ -27,7 +27,10 @@ impl TiledSummary {
         times: StageTimes,
         progress: &Progress,
     ) -> TiledSummary {
-        progress.detail(&format!("tiling: {stats:?}\n  mesh: {report:?}"));
+        progress.detail(&format!(
+            "tiling: {stats:?}\n  faces by source: {}\n  mesh: {report:?}",
+            stats.sources
+        ));
         TiledSummary {
             mesh: MeshSummary {
                 points: points.0,

@@ -312,6 +312,15 @@ fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
     assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
     let rt = assert_manifold("tiled", &tiled);
     assert_eq!(ts.mesh.report, rt);
+    // windings tied across tiles are never contradicted (that is what leaves inconsistent
+    // edges after the final flips)
+    assert_eq!(ts.tiling.winding_conflicts, 0, "{:?}", ts.tiling);
+    let s = &ts.tiling.sources;
+    assert_eq!(
+        s.confident + s.second_chance + s.geometric + s.hole_filling,
+        rt.faces,
+        "{s:?}"
+    );
     // each face once
     let mut keys: Vec<[u32; 3]> = tiled
         .faces

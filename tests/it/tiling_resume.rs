@@ -9,16 +9,15 @@ fn kitten() -> PathBuf {
 }
 
 fn mesh(out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> Output {
+    mesh_input(&kitten(), out, extra, envs)
+}
+
+fn mesh_input(input: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_circmesh"));
-    c.args([
-        "mesh",
-        kitten().to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ])
-    .args(["--backend", "cpu", "--tile-points", "400"])
-    .args(extra)
-    .env("XDG_RUNTIME_DIR", "/tmp");
+    c.args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--backend", "cpu", "--tile-points", "400"])
+        .args(extra)
+        .env("XDG_RUNTIME_DIR", "/tmp");
     for (k, v) in envs {
         c.env(k, v);
     }
@@ -30,6 +29,13 @@ fn manifest(dir: &Path) -> serde_json::Value {
 }
 
 fn killed_then_resumed(extra: &[&str]) {
+    killed_then_resumed_input(&kitten(), extra);
+}
+
+fn killed_then_resumed_input(input: &Path, extra: &[&str]) {
+    let mesh = |out: &Path, extra: &[&str], envs: &[(&str, &str)]| -> Output {
+        mesh_input(input, out, extra, envs)
+    };
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole.ply");
     let run = mesh(&whole, extra, &[]);
@@ -80,6 +86,49 @@ fn killed_run_resumes_to_the_same_mesh_in_memory() {
 #[test]
 fn killed_run_resumes_to_the_same_mesh_out_of_core() {
     killed_then_resumed(&["--spill-above", "1000"]);
+}
+
+/// A white-noise sphere, where the tiles' completion stages (second chance, proposals, crack
+/// cuts, hole filling) add many faces at the seams: a killed run still resumes to the same
+/// bytes, and `-v` counts the faces of every source.
+#[test]
+fn killed_run_with_completion_faces_resumes_to_the_same_mesh() {
+    use circmesh::io::write_mesh;
+    use circmesh::mesh::Mesh;
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("sphere.ply");
+    let mut r = rand_pcg::Pcg64::seed_from_u64(5);
+    let vertices = (0..3000)
+        .map(|_| {
+            let z: f64 = r.random_range(-1.0..1.0);
+            let phi: f64 = r.random_range(0.0..std::f64::consts::TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    let faces = vec![];
+    write_mesh(&input, &Mesh { vertices, faces }).unwrap();
+    let run = mesh_input(&input, &dir.path().join("v.ply"), &["-v"], &[]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("faces by source:"))
+        .unwrap_or_else(|| panic!("{err}"));
+    let count = |what: &str| -> usize {
+        let rest = &line[line.find(what).unwrap_or_else(|| panic!("{line}")) + what.len()..];
+        rest.trim_start()
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"))
+    };
+    assert!(count("confident") > 0, "{line}");
+    assert!(count("geometric") > 0, "{line}");
+    assert!(count("hole filling") > 0, "{line}");
+    killed_then_resumed_input(&input, &[]);
+    killed_then_resumed_input(&input, &["--spill-above", "1000"]);
 }
 
 /// A saved run of other options is not continued: the run starts over and equals a fresh one.
