@@ -142,9 +142,9 @@ def weak_spots(stats: list[dict]) -> list[str]:
     if tiled:
         out.append("**Boundary edges of large clouds**: "
                    + ", ".join(f"{s['kind']} {s['bnd']:.2f} % vs AFSR {s['bnd_afsr']:.2f} %" for s in tiled)
-                   + f". Clouds over {TILED_ABOVE:,} points are meshed in tiles by default, and tiled runs "
-                   "do not run the completion stages yet, so they keep the detector's holes (worst on "
-                   "random spacing).")
+                   + f". Clouds over {TILED_ABOVE:,} points are meshed in tiles by default; tiled runs "
+                   "run the completion stages too but still leave more boundary edges than in memory "
+                   "(bench/results/cracks.md, \"Tiled runs\"; these rows may predate that).")
     low = [s for s in stats if s["f1_x"] is not None and round(s["f1_x"], 3) < 0.99]
     if low:
         out.append("**F1 below AFSR's** (median per-cloud ratio < 0.99) on "

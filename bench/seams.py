@@ -3,9 +3,9 @@ of the same cloud meshed in memory and in tiles, with the wall time and the `ass
 of the summary line.
 
 Clouds: examples/kitten.ply, the 100k white-noise sample of fandisk (bench/clouds.py kind
-uniform100k) and the building scan (kind building); `--with-1m` adds the 1M-point white-noise
-fandisk (kind 1m), meshed by the default route only (out of core above 1M points is not
-reached: it has 1M points; it is tiled with the default tile size).
+uniform100k) and the building scan (kind building); `--with-1m` adds the 1M-point cloud of
+the benchmark (kind 1m: bunny00 sampled uniformly by area, i.e. white noise), meshed by the
+default route only (tiled in memory with the default tile size).
 
     python bench/seams.py --binary target/release/circmesh [--tiles 10000,20000] [--stream]
 
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from clouds import DEFAULT_OUT, make  # noqa: E402
-from make_clouds import ROOT  # noqa: E402
+from clouds import DEFAULT_OUT, make
+from make_clouds import ROOT
 
 
 def read_faces(path: Path) -> np.ndarray:
@@ -37,7 +37,7 @@ def read_faces(path: Path) -> np.ndarray:
     header = data[:end].decode()
     nv = int(re.search(r"element vertex (\d+)", header).group(1))
     nf = int(re.search(r"element face (\d+)", header).group(1))
-    props = len(re.findall(r"^property (float|double) ", header, re.M))
+    props = len(re.findall(r"^property (float|double) ", header, re.MULTILINE))
     width = 4 if "property float x" in header else 8
     rec = np.dtype([("n", "u1"), ("v", "<i4", 3)])
     faces = np.frombuffer(data, dtype=rec, count=nf, offset=end + nv * props * width)
@@ -68,7 +68,7 @@ def run(binary: Path, cloud: Path, out: Path, args: list[str]) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     proc = subprocess.run([str(binary), "mesh", str(cloud), "-o", str(out), *args],
-                          capture_output=True, text=True)
+                          check=False, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"seams: {cloud.name} {' '.join(args)} failed: {proc.stderr.strip()[-500:]}")
@@ -85,14 +85,18 @@ def main() -> None:
     ap.add_argument("--tiles", default="10000,20000", help="--tile-points values")
     ap.add_argument("--clouds", default="kitten,uniform100k,building")
     ap.add_argument("--stream", action="store_true", help="also stream the smallest tiling")
-    ap.add_argument("--with-1m", action="store_true", help="also the 1M white-noise fandisk")
-    ap.add_argument("--work", type=Path, default=ROOT / "bench" / "work" / "seams")
+    ap.add_argument("--with-1m", action="store_true", help="also the 1M white-noise bunny00")
+    ap.add_argument("--skip-memory", action="store_true",
+                    help="tiled runs only (the in-memory path is the same in both binaries)")
+    ap.add_argument("--work", type=Path, default=ROOT / "bench" / "work" / "seams",
+                    help="outputs go to WORK/<binary's file name>/")
     args = ap.parse_args()
+    args.work = args.work / args.binary.name
     clouds = {
         "kitten": ROOT / "examples" / "kitten.ply",
         "uniform100k": lambda: make("uniform100k", "fandisk", DEFAULT_OUT),
         "building": lambda: make("building", "building", DEFAULT_OUT),
-        "1m": lambda: make("1m", "fandisk", DEFAULT_OUT),
+        "1m": lambda: make("1m", "bunny00", DEFAULT_OUT),
     }
     names = args.clouds.split(",") + (["1m"] if args.with_1m else [])
     tiles = [int(t) for t in args.tiles.split(",") if t]
@@ -110,8 +114,10 @@ def main() -> None:
         else:
             configs = [("in memory", ["--tile-points", "0"])]
             configs += [(f"tiled {t}", ["--tile-points", str(t)]) for t in tiles]
+        if args.skip_memory:
+            configs = [c for c in configs if c[0] != "in memory"]
         if args.stream and name != "1m":
-            t = configs[1][1][1]
+            t = str(tiles[0]) if name != "kitten" else "1000"
             sdir = args.work / f"{name}-stream"
             shutil.rmtree(sdir, ignore_errors=True)
             configs.append((f"stream {t}", ["--tile-points", t, "--stream", str(sdir)]))

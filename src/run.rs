@@ -38,6 +38,8 @@ pub struct RunOptions {
 }
 
 /// What a run produced: the summary line of the path it took.
+// one value per run, returned once: boxing the tiled summary would buy nothing
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum RunSummary {
     Whole(MeshSummary),

@@ -231,7 +231,8 @@ pub fn assemble(
     stats.holes = fill_holes(vertices, &mut faces, &hopts);
     if let (true, Some(index)) = (c.close_cracks, &index) {
         // what is left of the cracks, whatever its length, when one normal fits it
-        let (boundary, _, long) = long_loops(vertices, &faces, index, opts.max_hole, &c.crack);
+        let (boundary, _, long) =
+            long_loops(vertices, &faces, index, opts.max_hole, &c.crack, None);
         let mut closable: Vec<u32> = long
             .into_iter()
             .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)

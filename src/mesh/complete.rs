@@ -28,9 +28,14 @@ pub type Accept<'a> = Option<&'a (dyn Fn([u32; 3]) -> bool + Sync)>;
 pub struct Scope<'a> {
     /// Which offered triangles may be added.
     pub accept: Accept<'a>,
-    /// Orientation group per vertex (`u32::MAX`: none), for faces tied together outside the
-    /// faces given (see [`extend_manifold`]); the faces must be wound consistently within each.
+    /// Orientation group of each of the first faces given (`u32::MAX`: none), for faces tied
+    /// together outside them (see [`extend_manifold`]); they must be wound consistently within
+    /// each. Faces are only appended while it is set: crack erosion, which removes faces, does
+    /// not run with it.
     pub groups: Option<&'a [u32]>,
+    /// Vertices whose faces are all known, the only ones that measure a loop (see
+    /// [`classify_loop`]); `None`: all.
+    pub measured: Option<&'a [bool]>,
 }
 
 impl Scope<'_> {
@@ -117,6 +122,24 @@ pub struct CompleteStats {
 }
 
 impl CompleteStats {
+    /// Adds the counters of `o` (tiles: one per tile).
+    pub fn add(&mut self, o: &CompleteStats) {
+        self.second_offered += o.second_offered;
+        self.second_faces += o.second_faces;
+        self.geometric_offered += o.geometric_offered;
+        self.geometric_faces += o.geometric_faces;
+        self.rounds += o.rounds;
+        self.long_loops += o.long_loops;
+        self.crack_loops += o.crack_loops;
+        self.crack_cut_faces += o.crack_cut_faces;
+        self.refused_edge += o.refused_edge;
+        self.refused_vertex += o.refused_vertex;
+        self.refused_fold += o.refused_fold;
+        self.refused_orientation += o.refused_orientation;
+        self.eroded_faces += o.eroded_faces;
+        self.pinch_faces += o.pinch_faces;
+    }
+
     fn count(&mut self, m: &ManifoldStats) {
         self.refused_edge += m.refused_edge;
         self.refused_vertex += m.refused_vertex;
@@ -238,13 +261,14 @@ pub fn geometric(
 }
 
 /// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
-/// than `max_hole` (by loop index).
+/// than `max_hole` (by loop index); `measured` as in [`classify_loop`].
 pub fn long_loops(
     vertices: &[[f64; 3]],
     faces: &[[u32; 3]],
     index: &PointIndex,
     max_hole: usize,
     copts: &CrackOptions,
+    measured: Option<&[bool]>,
 ) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
     let nv = vertices.len();
     let mut used = vec![false; nv];
@@ -260,7 +284,7 @@ pub fn long_loops(
         .map(|l| {
             (
                 l,
-                classify_loop(vertices, index, &used, &boundary, l, copts),
+                classify_loop(vertices, index, &used, &boundary, l, copts, measured),
             )
         })
         .collect();
@@ -341,7 +365,17 @@ fn erode_cracks(
     scope: Scope,
 ) -> bool {
     let nv = vertices.len();
-    let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    if scope.groups.is_some() {
+        return false;
+    }
+    let (boundary, _, loops) = long_loops(
+        vertices,
+        faces,
+        index,
+        max_hole,
+        &opts.crack,
+        scope.measured,
+    );
     let mut on_crack = vec![false; nv];
     let mut any = false;
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
@@ -425,7 +459,14 @@ fn cut_cracks_once(
     stats: &mut CompleteStats,
     scope: Scope,
 ) -> (usize, usize) {
-    let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let (boundary, used, loops) = long_loops(
+        vertices,
+        faces,
+        index,
+        max_hole,
+        &opts.crack,
+        scope.measured,
+    );
     let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
     if counts.1 == 0 {
         return counts;

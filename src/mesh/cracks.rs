@@ -190,7 +190,8 @@ impl Boundary {
 }
 
 /// Measures loop `l` of `boundary` and decides crack or opening. `used[v]`: vertex `v` has a
-/// face.
+/// face. `measured` (per vertex; `None`: all): the loop vertices whose sides count; a tile
+/// leaves out those whose faces are not all known yet (the rim of its view is no opening).
 pub fn classify_loop(
     vertices: &[[f64; 3]],
     index: &PointIndex,
@@ -198,27 +199,34 @@ pub fn classify_loop(
     boundary: &Boundary,
     l: usize,
     opts: &CrackOptions,
+    measured: Option<&[bool]>,
 ) -> LoopGeometry {
     let lp = &boundary.loops[l];
     let n = lp.len();
     let spacing = boundary.spacing[l];
     let (across, inside) = boundary.across(vertices, index, used, l, opts, 1);
-    let near = across.iter().filter(|a| !a.is_empty()).count();
-    let mut widths: Vec<f64> = across
-        .iter()
-        .map(|a| a.first().map_or(f64::INFINITY, |x| x.0 / spacing))
+    let counts =
+        |i: usize| measured.is_none_or(|m| m.get(lp[i] as usize).copied().unwrap_or(false));
+    let m = (0..n).filter(|&i| counts(i)).count();
+    let near = (0..n)
+        .filter(|&i| counts(i) && !across[i].is_empty())
+        .count();
+    let mut widths: Vec<f64> = (0..n)
+        .filter(|&i| counts(i))
+        .map(|i| across[i].first().map_or(f64::INFINITY, |x| x.0 / spacing))
         .collect();
     widths.sort_unstable_by(f64::total_cmp);
-    let across = if n > 0 { near as f64 / n as f64 } else { 0.0 };
+    let across = if m > 0 { near as f64 / m as f64 } else { 0.0 };
     let planarity = planarity(&lp.iter().map(|&v| vertices[v as usize]).collect::<Vec<_>>());
     let crack = spacing > 0.0
+        && m > 0
         && (across >= opts.min_across
-            || (across >= opts.min_across_inside && inside * opts.inside_per_edges.max(1) >= n));
+            || (across >= opts.min_across_inside && inside * opts.inside_per_edges.max(1) >= m));
     LoopGeometry {
         edges: n,
         spacing,
         across,
-        width: widths.get(n / 2).copied().unwrap_or(f64::INFINITY),
+        width: widths.get(m / 2).copied().unwrap_or(f64::INFINITY),
         planarity,
         inside,
         crack,
@@ -302,5 +310,48 @@ fn planarity(pts: &[[f64; 3]]) -> f64 {
         (off / rad).sqrt()
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::holes::boundary_loops;
+
+    /// A 40 x 10 grid with a slit one spacing wide from its left border 30 cells in: one loop,
+    /// the rectangle and the slit's two sides. Measured everywhere it is an opening (most of
+    /// its vertices have nothing across); measured only where the faces are known, as a tile
+    /// whose view ends at the rectangle does, it is the crack it is.
+    #[test]
+    fn unmeasured_rim_does_not_hide_a_crack() {
+        let (w, h, slit) = (40u32, 10u32, 30u32);
+        let v = |x: u32, y: u32| y * (w + 1) + x;
+        let vertices: Vec<[f64; 3]> = (0..=h)
+            .flat_map(|y| (0..=w).map(move |x| [x as f64, y as f64, 0.0]))
+            .collect();
+        let mut faces = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                if y == h / 2 && x < slit {
+                    continue;
+                }
+                faces.push([v(x, y), v(x + 1, y), v(x, y + 1)]);
+                faces.push([v(x + 1, y), v(x + 1, y + 1), v(x, y + 1)]);
+            }
+        }
+        let boundary = Boundary::new(&vertices, boundary_loops(vertices.len(), &faces), 0);
+        assert_eq!(boundary.loops.len(), 1);
+        let index = PointIndex::new(&vertices);
+        let used = vec![true; vertices.len()];
+        let opts = CrackOptions::default();
+        let all = classify_loop(&vertices, &index, &used, &boundary, 0, &opts, None);
+        assert!(!all.crack, "{all:?}");
+        let inner: Vec<bool> = vertices
+            .iter()
+            .map(|p| p[0] > 0.0 && p[0] < w as f64 && p[1] > 0.0 && p[1] < h as f64)
+            .collect();
+        let seen = classify_loop(&vertices, &index, &used, &boundary, 0, &opts, Some(&inner));
+        assert!(seen.crack, "{seen:?}");
+        assert!(seen.width <= 1.5, "{seen:?}");
     }
 }

@@ -8,7 +8,7 @@
 //! its connected component in the whole mesh, so a new face that would make a component
 //! non-orientable through a path outside the open region is still refused. A caller that
 //! knows more of the mesh than `faces` (a tile, whose faces are tied to others through earlier
-//! tiles) passes orientation groups per vertex: vertices of one group count as one component.
+//! tiles) passes orientation groups per face: faces of one group count as one component.
 
 use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
 use super::soup::TriangleSoup;
@@ -63,9 +63,10 @@ pub fn retain_open(soup: &mut TriangleSoup, open: &[bool]) {
 /// Grows `faces` (edge- and vertex-manifold, consistently wound within each connected
 /// component) by the triangles of `extra` that the selection rules accept, in `extra`'s
 /// priority order, after all of `faces`. `faces` stays manifold and consistently wound (whole
-/// components may be flipped). `groups` (per vertex, `u32::MAX` for none): vertices with the
-/// same group are in one component whatever `faces` connects, so `faces` must be consistently
-/// wound across each group too. Returns the selection counters; `faces` counts the faces added.
+/// components may be flipped). `groups` (per face of `faces`, `u32::MAX` for none): faces with
+/// the same group are in one component whatever `faces` connects, so `faces` must be
+/// consistently wound across each group too. Returns the selection counters; `faces` counts
+/// the faces added.
 pub fn extend_manifold(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -87,19 +88,31 @@ pub fn extend_manifold(
     }
     // connected components of the whole mesh (vertex-connected = edge-connected on a
     // vertex-manifold mesh)
-    let mut uf = UnionFind::new(nv);
-    for t in faces.iter() {
-        if t.iter().all(|&v| (v as usize) < nv) {
-            uf.union(t[0], t[1]);
-            uf.union(t[0], t[2]);
+    // orientation components: faces joined across their shared edges (on a vertex-manifold
+    // mesh the same as vertex-connected; a tile's faces may meet at a pinch before its fans
+    // are resolved, and a pinch ties no windings), and the faces of one group
+    let nf = faces.len();
+    let valid = |t: &[u32; 3]| t.iter().all(|&v| (v as usize) < nv);
+    let mut edges: Vec<(u64, u32)> = faces
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| valid(t))
+        .flat_map(|(f, t)| (0..3).map(move |i| (super::topo::ekey(t[i], t[(i + 1) % 3]), f as u32)))
+        .collect();
+    edges.par_sort_unstable();
+    let mut uf = UnionFind::new(nf);
+    for w in edges.windows(2) {
+        if w[0].0 == w[1].0 {
+            uf.union(w[0].1, w[1].1);
         }
     }
+    drop(edges);
     if let Some(g) = groups {
         let mut first: super::topo::FxMap<u32, u32> = super::topo::fx_map_with_capacity(64);
-        for (v, &id) in g.iter().enumerate().take(nv) {
+        for (f, &id) in g.iter().enumerate().take(nf) {
             if id != u32::MAX {
-                let rep = *first.entry(id).or_insert(v as u32);
-                uf.union(rep, v as u32);
+                let rep = *first.entry(id).or_insert(f as u32);
+                uf.union(rep, f as u32);
             }
         }
     }
@@ -113,7 +126,7 @@ pub fn extend_manifold(
         .map(|(f, _)| f as u32)
         .collect();
     let fixed: Vec<[u32; 3]> = touching.iter().map(|&f| faces[f as usize]).collect();
-    let group: Vec<u32> = fixed.iter().map(|t| uf.find(t[0])).collect();
+    let group: Vec<u32> = touching.iter().map(|&f| uf.find(f)).collect();
     let frozen: Vec<bool> = in_soup.iter().map(|&s| !s).collect();
     let (sel, stats) = select_manifold_free_winding(vertices, extra, &fixed, &group, &frozen, opts);
     // components whose fixed faces came back reversed are flipped as a whole
@@ -121,14 +134,14 @@ pub fn extend_manifold(
     for f in &sel.faces {
         if let (Some(i), true) = (f.fixed, f.flipped) {
             if flip_root.is_empty() {
-                flip_root = vec![false; nv];
+                flip_root = vec![false; nf];
             }
             flip_root[group[i as usize] as usize] = true;
         }
     }
     if !flip_root.is_empty() {
-        for t in faces.iter_mut() {
-            if (t[0] as usize) < nv && flip_root[uf.find(t[0]) as usize] {
+        for (f, t) in faces.iter_mut().enumerate() {
+            if valid(t) && flip_root[uf.find(f as u32) as usize] {
                 t.swap(1, 2);
             }
         }
@@ -179,7 +192,7 @@ mod tests {
         extend_manifold(&v, &mut free, &middle, &opts, None);
         assert_eq!(free.len(), 4, "{free:?}");
         let mut tied = ends.clone();
-        let groups = [7; 6];
+        let groups = [7; 2];
         let st = extend_manifold(&v, &mut tied, &middle, &opts, Some(&groups));
         assert_eq!(tied.len(), 2, "{tied:?}");
         assert!(st.refused_orientation >= 1, "{st:?}");

@@ -24,7 +24,7 @@ use super::source::TileSource;
 use crate::detect::candidates;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
-use crate::mesh::{Candidate, FaceSources, HoleStats};
+use crate::mesh::{Candidate, CompleteStats, FaceSources, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
 use std::time::Instant;
@@ -44,6 +44,8 @@ pub struct TilingStats {
     /// Fixed faces a selection could not seed (expected 0).
     pub fixed_refused: usize,
     pub holes: HoleStats,
+    /// Completion stages of the tiles finalised in this run (resumed tiles not counted).
+    pub complete: CompleteStats,
     pub faces: usize,
     /// How many of `faces` came from each source (resumed tiles included).
     pub sources: FaceSources,
@@ -64,6 +66,7 @@ impl TilingStats {
         self.soup_triangles += c.soup_triangles;
         self.fixed_refused += c.fixed_refused;
         self.seam_removed += c.seam_removed;
+        self.complete.add(&c.complete);
         let (acc, h) = (&mut self.holes, &c.holes);
         acc.loops += h.loops;
         acc.filled += h.filled;

@@ -10,8 +10,9 @@
 //!    (see `fragments`), each new face given its component's fragment.
 //! 4. [`complete_owned`]: the in-memory completion stages (`mesh::complete`: second chance,
 //!    geometric proposals, crack cuts) over the tile's neighbourhood, the fixed faces and the
-//!    competitors the selection accepted taken as they are; only triangles the tile owns (owner
-//!    rule of `route`) whose vertices' stars are complete are added.
+//!    competitors the selection accepted taken as they are, their fragment roots as orientation
+//!    groups; only triangles whose vertices' stars are complete and that the tile owns (owner
+//!    rule of `route`) or whose vertices are all settled (see 5) are added.
 //! 5. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
 //!    vertices are *settled* (no pending triangle touches them and every tile that could add
 //!    one is detected).
@@ -76,7 +77,7 @@ pub fn finalise_tile(
     counts.soup_triangles = soup.own.len() + soup.low.len();
     let local = Local::new(&soup, ctx.fixed);
     let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
-    complete_owned(ctx, tf, &local, &mut sel, frags, &mut counts);
+    complete_owned(ctx, tf, &local, routing, &mut sel, frags, &mut counts);
     fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
     let alive = keep_single_fans(&local, &sel, &mut counts);
     (record(&local, &soup, &sel, &alive, frags), counts)
@@ -268,29 +269,24 @@ fn select(
     out
 }
 
-/// Orientation group of every local vertex with a face in `sel` (`u32::MAX`: none): the root
-/// of its faces' fragment, or for competitors of a label without fragment a group of their
-/// own. Faces of one root may be connected only through faces of earlier tiles this tile does
-/// not hold, yet their windings are tied: the completion stages must treat them as one
-/// component (a face joining them the other way round would make the surface non-orientable
-/// and leave inconsistently wound edges after the final flips).
-fn orientation_groups(n: usize, sel: &Selection, frags: &mut Fragments) -> Vec<u32> {
-    let mut group = vec![u32::MAX; n];
-    for (t, &fr) in sel.faces.iter().zip(&sel.frags) {
-        let root = frags.find(fr).0;
-        t.iter().for_each(|&v| group[v as usize] = root);
-    }
+/// Orientation group of each face of `sel` and then of each accepted competitor: the root of
+/// its fragment, or for competitors of a label without fragment a group of their own. Faces
+/// of one root may be connected only through faces of earlier tiles this tile does not hold,
+/// yet their windings are tied: the completion stages must treat them as one component (a
+/// face joining them the other way round would make the surface non-orientable and leave
+/// inconsistently wound edges after the final flips).
+fn orientation_groups(sel: &Selection, frags: &mut Fragments) -> Vec<u32> {
+    let mut group: Vec<u32> = sel.frags.iter().map(|&fr| frags.find(fr).0).collect();
     let mut own: FxMap<u32, u32> = fx_map_with_capacity(16);
     let next = frags.len() as u32;
-    for (t, label) in sel.won_tris.iter().zip(&sel.won_labels) {
-        let g = match sel.label_frag.get(label) {
+    for label in &sel.won_labels {
+        group.push(match sel.label_frag.get(label) {
             Some(&fr) => frags.find(fr).0,
             None => {
                 let k = own.len() as u32;
                 *own.entry(*label).or_insert(next + k)
             }
-        };
-        t.iter().for_each(|&v| group[v as usize] = g);
+        });
     }
     group
 }
@@ -298,13 +294,17 @@ fn orientation_groups(n: usize, sel: &Selection, frags: &mut Fragments) -> Vec<u
 /// The completion stages of the in-memory assembly (`mesh::complete`) on the tile's
 /// neighbourhood: second chance (the tile's own cells below the threshold), geometric
 /// proposals and crack cuts (erosion, which removes faces, is left out). The fixed faces and
-/// the competitors the selection accepted are the mesh they grow; only triangles the tile owns
-/// (smallest vertex in the tile) with every vertex's star complete are offered. The added
-/// faces are wound like their neighbours, each starts a fragment.
+/// the competitors the selection accepted are the mesh they grow. Offered: the triangles the
+/// tile owns (smallest vertex in the tile) with every vertex's star complete, and any other
+/// one whose three vertices are settled (see [`settled`]: no later selection can add a face
+/// there, so it preempts no candidate, and no later tile can offer it without seeing it as
+/// fixed); seams are thus finished by the last tile that touches them, as in memory. The
+/// added faces are wound against their orientation groups, each starts a fragment.
 fn complete_owned(
     ctx: &Context,
     tf: usize,
     local: &Local,
+    routing: &Routing,
     sel: &mut Selection,
     frags: &mut Fragments,
     counts: &mut FinaliseCounts,
@@ -327,15 +327,20 @@ fn complete_owned(
         t.iter().all(|&l| {
             local.complete.get(l as usize).copied().unwrap_or(false)
                 && lv[l as usize].iter().all(|x| x.is_finite())
-        }) && plan.tile_of(&lv[m]) as usize == tf
+        }) && (plan.tile_of(&lv[m]) as usize == tf
+            || t.iter().all(|&l| settled(ctx, local, routing, l)))
     };
     let mut faces = sel.faces.clone();
     faces.extend_from_slice(&sel.won_tris);
     let n0 = faces.len();
-    let groups = orientation_groups(lv.len(), sel, frags);
+    let groups = orientation_groups(sel, frags);
+    let measured: Vec<bool> = (0..lv.len() as u32)
+        .map(|l| settled(ctx, local, routing, l))
+        .collect();
     let scope = Scope {
         accept: Some(&owned),
         groups: Some(&groups),
+        measured: Some(&measured),
     };
     let st = &mut counts.complete;
     if !local.low.is_empty() {
@@ -385,26 +390,28 @@ fn fill_settled_holes(
 ) {
     let n_sel = sel.faces.len();
     let lv = &local.coords;
-    let settled = |lp: &[u32]| {
-        lp.iter().all(|&l| {
-            let p = &lv[l as usize];
-            local.complete[l as usize]
-                && !routing.is_pending(local.global(l))
-                && p.iter().all(|c| c.is_finite())
-                && ctx.undetected[ctx.plan.tile_of(p) as usize] == 0
-        })
-    };
+    let all_settled = |lp: &[u32]| lp.iter().all(|&l| settled(ctx, local, routing, l));
     let hopts = HoleOptions {
         max_hole: ctx.eo.assemble.max_hole,
         min_dihedral_deg: ctx.eo.assemble.min_dihedral_deg,
         ..Default::default()
     };
-    counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, settled);
+    counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, all_settled);
     let c = &ctx.eo.assemble.complete;
     if c.close_cracks {
         // as in memory: what is left of a near-planar crack, whatever its length
         let index = PointIndex::new(lv);
-        let (boundary, _, long) = long_loops(lv, &sel.faces, &index, hopts.max_hole, &c.crack);
+        let measured: Vec<bool> = (0..lv.len() as u32)
+            .map(|l| settled(ctx, local, routing, l))
+            .collect();
+        let (boundary, _, long) = long_loops(
+            lv,
+            &sel.faces,
+            &index,
+            hopts.max_hole,
+            &c.crack,
+            Some(&measured),
+        );
         let mut closable: Vec<u32> = long
             .into_iter()
             .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
@@ -420,7 +427,7 @@ fn fill_settled_holes(
                 lp.iter()
                     .min()
                     .is_some_and(|v| closable.binary_search(v).is_ok())
-                    && settled(lp)
+                    && all_settled(lp)
             });
         }
     }
@@ -429,6 +436,16 @@ fn fill_settled_holes(
     sel.frags
         .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
     frags.join_shared_edges(&sel.faces, &sel.frags);
+}
+
+/// Whether local vertex `l` is *settled*: its star is complete here, no pending triangle
+/// touches it and every tile that could add one is detected.
+fn settled(ctx: &Context, local: &Local, routing: &Routing, l: u32) -> bool {
+    let p = &local.coords[l as usize];
+    local.complete[l as usize]
+        && !routing.is_pending(local.global(l))
+        && p.iter().all(|c| c.is_finite())
+        && ctx.undetected[ctx.plan.tile_of(p) as usize] == 0
 }
 
 /// Which faces stay so that every vertex keeps a single fan: the fixed faces always, the new
