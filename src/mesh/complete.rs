@@ -18,6 +18,45 @@ use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
 use super::soup::TriangleSoup;
 
+/// Which offered triangles a stage may add (a tile adds only the triangles it owns, see
+/// `tiling::finalise`); `None` accepts every one.
+pub type Accept<'a> = Option<&'a (dyn Fn([u32; 3]) -> bool + Sync)>;
+
+/// What a stage works within besides the selection rules: all defaults in memory; a tile
+/// (`tiling::finalise`) sees only part of the mesh.
+#[derive(Clone, Copy, Default)]
+pub struct Scope<'a> {
+    /// Which offered triangles may be added.
+    pub accept: Accept<'a>,
+    /// Orientation group of each of the first faces given (`u32::MAX`: none), for faces tied
+    /// together outside them (see [`extend_manifold`]); they must be wound consistently within
+    /// each. Faces are only appended while it is set: crack erosion, which removes faces, does
+    /// not run with it.
+    pub groups: Option<&'a [u32]>,
+    /// Vertices whose faces are all known, the only ones that measure a loop (see
+    /// [`classify_loop`]); `None`: all.
+    pub measured: Option<&'a [bool]>,
+}
+
+impl Scope<'_> {
+    /// Drops the triangles of `soup` that `accept` refuses.
+    fn retain_accepted(&self, soup: &mut TriangleSoup) {
+        if let Some(a) = self.accept {
+            soup.triangles.retain(|t| a(t.key));
+        }
+    }
+
+    fn extend(
+        &self,
+        vertices: &[[f64; 3]],
+        faces: &mut Vec<[u32; 3]>,
+        extra: &TriangleSoup,
+        mopts: &ManifoldOptions,
+    ) -> ManifoldStats {
+        extend_manifold(vertices, faces, extra, mopts, self.groups)
+    }
+}
+
 /// Source tags of faces (see [`super::FaceSources`]).
 pub const CONFIDENT: u8 = 0;
 pub const SECOND_CHANCE: u8 = 1;
@@ -83,6 +122,24 @@ pub struct CompleteStats {
 }
 
 impl CompleteStats {
+    /// Adds the counters of `o` (tiles: one per tile).
+    pub fn add(&mut self, o: &CompleteStats) {
+        self.second_offered += o.second_offered;
+        self.second_faces += o.second_faces;
+        self.geometric_offered += o.geometric_offered;
+        self.geometric_faces += o.geometric_faces;
+        self.rounds += o.rounds;
+        self.long_loops += o.long_loops;
+        self.crack_loops += o.crack_loops;
+        self.crack_cut_faces += o.crack_cut_faces;
+        self.refused_edge += o.refused_edge;
+        self.refused_vertex += o.refused_vertex;
+        self.refused_fold += o.refused_fold;
+        self.refused_orientation += o.refused_orientation;
+        self.eroded_faces += o.eroded_faces;
+        self.pinch_faces += o.pinch_faces;
+    }
+
     fn count(&mut self, m: &ManifoldStats) {
         self.refused_edge += m.refused_edge;
         self.refused_vertex += m.refused_vertex;
@@ -100,12 +157,14 @@ pub fn second_chance(
     mut second: TriangleSoup,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) {
     let open = open_vertices(vertices.len(), faces);
     retain_open(&mut second, &open);
+    scope.retain_accepted(&mut second);
     stats.second_offered = second.len();
     let before = faces.len();
-    let m = extend_manifold(vertices, faces, &second, mopts);
+    let m = scope.extend(vertices, faces, &second, mopts);
     stats.count(&m);
     stats.second_faces = faces.len() - before;
 }
@@ -122,8 +181,10 @@ fn proposal_round(
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
     rims: Option<&Boundary>,
+    scope: Scope,
 ) -> usize {
     let mut soup = propose(vertices, index, open, seeds, popts);
+    scope.retain_accepted(&mut soup);
     if let Some(b) = rims {
         soup.triangles.retain(|t| {
             !b.on_rim(t.key, RIM_SPAN) || max_angle_cos(vertices, t.key) > RIM_MAX_ANGLE_COS
@@ -131,7 +192,7 @@ fn proposal_round(
     }
     stats.geometric_offered += soup.len();
     let before = faces.len();
-    let m = extend_manifold(vertices, faces, &soup, mopts);
+    let m = scope.extend(vertices, faces, &soup, mopts);
     stats.count(&m);
     let added = faces.len() - before;
     stats.geometric_faces += added;
@@ -160,6 +221,7 @@ fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
 /// rim of a loop longer than `max_hole` (all three vertices within a few steps along it, an
 /// angle over 100 degrees) are left out: that is where openings would be eaten one sliver at
 /// a time; cracks are closed by the crack stage instead.
+#[allow(clippy::too_many_arguments)]
 pub fn geometric(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -168,6 +230,7 @@ pub fn geometric(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) {
     for _ in 0..opts.rounds {
         let open = open_vertices(vertices.len(), faces);
@@ -189,6 +252,7 @@ pub fn geometric(
             mopts,
             stats,
             Some(&rims),
+            scope,
         );
         if added == 0 {
             break;
@@ -197,13 +261,14 @@ pub fn geometric(
 }
 
 /// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
-/// than `max_hole` (by loop index).
+/// than `max_hole` (by loop index); `measured` as in [`classify_loop`].
 pub fn long_loops(
     vertices: &[[f64; 3]],
     faces: &[[u32; 3]],
     index: &PointIndex,
     max_hole: usize,
     copts: &CrackOptions,
+    measured: Option<&[bool]>,
 ) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
     let nv = vertices.len();
     let mut used = vec![false; nv];
@@ -219,7 +284,7 @@ pub fn long_loops(
         .map(|l| {
             (
                 l,
-                classify_loop(vertices, index, &used, &boundary, l, copts),
+                classify_loop(vertices, index, &used, &boundary, l, copts, measured),
             )
         })
         .collect();
@@ -240,10 +305,11 @@ pub fn cut_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) {
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
         if round == 0 {
             (stats.long_loops, stats.crack_loops) = cracks;
         }
@@ -253,7 +319,9 @@ pub fn cut_cracks(
     }
     tags.resize(faces.len(), GEOMETRIC);
     for _ in 0..opts.erode_rounds {
-        if !erode_cracks(vertices, faces, tags, index, max_hole, opts, mopts, stats) {
+        if !erode_cracks(
+            vertices, faces, tags, index, max_hole, opts, mopts, stats, scope,
+        ) {
             break;
         }
     }
@@ -294,9 +362,20 @@ fn erode_cracks(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) -> bool {
     let nv = vertices.len();
-    let (boundary, _, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    if scope.groups.is_some() {
+        return false;
+    }
+    let (boundary, _, loops) = long_loops(
+        vertices,
+        faces,
+        index,
+        max_hole,
+        &opts.crack,
+        scope.measured,
+    );
     let mut on_crack = vec![false; nv];
     let mut any = false;
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
@@ -351,12 +430,13 @@ fn erode_cracks(
             mopts,
             stats,
             None,
+            scope,
         );
         if added == 0 {
             break;
         }
     }
-    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats);
+    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
     tags.resize(faces.len(), GEOMETRIC);
     if boundary_edge_count(faces) < b0 {
         stats.eroded_faces += removed;
@@ -368,6 +448,7 @@ fn erode_cracks(
 }
 
 /// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.
+#[allow(clippy::too_many_arguments)]
 fn cut_cracks_once(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -376,8 +457,16 @@ fn cut_cracks_once(
     opts: &CompleteOptions,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
+    scope: Scope,
 ) -> (usize, usize) {
-    let (boundary, used, loops) = long_loops(vertices, faces, index, max_hole, &opts.crack);
+    let (boundary, used, loops) = long_loops(
+        vertices,
+        faces,
+        index,
+        max_hole,
+        &opts.crack,
+        scope.measured,
+    );
     let counts = (loops.len(), loops.iter().filter(|(_, g)| g.crack).count());
     if counts.1 == 0 {
         return counts;
@@ -405,16 +494,17 @@ fn cut_cracks_once(
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
         zipper_candidates(vertices, index, &used, &boundary, *l, &opts.crack, &mut zip);
     }
-    let zip = TriangleSoup::from_candidates(&zip);
+    let mut zip = TriangleSoup::from_candidates(&zip);
+    scope.retain_accepted(&mut zip);
     stats.geometric_offered += zip.len();
     let n0 = faces.len();
-    let m = extend_manifold(vertices, faces, &zip, mopts);
+    let m = scope.extend(vertices, faces, &zip, mopts);
     stats.count(&m);
     stats.geometric_faces += faces.len() - n0;
     let open = open_vertices(vertices.len(), faces);
     seeds.retain(|&v| open[v as usize]);
     proposal_round(
-        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None,
+        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None, scope,
     );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts

@@ -6,7 +6,9 @@
 //! every other vertex is frozen (takes no new face, not even a pinch repair), so the pass costs
 //! in proportion to the open region, not to the mesh. Each fixed face's orientation group is
 //! its connected component in the whole mesh, so a new face that would make a component
-//! non-orientable through a path outside the open region is still refused.
+//! non-orientable through a path outside the open region is still refused. A caller that
+//! knows more of the mesh than `faces` (a tile, whose faces are tied to others through earlier
+//! tiles) passes orientation groups per face: faces of one group count as one component.
 
 use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
 use super::soup::TriangleSoup;
@@ -61,12 +63,16 @@ pub fn retain_open(soup: &mut TriangleSoup, open: &[bool]) {
 /// Grows `faces` (edge- and vertex-manifold, consistently wound within each connected
 /// component) by the triangles of `extra` that the selection rules accept, in `extra`'s
 /// priority order, after all of `faces`. `faces` stays manifold and consistently wound (whole
-/// components may be flipped). Returns the selection counters; `faces` counts the faces added.
+/// components may be flipped). `groups` (per face of `faces`, `u32::MAX` for none): faces with
+/// the same group are in one component whatever `faces` connects, so `faces` must be
+/// consistently wound across each group too. Returns the selection counters; `faces` counts
+/// the faces added.
 pub fn extend_manifold(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
     extra: &TriangleSoup,
     opts: &ManifoldOptions,
+    groups: Option<&[u32]>,
 ) -> ManifoldStats {
     let nv = vertices.len();
     if extra.is_empty() {
@@ -82,11 +88,32 @@ pub fn extend_manifold(
     }
     // connected components of the whole mesh (vertex-connected = edge-connected on a
     // vertex-manifold mesh)
-    let mut uf = UnionFind::new(nv);
-    for t in faces.iter() {
-        if t.iter().all(|&v| (v as usize) < nv) {
-            uf.union(t[0], t[1]);
-            uf.union(t[0], t[2]);
+    // orientation components: faces joined across their shared edges (on a vertex-manifold
+    // mesh the same as vertex-connected; a tile's faces may meet at a pinch before its fans
+    // are resolved, and a pinch ties no windings), and the faces of one group
+    let nf = faces.len();
+    let valid = |t: &[u32; 3]| t.iter().all(|&v| (v as usize) < nv);
+    let mut edges: Vec<(u64, u32)> = faces
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| valid(t))
+        .flat_map(|(f, t)| (0..3).map(move |i| (super::topo::ekey(t[i], t[(i + 1) % 3]), f as u32)))
+        .collect();
+    edges.par_sort_unstable();
+    let mut uf = UnionFind::new(nf);
+    for w in edges.windows(2) {
+        if w[0].0 == w[1].0 {
+            uf.union(w[0].1, w[1].1);
+        }
+    }
+    drop(edges);
+    if let Some(g) = groups {
+        let mut first: super::topo::FxMap<u32, u32> = super::topo::fx_map_with_capacity(64);
+        for (f, &id) in g.iter().enumerate().take(nf) {
+            if id != u32::MAX {
+                let rep = *first.entry(id).or_insert(f as u32);
+                uf.union(rep, f as u32);
+            }
         }
     }
     let touching: Vec<u32> = faces
@@ -99,7 +126,7 @@ pub fn extend_manifold(
         .map(|(f, _)| f as u32)
         .collect();
     let fixed: Vec<[u32; 3]> = touching.iter().map(|&f| faces[f as usize]).collect();
-    let group: Vec<u32> = fixed.iter().map(|t| uf.find(t[0])).collect();
+    let group: Vec<u32> = touching.iter().map(|&f| uf.find(f)).collect();
     let frozen: Vec<bool> = in_soup.iter().map(|&s| !s).collect();
     let (sel, stats) = select_manifold_free_winding(vertices, extra, &fixed, &group, &frozen, opts);
     // components whose fixed faces came back reversed are flipped as a whole
@@ -107,14 +134,14 @@ pub fn extend_manifold(
     for f in &sel.faces {
         if let (Some(i), true) = (f.fixed, f.flipped) {
             if flip_root.is_empty() {
-                flip_root = vec![false; nv];
+                flip_root = vec![false; nf];
             }
             flip_root[group[i as usize] as usize] = true;
         }
     }
     if !flip_root.is_empty() {
-        for t in faces.iter_mut() {
-            if (t[0] as usize) < nv && flip_root[uf.find(t[0]) as usize] {
+        for (f, t) in faces.iter_mut().enumerate() {
+            if valid(t) && flip_root[uf.find(f as u32) as usize] {
                 t.swap(1, 2);
             }
         }
@@ -126,4 +153,49 @@ pub fn extend_manifold(
             .map(|f| f.tri),
     );
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::SoupTriangle;
+
+    /// A strip of four triangles; the two end ones are given, the two middle ones offered.
+    /// The ends are wound against each other: unrelated, the middle joins them (one end is
+    /// flipped); tied in one group (connected elsewhere the way they are wound), joining them
+    /// would make the surface non-orientable: the second middle face is refused, and the first
+    /// alone would leave a pinched vertex, so nothing is added.
+    #[test]
+    fn groups_tie_components_not_connected_here() {
+        let v = [
+            [0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [2.0, 1.0, 0.0],
+        ];
+        let ends = vec![[0, 2, 1], [3, 5, 4]];
+        // three votes each: a one-vote triangle may not start a second fan at vertex 3
+        let middle = TriangleSoup {
+            triangles: [[1, 2, 3], [2, 3, 4]]
+                .map(|key| SoupTriangle {
+                    key,
+                    votes: 3,
+                    confidence: 1.0,
+                })
+                .to_vec(),
+            dropped: 0,
+        };
+        let opts = ManifoldOptions::default();
+        let mut free = ends.clone();
+        extend_manifold(&v, &mut free, &middle, &opts, None);
+        assert_eq!(free.len(), 4, "{free:?}");
+        let mut tied = ends.clone();
+        let groups = [7; 2];
+        let st = extend_manifold(&v, &mut tied, &middle, &opts, Some(&groups));
+        assert_eq!(tied.len(), 2, "{tied:?}");
+        assert!(st.refused_orientation >= 1, "{st:?}");
+        assert_eq!(&tied[..2], &ends[..], "a tied group is not flipped apart");
+    }
 }

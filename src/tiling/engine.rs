@@ -23,7 +23,7 @@ use super::route::Routing;
 use super::source::TileSource;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
-use crate::mesh::{Candidate, HoleStats};
+use crate::mesh::{Candidate, CompleteStats, FaceSources, HoleStats};
 use crate::pipeline::{detect_centres, DetectRun, MeshError};
 use crate::progress::StageTimes;
 use std::time::Instant;
@@ -45,7 +45,11 @@ pub struct TilingStats {
     /// Fixed faces a selection could not seed (expected 0).
     pub fixed_refused: usize,
     pub holes: HoleStats,
+    /// Completion stages of the tiles finalised in this run (resumed tiles not counted).
+    pub complete: CompleteStats,
     pub faces: usize,
+    /// How many of `faces` came from each source (resumed tiles included).
+    pub sources: FaceSources,
     /// Most fixed faces held in memory at once.
     pub max_fixed_faces: usize,
     /// New faces removed to keep vertices single-fanned at seams.
@@ -63,6 +67,7 @@ impl TilingStats {
         self.soup_triangles += c.soup_triangles;
         self.fixed_refused += c.fixed_refused;
         self.seam_removed += c.seam_removed;
+        self.complete.add(&c.complete);
         let (acc, h) = (&mut self.holes, &c.holes);
         acc.loops += h.loops;
         acc.filled += h.filled;
@@ -246,6 +251,7 @@ impl<'a> Sweep<'a> {
         times.add("assemble", t.elapsed().as_secs_f64());
         self.state[tf] = TileState::Final;
         self.stats.faces += rec.faces.len();
+        self.stats.sources.add(&rec.sources);
         self.stats.resumed_tiles += resumed as usize;
         let t = Instant::now();
         self.report(tf, &rec, resumed, hooks)?;
@@ -337,7 +343,8 @@ fn detect_tile(
     let run = DetectRun {
         detector: eo.detector,
         threshold: eo.threshold,
-        confident: eo.threshold,
+        // with second-chance cells only the run's own threshold makes a triangle confident
+        confident: eo.assemble.confident_threshold.unwrap_or(eo.threshold),
         scope: eo.detect,
         batch_points: eo.batch_points,
         cancel: eo.cancel.clone(),

@@ -8,26 +8,36 @@
 //!    nor re-wound).
 //! 3. [`select`]: manifold selection around the fixed faces, windings free across fragments
 //!    (see `fragments`), each new face given its component's fragment.
-//! 4. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
+//! 4. [`complete_owned`]: the in-memory completion stages (`mesh::complete`: second chance,
+//!    geometric proposals, crack cuts) over the tile's neighbourhood, the fixed faces and the
+//!    competitors the selection accepted taken as they are, their fragment roots as orientation
+//!    groups; only triangles whose vertices' stars are complete and that the tile owns (owner
+//!    rule of `route`) or whose vertices are all settled (see 5) are added.
+//! 5. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
 //!    vertices are *settled* (no pending triangle touches them and every tile that could add
 //!    one is detected).
-//! 5. [`keep_single_fans`]: dropping competitors can split a vertex's fan; the fan with the
+//! 6. [`keep_single_fans`]: dropping competitors can split a vertex's fan; the fan with the
 //!    fixed faces (else the largest) is kept, so final faces stay vertex-manifold.
-//! 6. [`record`]: the tile's final faces, their vertices, and the lost triangles handed on
+//! 7. [`record`]: the tile's final faces, their vertices, and the lost triangles handed on
 //!    to the competitors' tiles (`route::carry_lost`).
 
 use super::checkpoint::FinalRecord;
 use super::fixed::Fixed;
 use super::fragments::{orient_added, Fragments};
-use super::options::{EngineOptions, COMPETITOR_RINGS};
+use super::options::EngineOptions;
 use super::plan::TilePlan;
-use super::route::{carry_lost, Pending, Routing};
+use super::route::{carry_lost, Routing};
+use super::tile_soup::TileSoup;
+use crate::mesh::complete::{
+    cut_cracks, geometric, long_loops, second_chance, CompleteStats, Scope,
+};
+use crate::mesh::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
+use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
-    ManifoldOptions, SoupTriangle, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, FaceSources,
+    HoleOptions, HoleStats, ManifoldOptions, TriangleSoup,
 };
-use std::collections::HashSet;
 
 /// What the finalisation of a tile reads besides the tile's own triangles.
 pub struct Context<'a> {
@@ -46,6 +56,10 @@ pub struct FinaliseCounts {
     /// Fixed faces the selection could not seed (expected 0).
     pub fixed_refused: usize,
     pub holes: HoleStats,
+    /// Long crack loops closed by hole filling (after `holes`).
+    pub crack_holes: HoleStats,
+    /// Completion stages (second chance, proposals, crack cuts) on the tile's own triangles.
+    pub complete: CompleteStats,
     /// New faces removed to keep vertices single-fanned at seams.
     pub seam_removed: usize,
 }
@@ -59,108 +73,14 @@ pub fn finalise_tile(
     frags: &mut Fragments,
 ) -> (FinalRecord, FinaliseCounts) {
     let mut counts = FinaliseCounts::default();
-    let soup = TileSoup::gather(routing, tf);
-    counts.soup_triangles = soup.own.len();
+    let soup = TileSoup::gather(routing, tf, ctx.eo.assemble.confident_threshold);
+    counts.soup_triangles = soup.own.len() + soup.low.len();
     let local = Local::new(&soup, ctx.fixed);
     let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
+    complete_owned(ctx, tf, &local, routing, &mut sel, frags, &mut counts);
     fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
     let alive = keep_single_fans(&local, &sel, &mut counts);
     (record(&local, &soup, &sel, &alive, frags), counts)
-}
-
-/// A tile's own triangles and its competitors.
-struct TileSoup {
-    /// Own triangles, sorted by key.
-    own: Vec<SoupTriangle>,
-    own_coords: FxMap<u32, [f64; 3]>,
-    competitors: Vec<SoupTriangle>,
-    /// Keys of the competitors (sorted triples).
-    tentative: HashSet<[u32; 3]>,
-    /// Owner tile of each competitor (where a triangle lost to it is handed on).
-    owner: FxMap<[u32; 3], u32>,
-    comp_coords: FxMap<u32, [f64; 3]>,
-}
-
-impl TileSoup {
-    fn gather(routing: &mut Routing, tf: usize) -> TileSoup {
-        let Pending {
-            cands,
-            mut carried,
-            coords,
-        } = routing.take(tf);
-        let mut own = TriangleSoup::from_candidates(&cands).triangles;
-        drop(cands);
-        // carried triangles are owned by finalised tiles, so their keys are never in `own`
-        own.append(&mut carried);
-        own.sort_unstable_by_key(|t| t.key);
-        let mut own_verts: Vec<u32> = own.iter().flat_map(|t| t.key).collect();
-        own_verts.sort_unstable();
-        own_verts.dedup();
-        let mut soup = TileSoup {
-            own,
-            own_coords: coords,
-            competitors: Vec::new(),
-            tentative: HashSet::new(),
-            owner: fx_map_with_capacity(1024),
-            comp_coords: fx_map_with_capacity(1024),
-        };
-        soup.gather_competitors(routing, tf, own_verts);
-        soup
-    }
-
-    /// The pending triangles of other tiles within [`COMPETITOR_RINGS`] rings of `reach`
-    /// (the tile's vertices). Their votes may still be incomplete.
-    fn gather_competitors(&mut self, routing: &Routing, tf: usize, mut reach: Vec<u32>) {
-        let mut cands = Vec::new();
-        let mut carried: Vec<SoupTriangle> = Vec::new();
-        let mut taken: Vec<Vec<bool>> = routing
-            .tiles
-            .iter()
-            .map(|q| vec![false; q.cands.len() + q.carried.len()])
-            .collect();
-        for _ in 0..COMPETITOR_RINGS {
-            let mut next: Vec<u32> = Vec::new();
-            for (o, q) in routing.tiles.iter().enumerate() {
-                if o == tf {
-                    continue;
-                }
-                for (i, tri) in q.keys().enumerate() {
-                    if taken[o][i] || !tri.iter().any(|v| reach.binary_search(v).is_ok()) {
-                        continue;
-                    }
-                    taken[o][i] = true;
-                    match q.cands.get(i) {
-                        Some(c) => cands.push(*c),
-                        None => carried.push(q.carried[i - q.cands.len()]),
-                    }
-                    let mut k = tri;
-                    k.sort_unstable();
-                    self.owner.entry(k).or_insert(o as u32);
-                    for v in tri {
-                        self.comp_coords.entry(v).or_insert_with(|| q.coords[&v]);
-                        next.push(v);
-                    }
-                }
-            }
-            reach.extend(next);
-            reach.sort_unstable();
-            reach.dedup();
-        }
-        self.competitors = TriangleSoup::from_candidates(&cands).triangles;
-        self.competitors.append(&mut carried);
-        self.tentative = self.competitors.iter().map(|t| t.key).collect();
-    }
-
-    /// Own triangles and competitors together, sorted by key.
-    fn all(&self) -> TriangleSoup {
-        let mut triangles = self.own.clone();
-        triangles.extend_from_slice(&self.competitors);
-        triangles.sort_unstable_by_key(|t| t.key);
-        TriangleSoup {
-            triangles,
-            dropped: 0,
-        }
-    }
 }
 
 /// The tile's neighbourhood in local indices: the soup's vertices and those of the fixed faces
@@ -171,6 +91,8 @@ struct Local {
     coords: Vec<[f64; 3]>,
     /// Own triangles and competitors.
     soup: TriangleSoup,
+    /// Own second-chance triangles.
+    low: TriangleSoup,
     /// Fixed faces at the soup's vertices and at their fixed neighbours, as stored.
     fixed: Vec<[u32; 3]>,
     fixed_frag: Vec<u32>,
@@ -181,7 +103,12 @@ struct Local {
 impl Local {
     fn new(soup: &TileSoup, fixed: &Fixed) -> Local {
         let mut all = soup.all();
+        let mut low = TriangleSoup {
+            triangles: soup.low.clone(),
+            dropped: 0,
+        };
         let mut soup_verts: Vec<u32> = all.triangles.iter().flat_map(|t| t.key).collect();
+        soup_verts.extend(low.triangles.iter().flat_map(|t| t.key));
         soup_verts.sort_unstable();
         soup_verts.dedup();
         let (codes, ring1) = fixed_faces_around(fixed, &soup_verts);
@@ -201,7 +128,7 @@ impl Local {
         };
         let coords: Vec<[f64; 3]> = verts.iter().map(|&v| coord(v)).collect();
         let local = |v: u32| verts.binary_search(&v).map_or(u32::MAX, |i| i as u32);
-        for t in &mut all.triangles {
+        for t in all.triangles.iter_mut().chain(low.triangles.iter_mut()) {
             t.key = t.key.map(local);
         }
         let complete: Vec<bool> = verts
@@ -213,6 +140,7 @@ impl Local {
             verts,
             coords,
             soup: all,
+            low,
             fixed_frag,
             complete,
         }
@@ -253,9 +181,17 @@ fn fixed_faces_around(fixed: &Fixed, verts: &[u32]) -> (Vec<u64>, Vec<u32>) {
 struct Selection {
     faces: Vec<[u32; 3]>,
     frags: Vec<u32>,
+    /// Source of each face (`mesh::complete` tags).
+    tags: Vec<u8>,
     n_fixed: usize,
     /// Competitors the selection accepted (global sorted keys): their tiles decide them.
     won: Vec<[u32; 3]>,
+    /// The same as selected (local indices, wound).
+    won_tris: Vec<[u32; 3]>,
+    /// Their selection labels (their windings agree within a label, as `faces`' do).
+    won_labels: Vec<u32>,
+    /// Fragment of each label with a fixed or new face.
+    label_frag: FxMap<u32, u32>,
 }
 
 /// Manifold selection of the soup around the fixed faces. Fixed faces enter in their fragment
@@ -300,8 +236,12 @@ fn select(
     let mut out = Selection {
         faces: Vec::with_capacity(sel.faces.len()),
         frags: Vec::with_capacity(sel.faces.len()),
+        tags: Vec::new(),
         n_fixed: 0,
         won: Vec::new(),
+        won_tris: Vec::new(),
+        won_labels: Vec::new(),
+        label_frag: FxMap::default(),
     };
     for f in sel.faces.iter().filter(|f| f.fixed.is_some()) {
         let nf = *label_frag.entry(f.label).or_insert_with(|| frags.add());
@@ -316,13 +256,126 @@ fn select(
         k.sort_unstable();
         if soup.tentative.contains(&k) {
             out.won.push(k);
+            out.won_tris.push(f.tri);
+            out.won_labels.push(f.label);
             continue;
         }
         out.faces.push(f.tri);
         out.frags
             .push(*label_frag.entry(f.label).or_insert_with(|| frags.add()));
     }
+    out.label_frag = label_frag;
+    out.tags = vec![CONFIDENT; out.faces.len()];
     out
+}
+
+/// Orientation group of each face of `sel` and then of each accepted competitor: the root of
+/// its fragment, or for competitors of a label without fragment a group of their own. Faces
+/// of one root may be connected only through faces of earlier tiles this tile does not hold,
+/// yet their windings are tied: the completion stages must treat them as one component (a
+/// face joining them the other way round would make the surface non-orientable and leave
+/// inconsistently wound edges after the final flips).
+fn orientation_groups(sel: &Selection, frags: &mut Fragments) -> Vec<u32> {
+    let mut group: Vec<u32> = sel.frags.iter().map(|&fr| frags.find(fr).0).collect();
+    let mut own: FxMap<u32, u32> = fx_map_with_capacity(16);
+    let next = frags.len() as u32;
+    for label in &sel.won_labels {
+        group.push(match sel.label_frag.get(label) {
+            Some(&fr) => frags.find(fr).0,
+            None => {
+                let k = own.len() as u32;
+                *own.entry(*label).or_insert(next + k)
+            }
+        });
+    }
+    group
+}
+
+/// The completion stages of the in-memory assembly (`mesh::complete`) on the tile's
+/// neighbourhood: second chance (the tile's own cells below the threshold), geometric
+/// proposals and crack cuts (erosion, which removes faces, is left out). The fixed faces and
+/// the competitors the selection accepted are the mesh they grow. Offered: the triangles the
+/// tile owns (smallest vertex in the tile) with every vertex's star complete, and any other
+/// one whose three vertices are settled (see [`settled`]: no later selection can add a face
+/// there, so it preempts no candidate, and no later tile can offer it without seeing it as
+/// fixed); seams are thus finished by the last tile that touches them, as in memory. The
+/// added faces are wound against their orientation groups, each starts a fragment.
+fn complete_owned(
+    ctx: &Context,
+    tf: usize,
+    local: &Local,
+    routing: &Routing,
+    sel: &mut Selection,
+    frags: &mut Fragments,
+    counts: &mut FinaliseCounts,
+) {
+    let a = &ctx.eo.assemble;
+    let c = &a.complete;
+    if local.low.is_empty() && !c.proposals && !c.close_cracks {
+        return;
+    }
+    let mopts = ManifoldOptions {
+        min_dihedral_deg: a.min_dihedral_deg,
+        min_quality: a.min_quality,
+        repair_pinches: a.repair_pinches,
+        ..Default::default()
+    };
+    let lv = &local.coords;
+    let plan = ctx.plan;
+    let owned = |t: [u32; 3]| -> bool {
+        let m = t.iter().copied().min().unwrap_or(u32::MAX) as usize;
+        t.iter().all(|&l| {
+            local.complete.get(l as usize).copied().unwrap_or(false)
+                && lv[l as usize].iter().all(|x| x.is_finite())
+        }) && (plan.tile_of(&lv[m]) as usize == tf
+            || t.iter().all(|&l| settled(ctx, local, routing, l)))
+    };
+    let mut faces = sel.faces.clone();
+    faces.extend_from_slice(&sel.won_tris);
+    let n0 = faces.len();
+    let groups = orientation_groups(sel, frags);
+    let measured: Vec<bool> = (0..lv.len() as u32)
+        .map(|l| settled(ctx, local, routing, l))
+        .collect();
+    let scope = Scope {
+        accept: Some(&owned),
+        groups: Some(&groups),
+        measured: Some(&measured),
+    };
+    let st = &mut counts.complete;
+    if !local.low.is_empty() {
+        second_chance(lv, &mut faces, local.low.clone(), &mopts, st, scope);
+    }
+    let n_second = faces.len();
+    if c.proposals || c.close_cracks {
+        let index = PointIndex::new(lv);
+        if c.proposals {
+            geometric(lv, &mut faces, &index, a.max_hole, c, &mopts, st, scope);
+        }
+        if c.close_cracks {
+            let copts = crate::mesh::CompleteOptions {
+                erode_rounds: 0,
+                ..c.clone()
+            };
+            let mut tags = vec![0u8; faces.len()];
+            cut_cracks(
+                lv, &mut faces, &mut tags, &index, a.max_hole, &copts, &mopts, st, scope,
+            );
+        }
+    }
+    let n_sel = sel.faces.len();
+    sel.faces.extend_from_slice(&faces[n0..]);
+    sel.tags.extend((n0..faces.len()).map(|f| {
+        if f < n_second {
+            SECOND_CHANCE
+        } else {
+            GEOMETRIC
+        }
+    }));
+    orient_added(&mut sel.faces, n_sel);
+    // their fragments are tied to their neighbours' by the shared edges (hole filling)
+    sel.frags
+        .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
 }
 
 /// Closes holes over the fixed and new faces whose loops are settled and complete; the fills
@@ -337,25 +390,62 @@ fn fill_settled_holes(
 ) {
     let n_sel = sel.faces.len();
     let lv = &local.coords;
-    let settled = |lp: &[u32]| {
-        lp.iter().all(|&l| {
-            let p = &lv[l as usize];
-            local.complete[l as usize]
-                && !routing.is_pending(local.global(l))
-                && p.iter().all(|c| c.is_finite())
-                && ctx.undetected[ctx.plan.tile_of(p) as usize] == 0
-        })
-    };
+    let all_settled = |lp: &[u32]| lp.iter().all(|&l| settled(ctx, local, routing, l));
     let hopts = HoleOptions {
         max_hole: ctx.eo.assemble.max_hole,
         min_dihedral_deg: ctx.eo.assemble.min_dihedral_deg,
         ..Default::default()
     };
-    counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, settled);
+    counts.holes = fill_holes_where(lv, &mut sel.faces, &hopts, all_settled);
+    let c = &ctx.eo.assemble.complete;
+    if c.close_cracks {
+        // as in memory: what is left of a near-planar crack, whatever its length
+        let index = PointIndex::new(lv);
+        let measured: Vec<bool> = (0..lv.len() as u32)
+            .map(|l| settled(ctx, local, routing, l))
+            .collect();
+        let (boundary, _, long) = long_loops(
+            lv,
+            &sel.faces,
+            &index,
+            hopts.max_hole,
+            &c.crack,
+            Some(&measured),
+        );
+        let mut closable: Vec<u32> = long
+            .into_iter()
+            .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
+            .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
+            .collect();
+        closable.sort_unstable();
+        if !closable.is_empty() {
+            let all = HoleOptions {
+                max_hole: usize::MAX,
+                ..hopts.clone()
+            };
+            counts.crack_holes = fill_holes_where(lv, &mut sel.faces, &all, |lp| {
+                lp.iter()
+                    .min()
+                    .is_some_and(|v| closable.binary_search(v).is_ok())
+                    && all_settled(lp)
+            });
+        }
+    }
     orient_added(&mut sel.faces, n_sel);
+    sel.tags.resize(sel.faces.len(), HOLE_FILLING);
     sel.frags
         .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
     frags.join_shared_edges(&sel.faces, &sel.frags);
+}
+
+/// Whether local vertex `l` is *settled*: its star is complete here, no pending triangle
+/// touches it and every tile that could add one is detected.
+fn settled(ctx: &Context, local: &Local, routing: &Routing, l: u32) -> bool {
+    let p = &local.coords[l as usize];
+    local.complete[l as usize]
+        && !routing.is_pending(local.global(l))
+        && p.iter().all(|c| c.is_finite())
+        && ctx.undetected[ctx.plan.tile_of(p) as usize] == 0
 }
 
 /// Which faces stay so that every vertex keeps a single fan: the fixed faces always, the new
@@ -382,7 +472,9 @@ fn record(
 ) -> FinalRecord {
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
     let mut face_frags: Vec<u32> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
+    let mut sources = FaceSources::default();
     for f in (sel.n_fixed..sel.faces.len()).filter(|&f| alive[f]) {
+        sources.count(sel.tags[f]);
         let tri = sel.faces[f];
         frags.add_volume(sel.frags[f], tri.map(|l| local.coords[l as usize]));
         faces.push(tri.map(|l| local.global(l)));
@@ -409,5 +501,6 @@ fn record(
         vertices,
         ops: frags.take_log(),
         carried,
+        sources,
     }
 }
