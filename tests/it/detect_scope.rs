@@ -42,6 +42,7 @@ fn needed_detects_a_share_of_the_points() {
             confident: t,
             scope,
             batch_points: 1000,
+            cancel: None,
         };
         let mut times = StageTimes::default();
         detect_candidates(
