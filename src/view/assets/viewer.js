@@ -192,15 +192,18 @@ async function measureFrames() {
   // against the server's clock, since a headless browser on virtual time has a frozen page clock
   const gl = renderer.getContext();
   const px = new Uint8Array(4);
+  // at most BENCH_FRAMES frames, and no more once two seconds have gone by (slow renderers)
   const t0 = await serverClock();
-  for (let i = 0; i < BENCH_FRAMES; i++) {
+  let frames = 0, t1 = t0;
+  while (frames < BENCH_FRAMES && (frames < 2 || t1 - t0 < 2000)) {
     camera.position.sub(controls.target).applyAxisAngle(camera.up, 0.05).add(controls.target);
     camera.lookAt(controls.target);
     render();
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    frames++;
+    if (frames >= 2) t1 = await serverClock();
   }
-  const t1 = await serverClock();
-  return (t1 - t0) / BENCH_FRAMES;
+  return (t1 - t0) / frames;
 }
 
 // Level of detail: while a frame takes longer than TARGET_MS, reload the tiles with a face
