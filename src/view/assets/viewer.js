@@ -11,7 +11,7 @@ const TARGET_MS = Number(params.get('target_ms') || 100);
 const MIN_BUDGET = 2000;
 const POLL_MS = Number(params.get('poll') || 1000);
 const BENCH_FRAMES = Number(params.get('bench') || 30);
-const MAX_SEGMENTS = Number(params.get('segments') || 400000);
+let segmentBudget = Number(params.get('segments') || 400000);
 
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio);
@@ -122,7 +122,7 @@ function lines(s, colour) {
 }
 
 async function loadEdges() {
-  const r = await fetch(`api/edges?max=${MAX_SEGMENTS}`, { cache: 'no-store' });
+  const r = await fetch(`api/edges?max=${segmentBudget}`, { cache: 'no-store' });
   if (!r.ok) return;
   const s = segments(await r.arrayBuffer());
   for (const k of ['boundary', 'nonmanifold']) {
@@ -207,13 +207,17 @@ async function measureFrames() {
 }
 
 // Level of detail: while a frame takes longer than TARGET_MS, reload the tiles with a face
-// budget scaled down to fit (display only), at most three times.
+// budget scaled down to fit (display only), at most four times; edge lines shrink with the faces.
 async function settleDetail(m) {
   const totalPoints = m.tiles.reduce((s, t) => s + t.points, 0);
   let ms = await measureFrames();
-  for (let i = 0; i < 3 && ms > TARGET_MS && !params.has('faces') && faceBudget > MIN_BUDGET; i++) {
-    faceBudget = Math.max(MIN_BUDGET, Math.floor(faceBudget * Math.min(0.5, TARGET_MS / ms)));
+  for (let i = 0; i < 4 && ms > TARGET_MS && !params.has('faces') && faceBudget > MIN_BUDGET; i++) {
+    // faces and edge lines both cost: both budgets shrink by the same factor
+    const f = Math.min(0.5, TARGET_MS / ms);
+    faceBudget = Math.max(MIN_BUDGET, Math.floor(faceBudget * f));
+    if (!params.has('segments')) segmentBudget = Math.max(MIN_BUDGET, Math.floor(segmentBudget * f));
     for (const t of tiles.values()) await loadTile(t.entry, totalPoints);
+    await loadEdges();
     panel(m);
     ms = await measureFrames();
   }
