@@ -5,9 +5,8 @@
 //! coordinates are bit-identical to what pye57 reads back with `transform=True`; a two-scan
 //! file meshes end to end with those points as its vertices.
 
-use crate::common::cli::mesh_cpu;
-use crate::io_scanners::{assert_same_bits, check, fixtures, truth};
-use circmesh::io::{declared_points, read_mesh, read_points};
+use crate::io_scanners::{assert_meshes_exactly, check, fixtures, truth};
+use circmesh::io::{declared_points, read_points};
 
 #[test]
 fn io_e57_every_scan_posed_structured_and_unstructured() {
@@ -32,31 +31,7 @@ fn io_e57_declares_its_records_and_skips_invalid_ones() {
 #[test]
 fn io_e57_meshes_end_to_end_with_exact_vertices() {
     let Some(dir) = fixtures() else { return };
-    let input = dir.join("mesh.e57");
-    let want = truth(&input);
-    for (name, extra) in [
-        ("e57_whole.ply", vec!["--tile-points", "0"]),
-        (
-            "e57_spilled.ply",
-            vec!["--tile-points", "800", "--spill-above", "0"],
-        ),
-    ] {
-        let out = dir.join(name);
-        let r = mesh_cpu(&input, &out, &extra);
-        assert!(
-            r.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&r.stderr)
-        );
-        let mesh = read_mesh(&out).unwrap();
-        assert_same_bits(name, &mesh.vertices, &want);
-        // the two scans join into one sheet: about two triangles a point
-        assert!(
-            mesh.faces.len() > want.len(),
-            "{name}: {} faces",
-            mesh.faces.len()
-        );
-    }
+    assert_meshes_exactly(dir, &dir.join("mesh.e57"), "e57_", "800");
 }
 
 /// Reading speed of a 1M-point E57 (one unstructured scan, with a pose): circmesh streamed

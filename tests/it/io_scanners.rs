@@ -142,33 +142,39 @@ fn io_las_header_declares_the_point_count() {
     );
 }
 
-#[test]
-fn io_laz_meshes_end_to_end_with_exact_vertices() {
-    let Some(dir) = fixtures() else { return };
-    let input = dir.join("mesh.laz");
-    let want = truth(&input);
+/// Meshes `input` whole and spilled out of core (tiles of `tile_points`), prefixing the
+/// output names with `tag`: each run succeeds, its vertices are `truth(input)` bit for bit,
+/// and it has more faces than points (a surface, not scraps).
+pub(crate) fn assert_meshes_exactly(dir: &Path, input: &Path, tag: &str, tile_points: &str) {
+    let want = truth(input);
     for (name, extra) in [
-        ("whole.ply", vec!["--tile-points", "0"]),
+        (format!("{tag}whole.ply"), vec!["--tile-points", "0"]),
         (
-            "spilled.ply",
-            vec!["--tile-points", "1200", "--spill-above", "0"],
+            format!("{tag}spilled.ply"),
+            vec!["--tile-points", tile_points, "--spill-above", "0"],
         ),
     ] {
-        let out = dir.join(name);
-        let r = mesh_cpu(&input, &out, &extra);
+        let out = dir.join(&name);
+        let r = mesh_cpu(input, &out, &extra);
         assert!(
             r.status.success(),
             "{name}: {}",
             String::from_utf8_lossy(&r.stderr)
         );
         let mesh = read_mesh(&out).unwrap();
-        assert_same_bits(name, &mesh.vertices, &want);
+        assert_same_bits(&name, &mesh.vertices, &want);
         assert!(
             mesh.faces.len() > want.len(),
             "{name}: {} faces",
             mesh.faces.len()
         );
     }
+}
+
+#[test]
+fn io_laz_meshes_end_to_end_with_exact_vertices() {
+    let Some(dir) = fixtures() else { return };
+    assert_meshes_exactly(dir, &dir.join("mesh.laz"), "", "1200");
 }
 
 /// Every prefix and many corrupted copies of each format give an error (or, for a prefix

@@ -5,8 +5,8 @@
 //! bytes; a CSV meshes end to end with those points as its vertices.
 
 use crate::common::cli::mesh_cpu;
-use crate::io_scanners::{assert_same_bits, check, fixtures, truth};
-use circmesh::io::{declared_points, read_input, read_mesh, InputFormat};
+use crate::io_scanners::{assert_meshes_exactly, check, fixtures};
+use circmesh::io::{declared_points, read_input, InputFormat};
 
 #[test]
 fn io_text_pts_csv_and_named_columns() {
@@ -49,28 +49,5 @@ fn io_text_pts_with_a_wrong_count_is_one_line() {
 #[test]
 fn io_text_csv_meshes_end_to_end_with_exact_vertices() {
     let Some(dir) = fixtures() else { return };
-    let input = dir.join("cc.csv");
-    let want = truth(&input);
-    for (name, extra) in [
-        ("csv_whole.ply", vec!["--tile-points", "0"]),
-        (
-            "csv_spilled.ply",
-            vec!["--tile-points", "600", "--spill-above", "0"],
-        ),
-    ] {
-        let out = dir.join(name);
-        let r = mesh_cpu(&input, &out, &extra);
-        assert!(
-            r.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&r.stderr)
-        );
-        let mesh = read_mesh(&out).unwrap();
-        assert_same_bits(name, &mesh.vertices, &want);
-        assert!(
-            mesh.faces.len() > want.len(),
-            "{name}: {} faces",
-            mesh.faces.len()
-        );
-    }
+    assert_meshes_exactly(dir, &dir.join("cc.csv"), "csv_", "600");
 }
