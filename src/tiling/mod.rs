@@ -32,6 +32,7 @@ mod route;
 mod run_hooks;
 pub mod source;
 pub mod spill;
+pub mod spill_owner;
 pub mod stream;
 pub mod stream_dir;
 pub mod summary;

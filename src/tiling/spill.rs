@@ -1,10 +1,12 @@
 //! Per-tile spill files: pass 2 of ingestion writes each point `(global index, x, y, z)` into
 //! the file of its tile, in a temporary directory removed when the source is dropped (also on
-//! error, and on Ctrl-C through crate::cleanup). A halo region is gathered by reading the files of the tiles it overlaps.
+//! error, and on Ctrl-C through crate::cleanup; after a kill, by the next run's sweep in
+//! super::spill_owner). A halo region is gathered by reading the files of the tiles it overlaps.
 
 use super::grid::{CellBox, Grid};
 use super::plan::TilePlan;
 use super::source::{HaloPoints, TileSource};
+use super::spill_owner;
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
 
@@ -15,6 +17,8 @@ pub struct SpillSource {
     dir: tempfile::TempDir,
     /// Registers `dir` for removal on Ctrl-C (crate::cleanup); dropped after it.
     _guard: crate::cleanup::TempGuard,
+    /// The held lock that marks `dir` as this live run's (see super::spill_owner).
+    _owner: File,
     tile_cells: Vec<CellBox>,
     cell_tile: Vec<u32>,
     /// Spilled bytes in all.
@@ -31,12 +35,12 @@ impl SpillWriter {
     /// A temporary directory (in `std::env::temp_dir()` unless `in_dir` is given) with one
     /// file per tile.
     pub fn new(plan: &TilePlan, in_dir: Option<&std::path::Path>) -> io::Result<SpillWriter> {
+        let parent = in_dir.map_or_else(std::env::temp_dir, |d| d.to_path_buf());
+        spill_owner::sweep_stale(&parent);
         let mut b = tempfile::Builder::new();
-        b.prefix("circmesh-spill-");
-        let (dir, guard) = crate::cleanup::track(|| match in_dir {
-            Some(d) => b.tempdir_in(d),
-            None => b.tempdir(),
-        })?;
+        b.prefix(spill_owner::PREFIX);
+        let (dir, guard) = crate::cleanup::track(|| b.tempdir_in(&parent))?;
+        let owner = spill_owner::claim(dir.path())?;
         let writers = (0..plan.tiles.len())
             .map(|t| {
                 File::create(dir.path().join(format!("{t}.bin")))
@@ -47,6 +51,7 @@ impl SpillWriter {
             source: SpillSource {
                 dir,
                 _guard: guard,
+                _owner: owner,
                 tile_cells: plan.tiles.iter().map(|t| t.cells).collect(),
                 cell_tile: plan.cell_tile.clone(),
                 bytes: 0,

@@ -41,6 +41,7 @@ mod reader_limits;
 mod resume_identity;
 mod run_entry;
 mod run_points;
+mod spill_owner;
 mod stream_ownership;
 mod tiling_cli;
 mod tiling_resume;

@@ -19,7 +19,9 @@ fn mesh(input: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> Outp
     c.args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
         .args(["--backend", "cpu", "--tile-points", "400"])
         .args(extra)
-        .env("XDG_RUNTIME_DIR", "/tmp");
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        // killed runs leave their spill directory; keep it out of the shared /tmp
+        .env("TMPDIR", out.parent().unwrap());
     for (k, v) in envs {
         c.env(k, v);
     }
@@ -193,6 +195,7 @@ fn input_changed_during_an_out_of_core_run_fails_with_nothing_written() {
         ])
         .args(["--stream", tiles.to_str().unwrap(), "-q"])
         .env("XDG_RUNTIME_DIR", "/tmp")
+        .env("TMPDIR", dir.path())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();

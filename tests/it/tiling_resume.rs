@@ -17,7 +17,9 @@ fn mesh_input(input: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -
     c.args(["mesh", input.to_str().unwrap(), "-o", out.to_str().unwrap()])
         .args(["--backend", "cpu", "--tile-points", "400"])
         .args(extra)
-        .env("XDG_RUNTIME_DIR", "/tmp");
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        // killed runs leave their spill directory; keep it out of the shared /tmp
+        .env("TMPDIR", out.parent().unwrap());
     for (k, v) in envs {
         c.env(k, v);
     }
@@ -170,6 +172,7 @@ fn sigkill_at_any_moment_resumes_to_the_same_mesh() {
         .args(["--backend", "cpu", "--tile-points", "400", "-q"])
         .args(["--stream", st.to_str().unwrap(), "--threads", "1"])
         .env("XDG_RUNTIME_DIR", "/tmp")
+        .env("TMPDIR", dir.path())
         .spawn()
         .unwrap();
     let t0 = std::time::Instant::now();
