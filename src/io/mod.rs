@@ -26,7 +26,7 @@ pub use ply_header::Encoding as PlyEncoding;
 pub use stdin::{spill_stdin, StdinFile, STDIN_FORMATS};
 pub use write::{
     encode_mesh, exact_in_f32, needs_double, rounded_in_f32, write_mesh, write_mesh_as,
-    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
+    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, TileFace, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;

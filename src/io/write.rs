@@ -93,8 +93,18 @@ pub struct MeshLayout {
     pub double: bool,
     /// PLY only: each vertex carries a `uint gid` (its index in the whole cloud).
     pub vertex_ids: bool,
-    /// PLY only: each face carries a `uint fragment` (its winding fragment).
-    pub face_fragments: bool,
+    /// PLY only: each face carries a `uint fragment` (its winding fragment) and a `uchar
+    /// source` (the stage that made it; see [`TileFace`]).
+    pub tile_faces: bool,
+}
+
+/// The extra properties of a face in a tile file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TileFace {
+    pub fragment: u32,
+    /// `crate::mesh::complete`'s source tag: 0 confident, 1 second chance, 2 geometric,
+    /// 3 hole filling.
+    pub source: u8,
 }
 
 impl MeshLayout {
@@ -107,13 +117,15 @@ impl MeshLayout {
             faces,
             double,
             vertex_ids: false,
-            face_fragments: false,
+            tile_faces: false,
         }
     }
 
     fn write_header(&self, w: &mut impl Write) -> io::Result<()> {
-        if !self.format.is_ply() && (self.vertex_ids || self.face_fragments) {
-            return Err(invalid("only PLY files carry vertex ids or face fragments"));
+        if !self.format.is_ply() && (self.vertex_ids || self.tile_faces) {
+            return Err(invalid(
+                "only PLY files carry vertex ids or tile face properties",
+            ));
         }
         match self.format {
             MeshFormat::Ply | MeshFormat::PlyAscii => self.write_ply_header(w),
@@ -144,8 +156,8 @@ impl MeshLayout {
             "element face {}\nproperty list uchar int vertex_indices\n",
             self.faces
         )?;
-        if self.face_fragments {
-            writeln!(w, "property uint fragment")?;
+        if self.tile_faces {
+            writeln!(w, "property uint fragment\nproperty uchar source")?;
         }
         writeln!(w, "end_header")
     }
@@ -234,9 +246,9 @@ impl<W: Write> MeshEncoder<'_, W> {
         }
     }
 
-    /// The next face (indices into the vertices of this file); `fragment` is given exactly
-    /// when the layout has face fragments.
-    pub fn face(&mut self, f: [u32; 3], fragment: Option<u32>) -> io::Result<()> {
+    /// The next face (indices into the vertices of this file); `tile` is given exactly when
+    /// the layout has tile face properties.
+    pub fn face(&mut self, f: [u32; 3], tile: Option<TileFace>) -> io::Result<()> {
         if self.vertices != self.layout.vertices || self.faces == self.layout.faces {
             return Err(invalid(
                 "a face before all vertices, or more faces than declared",
@@ -248,9 +260,9 @@ impl<W: Write> MeshEncoder<'_, W> {
                 self.faces, self.vertices
             )));
         }
-        if fragment.is_some() != self.layout.face_fragments {
+        if tile.is_some() != self.layout.tile_faces {
             return Err(invalid(
-                "face fragment given for a layout without, or missing",
+                "tile face properties given for a layout without, or missing",
             ));
         }
         self.faces += 1;
@@ -259,22 +271,23 @@ impl<W: Write> MeshEncoder<'_, W> {
             MeshFormat::Off => writeln!(self.w, "3 {} {} {}", f[0], f[1], f[2]),
             MeshFormat::PlyAscii => {
                 write!(self.w, "3 {} {} {}", f[0], f[1], f[2])?;
-                match fragment {
-                    Some(fr) => writeln!(self.w, " {fr}"),
+                match tile {
+                    Some(t) => writeln!(self.w, " {} {}", t.fragment, t.source),
                     None => writeln!(self.w),
                 }
             }
             MeshFormat::Ply => {
-                let mut rec = [0u8; 17];
+                let mut rec = [0u8; 18];
                 rec[0] = 3;
                 for (k, &i) in f.iter().enumerate() {
                     // below the vertex count, itself at most i32::MAX (write_mesh_file)
                     rec[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
                 }
-                let len = match fragment {
-                    Some(fr) => {
-                        rec[13..].copy_from_slice(&fr.to_le_bytes());
-                        17
+                let len = match tile {
+                    Some(t) => {
+                        rec[13..17].copy_from_slice(&t.fragment.to_le_bytes());
+                        rec[17] = t.source;
+                        18
                     }
                     None => 13,
                 };
@@ -398,7 +411,7 @@ mod tests {
             faces,
             double: false,
             vertex_ids: false,
-            face_fragments: false,
+            tile_faces: false,
         }
     }
 
@@ -434,18 +447,24 @@ mod tests {
         let plain = encoded(&l, ok).unwrap();
         let tagged = MeshLayout {
             vertex_ids: true,
-            face_fragments: true,
+            tile_faces: true,
             ..l.clone()
         };
         assert!(encoded(&tagged, ok).is_err());
         let with_ids = encoded(&tagged, |e| {
             (0..3).try_for_each(|g| e.vertex(&p, Some(g)))?;
-            e.face([0, 1, 2], Some(5))
+            let tile = TileFace {
+                fragment: 5,
+                source: 2,
+            };
+            e.face([0, 1, 2], Some(tile))
         })
         .unwrap();
-        // 4 bytes more per vertex and per face, plus the two property lines
-        let extra_header = "property uint gid\nproperty uint fragment\n".len();
-        assert_eq!(with_ids.len(), plain.len() + extra_header + 3 * 4 + 4);
+        // 4 bytes more per vertex, 5 per face, plus the three property lines
+        let extra_header =
+            "property uint gid\nproperty uint fragment\nproperty uchar source\n".len();
+        assert_eq!(with_ids.len(), plain.len() + extra_header + 3 * 4 + 5);
+        assert_eq!(&with_ids[with_ids.len() - 5..], &[5, 0, 0, 0, 2]);
         // OBJ has no place for them
         let obj = MeshLayout {
             format: MeshFormat::Obj,

@@ -6,11 +6,12 @@
 //! is treated as absent (the work is redone).
 
 use super::fragments::FragOp;
+use crate::mesh::complete::HOLE_FILLING;
 use crate::mesh::{Candidate, FaceSources, SoupTriangle};
 use std::io;
 
 const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x03\x00";
-const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x04\x00";
+const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x05\x00";
 const CHECKSUM_BYTES: usize = 32;
 
 fn invalid(what: &str) -> io::Error {
@@ -85,8 +86,9 @@ pub struct FinalRecord {
     pub vertices: Vec<(u32, [f64; 3])>,
     pub ops: Vec<FragOp>,
     pub carried: Vec<Carried>,
-    /// How many of `faces` came from each source (`-v` counts resumed tiles too).
-    pub sources: FaceSources,
+    /// The source of each face (`crate::mesh::complete`'s tags: the viewer colours by them,
+    /// `-v` counts them, resumed tiles included).
+    pub tags: Vec<u8>,
 }
 
 struct Enc(Vec<u8>);
@@ -220,11 +222,13 @@ impl DetectedTile {
 
 impl FinalRecord {
     pub fn encode(&self) -> Vec<u8> {
+        assert_eq!(self.tags.len(), self.faces.len(), "one source per face");
         let mut e = Enc(FINAL_MAGIC.to_vec());
         e.u64(self.faces.len() as u64);
-        for (f, &fr) in self.faces.iter().zip(&self.frags) {
+        for ((f, &fr), &tag) in self.faces.iter().zip(&self.frags).zip(&self.tags) {
             f.iter().for_each(|&v| e.u32(v));
             e.u32(fr);
+            e.u32(tag as u32);
         }
         e.coords(&self.vertices);
         e.u64(self.ops.len() as u64);
@@ -251,10 +255,6 @@ impl FinalRecord {
             e.f32(c.tri.confidence);
             c.coords.iter().for_each(|&p| e.p3(p));
         }
-        let s = &self.sources;
-        for n in [s.confident, s.second_chance, s.geometric, s.hole_filling] {
-            e.u64(n as u64);
-        }
         seal(e.0)
     }
 
@@ -262,12 +262,19 @@ impl FinalRecord {
         let bad = || invalid("record");
         let mut d = Dec(unseal(b)?);
         d.magic(FINAL_MAGIC)?;
-        let n = d.count(16)?;
+        let n = d.count(20)?;
         let mut faces = Vec::with_capacity(n);
         let mut frags = Vec::with_capacity(n);
+        let mut tags = Vec::with_capacity(n);
         for _ in 0..n {
             faces.push(d.tri()?);
             frags.push(d.u32()?);
+            tags.push(
+                u8::try_from(d.u32()?)
+                    .ok()
+                    .filter(|&t| t <= HOLE_FILLING)
+                    .ok_or_else(bad)?,
+            );
         }
         let vertices = d.coords()?;
         let n = d.count(4)?;
@@ -298,17 +305,7 @@ impl FinalRecord {
                 coords,
             });
         }
-        let mut n = [0usize; 4];
-        for x in &mut n {
-            *x = usize::try_from(d.u64()?).map_err(|_| bad())?;
-        }
-        let sources = FaceSources {
-            confident: n[0],
-            second_chance: n[1],
-            geometric: n[2],
-            hole_filling: n[3],
-        };
-        if !d.0.is_empty() || n.iter().sum::<usize>() != faces.len() {
+        if !d.0.is_empty() {
             return Err(bad());
         }
         check_ascending(&vertices)?;
@@ -319,14 +316,22 @@ impl FinalRecord {
             vertices,
             ops,
             carried,
-            sources,
+            tags,
         })
+    }
+
+    /// How many of the faces came from each source.
+    pub fn sources(&self) -> FaceSources {
+        let mut s = FaceSources::default();
+        self.tags.iter().for_each(|&t| s.count(t));
+        s
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::complete::{CONFIDENT, GEOMETRIC};
 
     #[test]
     fn records_round_trip_and_truncation_is_refused() {
@@ -361,13 +366,11 @@ mod tests {
                 },
                 coords: [[0.0; 3], [1.0; 3], [2.0; 3]],
             }],
-            sources: FaceSources {
-                geometric: 1,
-                ..Default::default()
-            },
+            tags: vec![GEOMETRIC],
         };
         let b = rec.encode();
         assert_eq!(FinalRecord::decode(&b).unwrap(), rec);
+        assert_eq!(rec.sources().geometric, 1);
         for cut in [0, 8, b.len() / 2, b.len() - 1] {
             assert!(FinalRecord::decode(&b[..cut]).is_err(), "cut at {cut}");
         }
@@ -382,10 +385,7 @@ mod tests {
             vertices: vec![(1, [0.0; 3]), (2, [1.0; 3]), (3, [2.0; 3])],
             ops: vec![FragOp::Add],
             carried: vec![],
-            sources: FaceSources {
-                confident: 1,
-                ..Default::default()
-            },
+            tags: vec![CONFIDENT],
         };
         let b = rec.encode();
         for i in 0..b.len() {
@@ -402,6 +402,16 @@ mod tests {
             faces: vec![[1, 2, 9]],
             frags: vec![0],
             vertices: vec![(1, [0.0; 3]), (2, [1.0; 3])],
+            tags: vec![CONFIDENT],
+            ..Default::default()
+        };
+        assert!(FinalRecord::decode(&rec.encode()).is_err());
+        // a source tag no stage makes
+        let rec = FinalRecord {
+            faces: vec![[1, 2, 3]],
+            frags: vec![0],
+            vertices: vec![(1, [0.0; 3]), (2, [1.0; 3]), (3, [2.0; 3])],
+            tags: vec![HOLE_FILLING + 1],
             ..Default::default()
         };
         assert!(FinalRecord::decode(&rec.encode()).is_err());

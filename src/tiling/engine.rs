@@ -251,7 +251,7 @@ impl<'a> Sweep<'a> {
         times.add("assemble", t.elapsed().as_secs_f64());
         self.state[tf] = TileState::Final;
         self.stats.faces += rec.faces.len();
-        self.stats.sources.add(&rec.sources);
+        self.stats.sources.add(&rec.sources());
         self.stats.resumed_tiles += resumed as usize;
         let t = Instant::now();
         self.report(tf, &rec, resumed, hooks)?;
@@ -273,6 +273,7 @@ impl<'a> Sweep<'a> {
             tile: tf,
             faces: &rec.faces,
             frags: &rec.frags,
+            tags: &rec.tags,
             vertices: &rec.vertices,
         };
         hooks

@@ -35,8 +35,8 @@ use crate::mesh::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, FaceSources,
-    HoleOptions, HoleStats, ManifoldOptions, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
+    ManifoldOptions, TriangleSoup,
 };
 
 /// What the finalisation of a tile reads besides the tile's own triangles.
@@ -472,9 +472,9 @@ fn record(
 ) -> FinalRecord {
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
     let mut face_frags: Vec<u32> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
-    let mut sources = FaceSources::default();
+    let mut tags: Vec<u8> = Vec::with_capacity(sel.faces.len() - sel.n_fixed);
     for f in (sel.n_fixed..sel.faces.len()).filter(|&f| alive[f]) {
-        sources.count(sel.tags[f]);
+        tags.push(sel.tags[f]);
         let tri = sel.faces[f];
         frags.add_volume(sel.frags[f], tri.map(|l| local.coords[l as usize]));
         faces.push(tri.map(|l| local.global(l)));
@@ -501,6 +501,6 @@ fn record(
         vertices,
         ops: frags.take_log(),
         carried,
-        sources,
+        tags,
     }
 }

@@ -19,6 +19,8 @@ pub struct TileResult<'a> {
     pub faces: &'a [[u32; 3]],
     /// Winding fragment of each face (see `fragments`; flips come at the end of the run).
     pub frags: &'a [u32],
+    /// Source of each face (`crate::mesh::complete`'s tags).
+    pub tags: &'a [u8],
     /// `(global index, coordinates)` of every vertex of `faces`, ascending.
     pub vertices: &'a [(u32, [f64; 3])],
 }

@@ -1,24 +1,28 @@
 //! The tile files of `--stream DIR`: a self-contained binary PLY per finalised tile (its own
 //! vertices, re-indexed, with their global index as a `gid` property; each face with its
-//! winding `fragment`), written by the one mesh writer (`crate::io::write_mesh_file`) and read
+//! winding `fragment` and its `source`, the stage that made it), written by the one mesh writer (`crate::io::write_mesh_file`) and read
 //! back here when the run's final windings are applied.
 
 use super::hooks::TileResult;
-use crate::io::{needs_double, write_mesh_file, MeshFormat, MeshLayout, OutputError};
+use crate::io::{needs_double, write_mesh_file, MeshFormat, MeshLayout, OutputError, TileFace};
 use std::io;
 use std::path::Path;
+
+/// Bytes of a face: count, three indices, fragment, source.
+const FACE_RECORD: usize = 1 + 12 + 4 + 1;
 
 /// The comment line that names a tile file's tile.
 const TILE_COMMENT: &str = "circmesh tile ";
 
 /// A tile file read back: global vertex indices and coordinates, faces in global indices,
-/// winding fragments.
+/// winding fragments, face sources.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TileData {
     pub tile: usize,
     pub vertices: Vec<(u32, [f64; 3])>,
     pub faces: Vec<[u32; 3]>,
     pub frags: Vec<u32>,
+    pub tags: Vec<u8>,
 }
 
 impl TileData {
@@ -27,6 +31,7 @@ impl TileData {
             tile: self.tile,
             faces: &self.faces,
             frags: &self.frags,
+            tags: &self.tags,
             vertices: &self.vertices,
         }
     }
@@ -59,7 +64,7 @@ pub fn read_tile_ply(path: &Path) -> io::Result<TileData> {
     let nf = num("element face ")?;
     let double = hdr.contains("property double x");
     let vrec = if double { 28 } else { 16 };
-    if d.len() != end + nv * vrec + nf * 17 {
+    if d.len() != end + nv * vrec + nf * FACE_RECORD {
         return Err(bad("size"));
     }
     let u32_at = |o: usize| u32::from_le_bytes(d[o..o + 4].try_into().expect("4 bytes"));
@@ -77,20 +82,23 @@ pub fn read_tile_ply(path: &Path) -> io::Result<TileData> {
     }
     let mut faces = Vec::with_capacity(nf);
     let mut frags = Vec::with_capacity(nf);
+    let mut tags = Vec::with_capacity(nf);
     for i in 0..nf {
-        let o = end + nv * vrec + i * 17;
+        let o = end + nv * vrec + i * FACE_RECORD;
         let f: [usize; 3] = std::array::from_fn(|k| u32_at(o + 1 + 4 * k) as usize);
         if d[o] != 3 || f.iter().any(|&l| l >= nv) {
             return Err(bad("face"));
         }
         faces.push(f.map(|l| vertices[l].0));
         frags.push(u32_at(o + 13));
+        tags.push(d[o + 17]);
     }
     Ok(TileData {
         tile,
         vertices,
         faces,
         frags,
+        tags,
     })
 }
 
@@ -103,7 +111,7 @@ pub fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
         faces: r.faces.len() as u64,
         double: needs_double(r.vertices.iter().flat_map(|v| &v.1)),
         vertex_ids: true,
-        face_fragments: true,
+        tile_faces: true,
     };
     let local = |g: u32| {
         r.vertices
@@ -115,8 +123,9 @@ pub fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
         for (g, p) in r.vertices {
             enc.vertex(p, Some(*g))?;
         }
-        for (f, &fr) in r.faces.iter().zip(r.frags) {
-            enc.face([local(f[0])?, local(f[1])?, local(f[2])?], Some(fr))?;
+        for ((f, &fragment), &source) in r.faces.iter().zip(r.frags).zip(r.tags) {
+            let tile = TileFace { fragment, source };
+            enc.face([local(f[0])?, local(f[1])?, local(f[2])?], Some(tile))?;
         }
         Ok(())
     })

@@ -96,7 +96,7 @@ fn tile(source: &Source, id: &str, query: &str) -> Result<Reply, Refusal> {
     let max_faces = query_number(query, "faces=").unwrap_or(DEFAULT_TILE_FACES);
     let manifest = source.manifest()?;
     let t = source.tile(&manifest, id)?;
-    let d = display_mesh(&t.vertices, &t.faces, origin(&manifest), max_faces);
+    let d = display_mesh(&t.vertices, &t.faces, &t.tags, origin(&manifest), max_faces);
     Ok(Reply::ok("application/octet-stream", encode(&d)))
 }
 

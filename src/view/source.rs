@@ -64,6 +64,7 @@ impl Source {
             vertices: (0u32..).zip(mesh.vertices).collect(),
             faces: mesh.faces,
             frags: Vec::new(),
+            tags: Vec::new(),
         };
         let edges = Arc::new(tile_edges(&tile.vertices, &tile.faces));
         let name = path

@@ -116,19 +116,76 @@ fn tile_buffers_hold_the_manifest_counts_and_decimate_on_request() {
         let r = respond(&source, &format!("/api/tile/{}", t["id"]));
         assert_eq!(r.status, 200);
         let b = r.body;
-        assert_eq!(&b[..4], b"CMV1");
+        assert_eq!(&b[..4], b"CMV2");
         let (nv, nf) = (u32_at(&b, 4), u32_at(&b, 8));
         assert_eq!(nv, t["vertices"].as_u64().unwrap() as usize);
         assert_eq!(nf, t["faces"].as_u64().unwrap() as usize);
-        assert_eq!(b.len(), 16 + 12 * nv + 12 * nf);
-        let idx = 16 + 12 * nv;
+        assert_eq!(b.len(), HEADER + 12 * nv + 12 * nf);
+        let idx = HEADER + 12 * nv;
         assert!((0..3 * nf).all(|i| u32_at(&b, idx + 4 * i) < nv));
     }
     let full = tiles[0]["faces"].as_u64().unwrap() as usize;
     let r = respond(&source, &format!("/api/tile/0?faces={}", full / 4));
     let nf = u32_at(&r.body, 8);
     assert!(nf <= full / 4 && nf > full / 40, "{nf} of {full}");
-    assert_eq!(u32_at(&r.body, 12), full, "the full count travels along");
+    let full_sent: usize = (0..5).map(|s| u32_at(&r.body, 32 + 4 * s)).sum();
+    assert_eq!(full_sent, full, "the full count travels along");
+}
+
+/// Display header: magic, vertex and face counts, drawn and full faces per source (5 each).
+const HEADER: usize = 12 + 8 * 5;
+
+/// The numbers after "faces by source:" in a `-v` run's stderr.
+fn sources_reported(stderr: &str) -> [usize; 4] {
+    let line = stderr
+        .lines()
+        .find_map(|l| l.split("faces by source: ").nth(1))
+        .unwrap_or_else(|| panic!("no source line in {stderr}"));
+    let n: Vec<usize> = line
+        .split(", ")
+        .map(|kv| kv.rsplit(' ').next().unwrap().parse().unwrap())
+        .collect();
+    n.try_into().unwrap()
+}
+
+#[test]
+fn tile_buffers_count_faces_by_the_source_the_run_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let stream = tmp.path().join("stream");
+    let out = tmp.path().join("out.ply");
+    let run = command()
+        .args([
+            "mesh",
+            kitten().to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .args(["--backend", "cpu", "-v", "--tile-points", "700"])
+        .args(["--stream", stream.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    let reported = sources_reported(&err);
+    assert!(
+        reported.iter().filter(|&&n| n > 0).count() >= 2,
+        "kitten's tiles need more than one source: {reported:?}"
+    );
+    let source = Source::open(&stream).unwrap();
+    let mut shown = [0usize; 5];
+    for t in manifest(&stream)["tiles"].as_array().unwrap() {
+        let b = respond(&source, &format!("/api/tile/{}", t["id"])).body;
+        let nf = u32_at(&b, 8);
+        let drawn: Vec<usize> = (0..5).map(|s| u32_at(&b, 12 + 4 * s)).collect();
+        assert_eq!(drawn.iter().sum::<usize>(), nf);
+        (0..5).for_each(|s| shown[s] += u32_at(&b, 32 + 4 * s));
+    }
+    assert_eq!(shown[..4], reported, "tile files carry each face's source");
+    assert_eq!(shown[4], 0, "every face of a stream has a recorded source");
+    // a mesh file records none: all its faces are 'not recorded'
+    let mesh = Source::open(&out).unwrap();
+    let b = respond(&mesh, "/api/tile/0").body;
+    assert_eq!(u32_at(&b, 32 + 16), u32_at(&b, 8));
 }
 
 /// Edges used once / more than twice by the faces of a mesh file.
@@ -338,6 +395,22 @@ fn headless_chromium_shows_tiles_as_the_run_adds_them() {
     assert!(frame_ms > 0.0, "frames timed against the server clock");
     let faces = manifest(&stream)["total_faces"].as_u64().unwrap();
     assert_eq!(shown(&dom, "faces-drawn"), format_thousands(faces));
+    // coloured by face source, the legend counts the tiles' faces of each source
+    let by_source = format!("{}?colour=source", server.url);
+    let dom = String::from_utf8(headless(browser, &by_source, "--dump-dom")).unwrap();
+    let source = Source::open(&stream).unwrap();
+    let mut full = [0u64; 5];
+    for t in manifest(&stream)["tiles"].as_array().unwrap() {
+        let b = respond(&source, &format!("/api/tile/{}", t["id"])).body;
+        (0..5).for_each(|s| full[s] += u32_at(&b, 32 + 4 * s) as u64);
+    }
+    assert!(full[0] > 0 && full[0] < faces);
+    for s in 0..4 {
+        assert_eq!(
+            shown(&dom, &format!("source-{s}")),
+            format_thousands(full[s])
+        );
+    }
     // a frame budget no renderer meets: the page draws fewer faces (the files stay)
     let slow = format!("{}?target_ms=0.001", server.url);
     let dom = String::from_utf8(headless(browser, &slow, "--dump-dom")).unwrap();

@@ -49,8 +49,21 @@ function tileColour(id) {
   return c;
 }
 
+// the stages a face can come from, in the server's order (display::SOURCES)
+const SOURCES = [
+  { name: 'confident', colour: 0x4f9d69 },
+  { name: 'second chance', colour: 0xe0b040 },
+  { name: 'geometric', colour: 0x4a90d9 },
+  { name: 'hole filling', colour: 0xd9534f },
+  { name: 'not recorded', colour: 0x9a9a9a },
+];
+
 function materials(id) {
   const mode = $('colour').value;
+  if (mode === 'source') {
+    // one material per source; the geometry's groups pick them
+    return [SOURCES.map((s) => new THREE.MeshPhongMaterial({ color: s.colour, flatShading: true, side: THREE.DoubleSide }))];
+  }
   if (mode === 'normal') return [new THREE.MeshNormalMaterial({ flatShading: true, side: THREE.DoubleSide })];
   if (mode === 'winding') {
     return [new THREE.MeshPhongMaterial({ color: 0x4a90d9, flatShading: true, side: THREE.FrontSide }),
@@ -70,15 +83,35 @@ function tileGroup(id, geometry) {
 }
 
 function parseTile(buf) {
-  const head = new DataView(buf, 0, 16);
+  const head = new DataView(buf, 0, 12 + 8 * SOURCES.length);
   const magic = String.fromCharCode(...new Uint8Array(buf, 0, 4));
-  if (magic !== 'CMV1') throw new Error('not a tile buffer');
-  const nv = head.getUint32(4, true), nf = head.getUint32(8, true), full = head.getUint32(12, true);
+  if (magic !== 'CMV2') throw new Error('not a tile buffer');
+  const nv = head.getUint32(4, true), nf = head.getUint32(8, true);
+  const count = (k) => head.getUint32(12 + 4 * k, true);
+  const drawnBySource = SOURCES.map((_, s) => count(s));
+  const fullBySource = SOURCES.map((_, s) => count(SOURCES.length + s));
+  const at = 12 + 8 * SOURCES.length;
   const geometry = new THREE.BufferGeometry();
-  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(buf, 16, nv * 3), 3));
-  geometry.setIndex(new THREE.BufferAttribute(new Uint32Array(buf, 16 + nv * 12, nf * 3), 1));
+  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(buf, at, nv * 3), 3));
+  geometry.setIndex(new THREE.BufferAttribute(new Uint32Array(buf, at + nv * 12, nf * 3), 1));
+  // faces arrive ordered by source: one draw group per source (used when colouring by source)
+  let first = 0;
+  drawnBySource.forEach((n, s) => { if (n) geometry.addGroup(first * 3, n * 3, s); first += n; });
   geometry.computeBoundingSphere();
-  return { geometry, faces: nf, full };
+  const full = fullBySource.reduce((a, b) => a + b, 0);
+  return { geometry, faces: nf, full, fullBySource };
+}
+
+// the legend of the source colours, with the faces of each source in the tiles shown
+function sourceLegend() {
+  const on = $('colour').value === 'source';
+  $('legend').hidden = !on;
+  if (!on) return;
+  const totals = SOURCES.map(() => 0);
+  for (const t of tiles.values()) t.fullBySource.forEach((n, s) => { totals[s] += n; });
+  $('legend').innerHTML = SOURCES.map((s, i) => (totals[i] || i < 4
+    ? `<div><span class="swatch" style="background:#${s.colour.toString(16).padStart(6, '0')}"></span>` +
+      `${s.name} <span id="source-${i}">${totals[i].toLocaleString('en')}</span></div>` : '')).join('');
 }
 
 async function loadTile(entry, totalPoints) {
@@ -91,7 +124,7 @@ async function loadTile(entry, totalPoints) {
   if (old) { scene.remove(old.group); old.group.children[0].geometry.dispose(); }
   const group = tileGroup(entry.id, t.geometry);
   scene.add(group);
-  tiles.set(entry.id, { group, entry, drawn: t.faces, full: t.full });
+  tiles.set(entry.id, { group, entry, drawn: t.faces, full: t.full, fullBySource: t.fullBySource });
 }
 
 function segments(buf) {
@@ -178,6 +211,7 @@ function panel(m) {
     $('elapsed').textContent = seconds(m.elapsed_s);
     $('eta').textContent = m.done ? 'done' : done > 0 ? seconds(m.elapsed_s * (total - done) / done) : '–';
   }
+  sourceLegend();
   $('status').textContent = m.done ? 'finished' : 'running';
   document.body.dataset.state = m.done ? 'done' : 'running';
 }
@@ -260,6 +294,7 @@ function restyle() {
     t.group = tileGroup(id, geometry);
     scene.add(t.group);
   }
+  sourceLegend();
   render();
 }
 $('colour').addEventListener('change', restyle);
@@ -281,8 +316,11 @@ renderer.domElement.addEventListener('click', (ev) => {
   if (!hit) return;
   const t = tiles.get(hit.object.userData.tile);
   const e = t.entry;
+  const bySource = SOURCES.map((s, i) => (t.fullBySource[i] ? `${s.name} ${t.fullBySource[i]}` : ''))
+    .filter((x) => x).join(', ');
   $('tile-info').textContent = `tile ${e.id} (${e.file})\npoints ${e.points}, vertices ${e.vertices}\n` +
     `faces ${e.faces} (${t.drawn} drawn), halo ${e.halo_cells} cells\n` +
+    `faces by source: ${bySource}\n` +
     `boundary edges drawn ${edgeLines.perTile.get(e.id) || 0}`;
 });
 
