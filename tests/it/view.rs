@@ -405,11 +405,8 @@ fn headless_chromium_shows_tiles_as_the_run_adds_them() {
         (0..5).for_each(|s| full[s] += u32_at(&b, 32 + 4 * s) as u64);
     }
     assert!(full[0] > 0 && full[0] < faces);
-    for s in 0..4 {
-        assert_eq!(
-            shown(&dom, &format!("source-{s}")),
-            format_thousands(full[s])
-        );
+    for (s, n) in full[..4].iter().enumerate() {
+        assert_eq!(shown(&dom, &format!("source-{s}")), format_thousands(*n));
     }
     // a frame budget no renderer meets: the page draws fewer faces (the files stay)
     let slow = format!("{}?target_ms=0.001", server.url);
