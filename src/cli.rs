@@ -3,7 +3,7 @@
 
 use circmesh::cloud::CloudError;
 use circmesh::detect::backend::BackendChoice;
-use circmesh::io::{MeshFormat, OutputError, STDIN_FORMATS};
+use circmesh::io::{AttributeSelection, MeshFormat, OutputError, STDIN_FORMATS};
 use circmesh::mesh::HoleOptions;
 use circmesh::metrics::{DEFAULT_SAMPLES, MAX_SAMPLES};
 use circmesh::pipeline::DetectScope;
@@ -70,6 +70,11 @@ pub struct MeshArgs {
     /// Write PLY and STL as text instead of binary (OBJ and OFF are always text).
     #[arg(long)]
     pub ascii: bool,
+    /// Per-point attributes of the input written on the output vertices: all, none, or names
+    /// separated by commas (e.g. red,green,blue,intensity; `circmesh info` lists them). PLY
+    /// keeps each with its type, OBJ keeps colours, OFF and STL keep none (with a warning).
+    #[arg(long, value_name = "none|all|LIST", default_value = "all", value_parser = parse_attributes)]
+    pub attributes: AttributeSelection,
     /// Detector model (ONNX exported by training/); defaults to the shipped model.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -183,6 +188,10 @@ fn parse_threshold(s: &str) -> Result<f32, String> {
 
 /// `-o`: an extension, when there is one, must name a format circmesh writes (a usage error
 /// otherwise, before any work: PLY bytes in `mesh.stl` would surprise every tool opening it).
+fn parse_attributes(s: &str) -> Result<AttributeSelection, String> {
+    s.parse()
+}
+
 fn parse_output(s: &str) -> Result<PathBuf, String> {
     let path = PathBuf::from(s);
     match MeshFormat::for_output(&path, false) {
@@ -234,6 +243,7 @@ impl MeshArgs {
                 .map_or(TileOptions::DEFAULT_SPILL_ABOVE, |n| n as usize),
             max_memory: self.max_memory,
             output_ascii: self.ascii,
+            output_attributes: self.attributes.clone(),
             ..TileOptions::default()
         };
         let mut opts = RunOptions {

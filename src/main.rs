@@ -30,12 +30,41 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             say(&format!("circmesh: error: {e}"));
-            ExitCode::from(1)
+            ExitCode::from(if e.is::<Usage>() { 2 } else { 1 })
         }
     }
 }
 
 type CmdResult = Result<(), Box<dyn std::error::Error>>;
+
+/// A usage error found after parsing (arguments that do not fit the input): exit 2, as clap's.
+#[derive(Debug)]
+struct Usage(String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
+
+/// `--attributes LIST` names only attributes the input has: checked from its header before
+/// the model or a device is touched.
+fn check_attributes(args: &MeshArgs, input: &Path, spilled: &Option<io::StdinFile>) -> CmdResult {
+    let (io::AttributeSelection::List(_), Some(format)) = (
+        &args.attributes,
+        io::MeshFormat::for_output(&args.output, args.ascii),
+    ) else {
+        return Ok(());
+    };
+    let fields = io::attribute_fields(input).map_err(|e| stdin_named(e.to_string(), spilled))?;
+    if let Err(e) = io::OutputAttributes::choose(input, &fields, &args.attributes, format) {
+        let line = stdin_named(format!("--attributes: {e}"), spilled);
+        return Err(Box::new(Usage(line)));
+    }
+    Ok(())
+}
 
 /// Prints a result on stdout. A reader that has gone away (`| head -0`) ends the command
 /// quietly: what it wanted is no longer wanted, and that is not an error of the run.
@@ -83,6 +112,7 @@ fn stdin_named(msg: String, spilled: &Option<io::StdinFile>) -> String {
 /// `circmesh mesh`: options from the arguments, the backend, one library run, the summary.
 fn run_mesh(args: MeshArgs) -> CmdResult {
     let (input, spilled) = input_file(&args.input, args.input_format.as_deref())?;
+    check_attributes(&args, &input, &spilled)?;
     if let Some(n) = args.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n as usize)

@@ -5,7 +5,7 @@
 
 use crate::cloud::PointCloud;
 use crate::detect::Detector;
-use crate::io::{MeshFormat, OutputError};
+use crate::io::{MeshFormat, OutputAttributes, OutputError};
 use crate::mesh::Mesh;
 use crate::pipeline::{mesh_cloud, MeshError, MeshOptions, MeshSummary};
 use crate::progress::Progress;
@@ -167,7 +167,9 @@ pub fn route(input: &Path, opts: &RunOptions) -> Result<Route, MeshError> {
 /// Meshes the cloud in `input` and writes the mesh to `output` in the format of its extension
 /// ([`MeshFormat::for_output`]; an unknown one is refused before any work), atomically: on any
 /// error nothing is left at `output`. The output's vertices are the input points, in input
-/// order, bit for bit, except in STL, which stores float32 (a warning says how many moved).
+/// order, bit for bit, except in STL, which stores float32 (a warning says how many moved),
+/// and carry the input's attributes chosen by [`TileOptions::output_attributes`] (a name the
+/// input lacks is refused before any work; a warning names those the format cannot store).
 pub fn mesh_file(
     input: &Path,
     output: &Path,
@@ -183,6 +185,10 @@ pub fn mesh_file(
     })?;
     crate::io::check_output_path(output)?;
     crate::io::check_output_is_not_input(input, output)?;
+    let (fields, chosen) = output_attributes(input, format, opts)?;
+    if let Some(note) = chosen.dropped_note(format) {
+        progress.note(&note);
+    }
     let tiles_allowed = match route(input, opts)? {
         Route::OutOfCore => {
             if format.is_float32() {
@@ -200,7 +206,7 @@ pub fn mesh_file(
         Route::InMemory { tiles_allowed } => tiles_allowed,
     };
     let t = Instant::now();
-    let cloud = crate::io::read_points(input)?;
+    let (cloud, attributes) = crate::io::read_points_chosen(input, &fields, &chosen)?;
     let read_s = t.elapsed().as_secs_f64();
     let tiled = tiles_allowed && cloud.len() > opts.tiles.tile_points;
     let (mesh, mut summary) = mesh_held(&cloud, tiled, detector, opts, progress)?;
@@ -212,7 +218,7 @@ pub fn mesh_file(
         );
     }
     let t = Instant::now();
-    crate::io::write_mesh_as(output, &mesh, format)?;
+    crate::io::write_mesh_with(output, &mesh, format, &attributes)?;
     let times = match &mut summary {
         RunSummary::Whole(s) => &mut s.times,
         RunSummary::Tiled(s) => &mut s.mesh.times,
@@ -220,6 +226,21 @@ pub fn mesh_file(
     times.add("write", t.elapsed().as_secs_f64());
     times.add("read", read_s);
     Ok(summary)
+}
+
+/// The input's attribute fields (read only when some are wanted) and those the run writes.
+pub fn output_attributes(
+    input: &Path,
+    format: MeshFormat,
+    opts: &RunOptions,
+) -> Result<(Vec<crate::io::AttributeField>, OutputAttributes), MeshError> {
+    let selection = &opts.tiles.output_attributes;
+    let fields = match selection.wants_any() {
+        true => crate::io::attribute_fields(input)?,
+        false => Vec::new(),
+    };
+    let chosen = OutputAttributes::choose(input, &fields, selection, format)?;
+    Ok((fields, chosen))
 }
 
 /// Meshes a cloud the caller already holds (an array from Python, points made in memory), on

@@ -4,10 +4,14 @@
 //! Records without a position (`cartesianInvalidState` 2, or only a direction) are no points
 //! and are skipped. The crate reads from `Read + Seek` (a page-checksummed binary section per
 //! point set) and decodes a point set in packets, so a stream holds one chunk at a time.
+//! Attributes: colours (`red`, `green`, `blue`) and `intensity`, as stored (not normalised),
+//! in the type their record declares (an integer range picks uchar, ushort or int; floats are
+//! read as float); only those every point set has, 0 where a point's value is invalid.
 
+use super::attributes::{AttributeField, AttributeType};
 use super::las::Seekable;
-use super::{Fail, FormatError};
-use e57::{CartesianCoordinate, E57Reader};
+use super::{Fail, FormatError, Sink};
+use e57::{CartesianCoordinate, E57Reader, PointCloud, Record, RecordDataType, RecordName};
 use std::io::{Read, Seek};
 
 /// Points handed on per chunk.
@@ -37,8 +41,67 @@ where
 trait PointSets {
     /// Records declared by all point sets.
     fn records(&self) -> u64;
-    /// Streams the positioned points of every point set, posed, in chunks; returns their number.
-    fn stream(&mut self, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail>;
+    /// The attribute fields of the file.
+    fn fields(&self) -> Vec<AttributeField>;
+    /// Streams the positioned points of every point set, posed, in chunks (with their
+    /// attribute values when `attrs`); returns their number.
+    fn stream(&mut self, attrs: bool, f: &mut Sink<'_>) -> Result<u64, Fail>;
+}
+
+/// The type that holds every value of a record as the simple reader hands it on (an f32).
+fn record_type(r: &Record) -> AttributeType {
+    match r.data_type {
+        RecordDataType::Integer { min, max } if min >= 0 && max <= 255 => AttributeType::U8,
+        RecordDataType::Integer { min, max } if min >= 0 && max <= 65535 => AttributeType::U16,
+        // f32 holds integers up to 2^24 exactly
+        RecordDataType::Integer { min, max } if min >= -(1 << 24) && max <= 1 << 24 => {
+            AttributeType::I32
+        }
+        _ => AttributeType::F32,
+    }
+}
+
+/// The colour and intensity types of one point set, when it has them.
+fn set_fields(pc: &PointCloud) -> (Option<AttributeType>, Option<AttributeType>) {
+    let ty = |name: RecordName| {
+        pc.prototype
+            .iter()
+            .find(|r| r.name == name)
+            .map(record_type)
+    };
+    let colour = match (
+        ty(RecordName::ColorRed),
+        ty(RecordName::ColorGreen),
+        ty(RecordName::ColorBlue),
+    ) {
+        (Some(r), Some(g), Some(b)) => Some(r.wider(g).wider(b)),
+        _ => None,
+    };
+    (colour, ty(RecordName::Intensity))
+}
+
+/// Colour and intensity types common to all point sets.
+fn file_fields(sets: &[PointCloud]) -> Vec<AttributeField> {
+    let mut common: Option<(Option<AttributeType>, Option<AttributeType>)> = None;
+    for pc in sets {
+        let (c, i) = set_fields(pc);
+        common = Some(match common {
+            None => (c, i),
+            Some((cc, ci)) => (
+                cc.zip(c).map(|(a, b)| a.wider(b)),
+                ci.zip(i).map(|(a, b)| a.wider(b)),
+            ),
+        });
+    }
+    let (colour, intensity) = common.unwrap_or((None, None));
+    let mut fields = Vec::new();
+    if let Some(t) = colour {
+        fields.extend(["red", "green", "blue"].map(|n| AttributeField::new(n, t)));
+    }
+    if let Some(t) = intensity {
+        fields.push(AttributeField::new("intensity", t));
+    }
+    fields
 }
 
 impl<T: Read + Seek> PointSets for E57Reader<T> {
@@ -46,28 +109,49 @@ impl<T: Read + Seek> PointSets for E57Reader<T> {
         self.pointclouds().iter().map(|pc| pc.records).sum()
     }
 
-    fn stream(&mut self, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail> {
+    fn fields(&self) -> Vec<AttributeField> {
+        file_fields(&self.pointclouds())
+    }
+
+    fn stream(&mut self, attrs: bool, f: &mut Sink<'_>) -> Result<u64, Fail> {
+        let fields = if attrs { self.fields() } else { Vec::new() };
+        let colour = fields.iter().any(|f| f.name == "red");
+        let intensity = fields.iter().any(|f| f.name == "intensity");
         let mut chunk = Vec::with_capacity(CHUNK);
+        let mut values = Vec::new();
         let mut count = 0u64;
         for pc in self.pointclouds() {
             let mut points = self.pointcloud_simple(&pc).map_err(e57_error)?;
             points.apply_pose(true);
             points.spherical_to_cartesian(true);
-            // colours and intensities are not read: no conversion or normalisation work
+            // the values as stored, and no grey colours made up from intensities
             points.intensity_to_color(false);
+            points.normalize_color(false);
+            points.normalize_intensity(false);
             for p in points {
-                if let CartesianCoordinate::Valid { x, y, z } = p.map_err(e57_error)?.cartesian {
+                let p = p.map_err(e57_error)?;
+                if let CartesianCoordinate::Valid { x, y, z } = p.cartesian {
                     chunk.push([x, y, z]);
+                    if colour {
+                        let c = p
+                            .color
+                            .map_or([0.0; 3], |c| [c.red, c.green, c.blue].map(f64::from));
+                        values.extend_from_slice(&c);
+                    }
+                    if intensity {
+                        values.push(p.intensity.map_or(0.0, f64::from));
+                    }
                     if chunk.len() == CHUNK {
                         count += chunk.len() as u64;
-                        f(&chunk);
+                        f(&chunk, &values);
                         chunk.clear();
+                        values.clear();
                     }
                 }
             }
         }
         count += chunk.len() as u64;
-        f(&chunk);
+        f(&chunk, &values);
         Ok(count)
     }
 }
@@ -87,20 +171,21 @@ pub(crate) fn declared<F: Read + Seek>(src: Seekable<F>) -> Result<u64, Fail> {
     with_reader(src, |sets| checked_records(sets))
 }
 
-/// Streams the points of every point set, posed, in chunks; returns their number.
-pub(crate) fn stream<F: Read + Seek>(
-    src: Seekable<F>,
-    f: &mut dyn FnMut(&[[f64; 3]]),
-) -> Result<u64, Fail> {
-    with_reader(src, |sets| {
-        checked_records(sets)?;
-        sets.stream(f)
-    })
+/// The attribute fields of the file (from its XML section).
+pub(crate) fn fields<F: Read + Seek>(src: Seekable<F>) -> Result<Vec<AttributeField>, Fail> {
+    with_reader(src, |sets| Ok(sets.fields()))
 }
 
-/// Reads the points of every point set, posed.
-pub(crate) fn read<F: Read + Seek>(src: Seekable<F>) -> Result<Vec<[f64; 3]>, Fail> {
-    let mut points = Vec::new();
-    stream(src, &mut |c| points.extend_from_slice(c))?;
-    Ok(points)
+/// Streams the points of every point set, posed, in chunks (with their attribute values when
+/// `attrs`); returns their number and the fields (none unless `attrs`).
+pub(crate) fn stream<F: Read + Seek>(
+    src: Seekable<F>,
+    attrs: bool,
+    f: &mut Sink<'_>,
+) -> Result<(u64, Vec<AttributeField>), Fail> {
+    with_reader(src, |sets| {
+        checked_records(sets)?;
+        let fields = if attrs { sets.fields() } else { Vec::new() };
+        Ok((sets.stream(attrs, f)?, fields))
+    })
 }

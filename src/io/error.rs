@@ -137,4 +137,10 @@ pub enum OutputError {
     TooLarge { vertices: usize, faces: usize },
     #[error("{}: circmesh writes .ply, .obj, .off or .stl meshes", path.display())]
     UnknownFormat { path: PathBuf },
+    /// Attributes were asked for by names the input does not have (checked before any work).
+    #[error("{}: {error}", input.display())]
+    UnknownAttributes {
+        input: PathBuf,
+        error: super::UnknownAttributes,
+    },
 }

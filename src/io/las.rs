@@ -2,8 +2,12 @@
 //! `scale * X + offset` that `las` computes; points are decoded in chunks, so a stream never
 //! holds more than one chunk. The header is checked first (point count against the u32 index
 //! range and, uncompressed, against the file size) so a corrupt count allocates nothing.
+//! Attributes are the point format's fields under laspy's names and in the types LAS stores
+//! them (u16 intensity and RGB, u8 classification and flags, f64 GPS time, the raw scan
+//! angle); extra bytes are not read.
 
-use super::{Fail, FormatError};
+use super::attributes::{AttributeField, AttributeType as T};
+use super::{Fail, FormatError, Sink};
 use std::io::{Cursor, Read, Seek};
 
 /// Points decoded per chunk.
@@ -63,15 +67,134 @@ where
     Ok((reader, count))
 }
 
+/// The attribute fields of a point format, in laspy's order and with its names.
+fn format_fields(format: &las::point::Format) -> Vec<AttributeField> {
+    let mut names: Vec<(&str, T)> = vec![
+        ("intensity", T::U16),
+        ("return_number", T::U8),
+        ("number_of_returns", T::U8),
+    ];
+    if format.is_extended {
+        names.extend([
+            ("synthetic", T::U8),
+            ("key_point", T::U8),
+            ("withheld", T::U8),
+            ("overlap", T::U8),
+            ("scanner_channel", T::U8),
+            ("scan_direction_flag", T::U8),
+            ("edge_of_flight_line", T::U8),
+            ("classification", T::U8),
+            ("user_data", T::U8),
+            ("scan_angle", T::I16),
+        ]);
+    } else {
+        names.extend([
+            ("scan_direction_flag", T::U8),
+            ("edge_of_flight_line", T::U8),
+            ("classification", T::U8),
+            ("synthetic", T::U8),
+            ("key_point", T::U8),
+            ("withheld", T::U8),
+            ("scan_angle_rank", T::I8),
+            ("user_data", T::U8),
+        ]);
+    }
+    names.push(("point_source_id", T::U16));
+    if format.has_gps_time {
+        names.push(("gps_time", T::F64));
+    }
+    if format.has_color {
+        names.extend([("red", T::U16), ("green", T::U16), ("blue", T::U16)]);
+    }
+    if format.has_nir {
+        names.push(("nir", T::U16));
+    }
+    names
+        .into_iter()
+        .map(|(n, t)| AttributeField::new(n, t))
+        .collect()
+}
+
+/// The attribute fields of a LAS/LAZ file, from its header.
+pub(crate) fn fields<R: Read>(r: R) -> Result<Vec<AttributeField>, Fail> {
+    let raw = las::raw::Header::read_from(r).map_err(las_error)?;
+    let format = las::point::Format::new(raw.point_data_record_format & 0x3F).map_err(las_error)?;
+    Ok(format_fields(&format))
+}
+
+/// Appends the attribute rows of a decoded chunk (in [`format_fields`]'s order) to `out`.
+/// The flag bits are the LAS 1.4 record layout (R14, tables 7 and 15).
+fn attribute_rows(data: &las::PointData, out: &mut Vec<f64>) {
+    let format = *data.format();
+    let width = format_fields(&format).len();
+    let start = out.len();
+    let rows = data.len();
+    out.resize(start + rows * width, 0.0);
+    let rows_out = &mut out[start..];
+    let bit = |b: u8, k: u32| f64::from((b >> k) & 1);
+    let mut v: Vec<f64> = Vec::with_capacity(width);
+    for (row, rec) in rows_out
+        .chunks_exact_mut(width)
+        .zip(data.raw_bytes().chunks_exact(data.record_len()))
+    {
+        let u16_at = |o: usize| f64::from(u16::from_le_bytes([rec[o], rec[o + 1]]));
+        v.clear();
+        v.push(u16_at(12));
+        if format.is_extended {
+            let (ret, flags) = (rec[14], rec[15]);
+            v.extend([f64::from(ret & 15), f64::from(ret >> 4)]);
+            v.extend([bit(flags, 0), bit(flags, 1), bit(flags, 2), bit(flags, 3)]);
+            v.extend([f64::from((flags >> 4) & 3), bit(flags, 6), bit(flags, 7)]);
+            v.extend([f64::from(rec[16]), f64::from(rec[17])]);
+            v.push(f64::from(i16::from_le_bytes([rec[18], rec[19]])));
+            v.push(u16_at(20));
+        } else {
+            let (ret, class) = (rec[14], rec[15]);
+            v.extend([f64::from(ret & 7), f64::from((ret >> 3) & 7)]);
+            v.extend([bit(ret, 6), bit(ret, 7), f64::from(class & 31)]);
+            v.extend([bit(class, 5), bit(class, 6), bit(class, 7)]);
+            v.extend([f64::from(rec[16] as i8), f64::from(rec[17])]);
+            v.push(u16_at(18));
+        }
+        row[..v.len()].copy_from_slice(&v);
+    }
+    // the fields whose place depends on the format: the crate's own column readers
+    let mut col = width - usize::from(format.has_nir) - 3 * usize::from(format.has_color);
+    if let Some(times) = data.gps_time() {
+        col -= 1;
+        for (row, t) in rows_out.chunks_exact_mut(width).zip(times) {
+            row[col] = t;
+        }
+        col += 1;
+    }
+    if let Some(rgb) = data.rgb() {
+        for (row, (r, g, b)) in rows_out.chunks_exact_mut(width).zip(rgb) {
+            row[col..col + 3].copy_from_slice(&[f64::from(r), f64::from(g), f64::from(b)]);
+        }
+        col += 3;
+    }
+    if let Some(nir) = data.nir() {
+        for (row, n) in rows_out.chunks_exact_mut(width).zip(nir) {
+            row[col] = f64::from(n);
+        }
+    }
+}
+
 fn stream_reader(
     mut reader: las::Reader,
     count: u64,
-    f: &mut dyn FnMut(&[[f64; 3]]),
-) -> Result<u64, Fail> {
+    attrs: bool,
+    f: &mut Sink<'_>,
+) -> Result<(u64, Vec<AttributeField>), Fail> {
+    let fields = match attrs {
+        true => format_fields(reader.header().point_format()),
+        false => Vec::new(),
+    };
     let mut data = las::PointDataBuilder::new()
         .for_header(reader.header())
         .build();
     let mut chunk = Vec::with_capacity(CHUNK as usize);
+    let mut values = Vec::new();
     let mut done = 0u64;
     while done < count {
         let n = reader
@@ -91,18 +214,23 @@ fn stream_reader(
                 .zip(data.z())
                 .map(|((x, y), z)| [x, y, z]),
         );
-        f(&chunk);
+        values.clear();
+        if attrs {
+            attribute_rows(&data, &mut values);
+        }
+        f(&chunk, &values);
         done += n;
     }
-    Ok(done)
+    Ok((done, fields))
 }
 
 /// Streams the points of a LAS/LAZ source in chunks; returns their number.
 pub(crate) fn stream<F>(
     src: Seekable<F>,
     file_bytes: Option<u64>,
-    f: &mut dyn FnMut(&[[f64; 3]]),
-) -> Result<u64, Fail>
+    attrs: bool,
+    f: &mut Sink<'_>,
+) -> Result<(u64, Vec<AttributeField>), Fail>
 where
     F: Read + Seek + Send + Sync + 'static,
 {
@@ -110,15 +238,5 @@ where
         Seekable::File(r) => open(r, file_bytes)?,
         Seekable::Memory(c) => open(c, file_bytes)?,
     };
-    stream_reader(reader, count, f)
-}
-
-/// Reads every point of a LAS/LAZ source.
-pub(crate) fn read<F>(src: Seekable<F>, file_bytes: Option<u64>) -> Result<Vec<[f64; 3]>, Fail>
-where
-    F: Read + Seek + Send + Sync + 'static,
-{
-    let mut points = Vec::new();
-    stream(src, file_bytes, &mut |c| points.extend_from_slice(c))?;
-    Ok(points)
+    stream_reader(reader, count, attrs, f)
 }

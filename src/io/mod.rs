@@ -3,6 +3,7 @@
 //! without `.gz` inside gzip); every failure becomes one [`InputError`] / [`OutputError`] line.
 
 pub mod atomic;
+mod attributes;
 mod columns;
 mod e57;
 mod error;
@@ -19,6 +20,10 @@ mod text;
 mod tokens;
 mod write;
 
+pub use attributes::{
+    colour_fields, project, AttributeField, AttributeSelection, AttributeType, Attributes,
+    OutputAttributes, UnknownAttributes,
+};
 pub use error::{FormatError, InputError, OutputError};
 pub use info::{info, FileInfo};
 pub use output_path::{check_output_is_not_input, check_output_path};
@@ -26,7 +31,7 @@ pub use ply_header::Encoding as PlyEncoding;
 pub use stdin::{spill_stdin, StdinFile, STDIN_FORMATS};
 pub use write::{
     encode_mesh, exact_in_f32, needs_double, rounded_in_f32, write_mesh, write_mesh_as,
-    write_mesh_file, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
+    write_mesh_file, write_mesh_with, MeshEncoder, MeshFormat, MeshLayout, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;
@@ -110,7 +115,13 @@ pub struct InputData {
     pub points: Vec<[f64; 3]>,
     /// `None` when faces were not requested or the format/file holds none.
     pub faces: Option<Vec<[u32; 3]>>,
+    /// The points' attributes when requested (no fields otherwise, and for OFF/OBJ).
+    pub attributes: Attributes,
 }
+
+/// A chunk of points and, when attributes were asked for, their values row-major (one row
+/// of the input's [`attribute_fields`] per point; empty otherwise).
+pub(crate) type Sink<'a> = dyn FnMut(&[[f64; 3]], &[f64]) + 'a;
 
 /// Reads the points of any supported input (PLY, XYZ, OFF, OBJ, LAS/LAZ, PCD, any of them
 /// gzip-compressed); faces are not read.
@@ -121,13 +132,77 @@ pub fn read_points(path: &Path) -> Result<PointCloud, InputError> {
     })
 }
 
+/// [`read_points`] with every attribute of the points ([`attribute_fields`]).
+pub fn read_points_with_attributes(path: &Path) -> Result<(PointCloud, Attributes), InputError> {
+    let data = read_job(
+        path,
+        Job::Read {
+            want_faces: false,
+            attrs: true,
+        },
+    )?;
+    Ok((
+        PointCloud {
+            points: data.points,
+        },
+        data.attributes,
+    ))
+}
+
+/// Reads the cloud whole with the `chosen` attributes (of the input's `fields`, as read from
+/// its header before), or positions only when none are chosen.
+pub fn read_points_chosen(
+    input: &Path,
+    fields: &[AttributeField],
+    chosen: &OutputAttributes,
+) -> Result<(PointCloud, Attributes), InputError> {
+    if chosen.pick.is_empty() {
+        return Ok((read_points(input)?, Attributes::default()));
+    }
+    let (cloud, all) = read_points_with_attributes(input)?;
+    if all.fields != fields {
+        // the header read before names other attributes: the file was replaced meanwhile
+        let n = cloud.points.len() as u64;
+        return Err(InputError::Changed {
+            path: input.to_path_buf(),
+            before: n,
+            after: n,
+        });
+    }
+    Ok((cloud, all.select(&chosen.pick)))
+}
+
+/// The per-point attributes an input holds, in the order its readers give their values,
+/// read from the header (the first lines of a text file) without touching the body.
+pub fn attribute_fields(path: &Path) -> Result<Vec<AttributeField>, InputError> {
+    let (r, size) = open(path)?;
+    match dispatch(r, path, size, Job::Fields, seekable_file) {
+        Ok(Outcome::Fields(f)) => Ok(f),
+        Ok(_) => unreachable!("a fields job names fields"),
+        Err(e) => Err(e.at(path)),
+    }
+}
+
+/// [`stream_points`] with each chunk's attribute values, row-major in the order of
+/// [`attribute_fields`]; memory stays at one chunk.
+pub fn stream_points_with_attributes(
+    path: &Path,
+    f: &mut dyn FnMut(&[[f64; 3]], &[f64]),
+) -> Result<u64, InputError> {
+    stream_job(path, f, true)
+}
+
 /// Streams the points of an input file to `f` in chunks of a few thousand, in file order,
 /// without holding the cloud in memory (PLY, XYZ, LAS/LAZ, PCD, and those gzip-compressed,
 /// except LAS/LAZ in gzip, which is decompressed to memory first; OFF and OBJ are read whole,
 /// then chunked). Returns the number of points. Errors as [`read_points`].
 pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, InputError> {
+    stream_job(path, &mut |c, _| f(c), false)
+}
+
+fn stream_job(path: &Path, f: &mut Sink<'_>, attrs: bool) -> Result<u64, InputError> {
     let (r, size) = open(path)?;
-    let n = match dispatch(r, path, size, Job::Stream(f), seekable_file) {
+    let n = match dispatch(r, path, size, Job::Stream { f, attrs }, seekable_file) {
         Ok(Outcome::Streamed(n)) => n,
         Ok(_) => unreachable!("a stream job streams"),
         Err(e) => return Err(e.at(path)),
@@ -165,8 +240,18 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, InputError> {
 
 /// Reads a file, with faces when `want_faces`. Errors when the file holds no points.
 pub fn read_input(path: &Path, want_faces: bool) -> Result<InputData, InputError> {
+    read_job(
+        path,
+        Job::Read {
+            want_faces,
+            attrs: false,
+        },
+    )
+}
+
+fn read_job(path: &Path, job: Job<'_>) -> Result<InputData, InputError> {
     let (r, size) = open(path)?;
-    let data = match dispatch(r, path, size, Job::Read { want_faces }, seekable_file) {
+    let data = match dispatch(r, path, size, job, seekable_file) {
         Ok(Outcome::Data(data)) => data,
         Ok(_) => unreachable!("a read job reads"),
         Err(e) => return Err(e.at(path)),
@@ -197,15 +282,25 @@ fn regular_file_size(file: &File) -> Option<u64> {
 
 /// What to do with an opened input.
 enum Job<'a> {
-    Stream(&'a mut dyn FnMut(&[[f64; 3]])),
-    Read { want_faces: bool },
+    /// Chunks to `f`, with attribute values when `attrs`.
+    Stream {
+        f: &'a mut Sink<'a>,
+        attrs: bool,
+    },
+    Read {
+        want_faces: bool,
+        attrs: bool,
+    },
     Declared,
+    /// The attribute fields, from the header.
+    Fields,
 }
 
 enum Outcome {
     Streamed(u64),
     Data(InputData),
     Declared(Option<u64>),
+    Fields(Vec<AttributeField>),
 }
 
 fn seekable_file(r: BufReader<File>) -> Result<las::Seekable<BufReader<File>>, Fail> {
@@ -253,6 +348,7 @@ where
     F: Read + Seek + Send + Sync + 'static,
 {
     let format = detect(&mut r, name)?;
+    let columns = columns::Columns::for_name(format == InputFormat::Pts, name);
     match job {
         Job::Declared => Ok(Outcome::Declared(match format {
             InputFormat::Ply(_) => Some(ply::declared_vertices(&mut r, size)?),
@@ -261,59 +357,95 @@ where
             InputFormat::E57 => Some(e57::declared(to_seekable(r)?)?),
             _ => None,
         })),
-        Job::Stream(f) => Ok(Outcome::Streamed(match format {
-            InputFormat::Ply(_) => ply::stream_ply_points(&mut r, f, size)?,
-            InputFormat::Xyz => columns::stream_columns(&mut r, false, f)?,
-            InputFormat::Pts => columns::stream_columns(&mut r, true, f)?,
-            InputFormat::Las => las::stream(to_seekable(r)?, size, f)?,
-            InputFormat::Pcd => pcd::stream(&mut r, size, f)?,
-            InputFormat::E57 => e57::stream(to_seekable(r)?, f)?,
-            InputFormat::Off | InputFormat::Obj => {
-                let data = read_detected(r, format, false, size, to_seekable)?;
-                for c in data.points.chunks(8192) {
-                    f(c);
-                }
-                data.points.len() as u64
+        Job::Fields => Ok(Outcome::Fields(match format {
+            InputFormat::Ply(_) => ply::fields(&mut r)?,
+            InputFormat::Xyz | InputFormat::Pts => columns.fields(&mut r)?,
+            InputFormat::Las => las::fields(&mut r)?,
+            InputFormat::Pcd => pcd::fields(&mut r, size)?,
+            InputFormat::E57 => e57::fields(to_seekable(r)?)?,
+            InputFormat::Off | InputFormat::Obj => Vec::new(),
+        })),
+        Job::Stream { f, attrs } => Ok(Outcome::Streamed(
+            stream_detected(r, format, size, attrs, columns, to_seekable, f)?.0,
+        )),
+        Job::Read { want_faces, attrs } => Ok(Outcome::Data(match format {
+            InputFormat::Ply(_) | InputFormat::Off | InputFormat::Obj => {
+                read_detected(r, format, want_faces, attrs, size)?
+            }
+            // the point formats hold no faces: their stream, collected
+            _ => {
+                let mut data = InputData {
+                    format,
+                    points: Vec::new(),
+                    faces: None,
+                    attributes: Attributes::default(),
+                };
+                let mut values = Vec::new();
+                let (_, fields) =
+                    stream_detected(r, format, size, attrs, columns, to_seekable, &mut |c, v| {
+                        data.points.extend_from_slice(c);
+                        values.extend_from_slice(v);
+                    })?;
+                data.attributes = Attributes { fields, values };
+                data
             }
         })),
-        Job::Read { want_faces } => Ok(Outcome::Data(read_detected(
-            r,
-            format,
-            want_faces,
-            size,
-            to_seekable,
-        )?)),
     }
 }
 
-fn read_detected<R, F>(
+/// Streams the points (and, when `attrs`, their attribute values); returns their number and
+/// the attribute fields (none unless `attrs`).
+fn stream_detected<R, F>(
     mut r: R,
     format: InputFormat,
-    want_faces: bool,
-    file_bytes: Option<u64>,
+    size: Option<u64>,
+    attrs: bool,
+    columns: columns::Columns,
     to_seekable: impl FnOnce(R) -> Result<las::Seekable<F>, Fail>,
-) -> Result<InputData, Fail>
+    f: &mut Sink<'_>,
+) -> Result<(u64, Vec<AttributeField>), Fail>
 where
     R: BufRead,
     F: Read + Seek + Send + Sync + 'static,
 {
+    Ok(match format {
+        InputFormat::Ply(_) => ply::stream_ply_points(&mut r, attrs, f, size)?,
+        InputFormat::Xyz | InputFormat::Pts => columns.stream(&mut r, attrs, f)?,
+        InputFormat::Las => las::stream(to_seekable(r)?, size, attrs, f)?,
+        InputFormat::Pcd => pcd::stream(&mut r, size, attrs, f)?,
+        InputFormat::E57 => e57::stream(to_seekable(r)?, attrs, f)?,
+        InputFormat::Off | InputFormat::Obj => {
+            let data = read_detected(r, format, false, false, size)?;
+            for c in data.points.chunks(8192) {
+                f(c, &[]);
+            }
+            (data.points.len() as u64, Vec::new())
+        }
+    })
+}
+
+/// Reads the formats that may hold faces (PLY, OFF, OBJ); only PLY has attributes.
+fn read_detected<R: BufRead>(
+    mut r: R,
+    format: InputFormat,
+    want_faces: bool,
+    attrs: bool,
+    file_bytes: Option<u64>,
+) -> Result<InputData, Fail> {
     let mut data = InputData {
         format,
         points: Vec::new(),
         faces: None,
+        attributes: Attributes::default(),
     };
     match format {
         InputFormat::Ply(_) => {
-            let ply = ply::read_ply(&mut r, want_faces, file_bytes)?;
+            let ply = ply::read_ply(&mut r, want_faces, attrs, file_bytes)?;
             data.format = InputFormat::Ply(ply.encoding);
             data.points = ply.points;
             data.faces = ply.faces;
+            data.attributes = ply.attributes;
         }
-        InputFormat::Xyz => data.points = columns::read_columns(&mut r, false)?,
-        InputFormat::Pts => data.points = columns::read_columns(&mut r, true)?,
-        InputFormat::Las => data.points = las::read(to_seekable(r)?, file_bytes)?,
-        InputFormat::Pcd => data.points = pcd::read(&mut r, file_bytes)?,
-        InputFormat::E57 => data.points = e57::read(to_seekable(r)?)?,
         InputFormat::Off | InputFormat::Obj => {
             let (points, faces) = if format == InputFormat::Off {
                 text::read_off(&mut r, want_faces)?
@@ -323,6 +455,7 @@ where
             data.points = points;
             data.faces = want_faces.then_some(faces);
         }
+        _ => unreachable!("point formats are read through their stream"),
     }
     Ok(data)
 }
@@ -394,13 +527,11 @@ pub fn read_input_from_bytes(
     want_faces: bool,
 ) -> Result<InputData, InputError> {
     let size = Some(bytes.len() as u64);
-    let data = match dispatch(
-        bytes,
-        name,
-        size,
-        Job::Read { want_faces },
-        seekable_in_memory,
-    ) {
+    let job = Job::Read {
+        want_faces,
+        attrs: true,
+    };
+    let data = match dispatch(bytes, name, size, job, seekable_in_memory) {
         Ok(Outcome::Data(data)) => data,
         Ok(_) => unreachable!("a read job reads"),
         Err(e) => return Err(e.at(name)),
@@ -419,7 +550,11 @@ pub fn stream_points_from_bytes(
     f: &mut dyn FnMut(&[[f64; 3]]),
 ) -> Result<u64, InputError> {
     let size = Some(bytes.len() as u64);
-    let n = match dispatch(bytes, name, size, Job::Stream(f), seekable_in_memory) {
+    let job = Job::Stream {
+        f: &mut |c, _| f(c),
+        attrs: true,
+    };
+    let n = match dispatch(bytes, name, size, job, seekable_in_memory) {
         Ok(Outcome::Streamed(n)) => n,
         Ok(_) => unreachable!("a stream job streams"),
         Err(e) => return Err(e.at(name)),

@@ -5,8 +5,9 @@
 //! nothing large and the decoder's transposition stays in bounds). Records are streamed one
 //! by one (a compressed block is decompressed whole by `pcd-rs`).
 
-use super::{Fail, FormatError};
-use pcd_rs::{DataKind, DynReader, DynRecord, Field, PcdMeta, ValueKind};
+use super::attributes::{unique_names, AttributeField, AttributeType};
+use super::{Fail, FormatError, Sink};
+use pcd_rs::{DataKind, DynReader, DynRecord, Field, FieldDef, PcdMeta, ValueKind};
 use std::io::BufRead;
 
 const CHUNK: usize = 8192;
@@ -44,6 +45,113 @@ pub(crate) fn looks_like_pcd(head: &[u8]) -> bool {
     false
 }
 
+/// Where one attribute value sits: the field, the element within it and its ascii column.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    field: usize,
+    element: usize,
+    column: usize,
+    /// A packed colour (`rgb`/`rgba`, 4 bytes): the byte of the 32 bits, from the low end.
+    packed_byte: Option<u32>,
+}
+
+/// The attributes of a PCD header: every field but x/y/z and PCL's `_` padding, a field of
+/// count c as `name_0`..; a packed `rgb` (or `rgba`) of 4 bytes as uchar red, green, blue
+/// (and alpha), as PCL and Open3D store colours.
+fn attribute_slots(defs: &[FieldDef]) -> (Vec<Slot>, Vec<AttributeField>) {
+    let mut slots = Vec::new();
+    let mut fields = Vec::new();
+    let mut column = 0;
+    for (i, d) in defs.iter().enumerate() {
+        let count = d.count as usize;
+        let name = d.name.as_str();
+        let packed = matches!(name, "rgb" | "rgba")
+            && count == 1
+            && matches!(d.kind, ValueKind::F32 | ValueKind::U32 | ValueKind::I32);
+        if packed {
+            let names: &[(&str, u32)] = match name {
+                "rgb" => &[("red", 2), ("green", 1), ("blue", 0)],
+                _ => &[("red", 2), ("green", 1), ("blue", 0), ("alpha", 3)],
+            };
+            for &(n, byte) in names {
+                slots.push(Slot {
+                    field: i,
+                    element: 0,
+                    column,
+                    packed_byte: Some(byte),
+                });
+                fields.push(AttributeField::new(n, AttributeType::U8));
+            }
+        } else if !matches!(name, "x" | "y" | "z" | "_") {
+            let ty = match d.kind {
+                ValueKind::U8 => AttributeType::U8,
+                ValueKind::U16 => AttributeType::U16,
+                ValueKind::U32 => AttributeType::U32,
+                ValueKind::I8 => AttributeType::I8,
+                ValueKind::I16 => AttributeType::I16,
+                ValueKind::I32 => AttributeType::I32,
+                ValueKind::F32 => AttributeType::F32,
+                // 64-bit integers have no PLY type: double (exact up to 2^53)
+                ValueKind::U64 | ValueKind::I64 | ValueKind::F64 => AttributeType::F64,
+            };
+            for k in 0..count {
+                slots.push(Slot {
+                    field: i,
+                    element: k,
+                    column: column + k,
+                    packed_byte: None,
+                });
+                let n = if count == 1 {
+                    name.to_string()
+                } else {
+                    format!("{name}_{k}")
+                };
+                fields.push(AttributeField::new(n, ty));
+            }
+        }
+        column += count;
+    }
+    unique_names(&mut fields);
+    (slots, fields)
+}
+
+/// One byte of a packed colour's 32 bits.
+fn packed(bits: u32, byte: u32) -> f64 {
+    f64::from((bits >> (8 * byte)) & 0xFF)
+}
+
+/// An attribute value of a binary record.
+fn record_value(record: &DynRecord, slot: &Slot) -> Option<f64> {
+    let k = slot.element;
+    let v = match record.0.get(slot.field)? {
+        Field::F32(v) if slot.packed_byte.is_some() => f64::from(v.get(k)?.to_bits()),
+        Field::I32(v) if slot.packed_byte.is_some() => f64::from(*v.get(k)? as u32),
+        Field::I8(v) => f64::from(*v.get(k)?),
+        Field::I16(v) => f64::from(*v.get(k)?),
+        Field::I32(v) => f64::from(*v.get(k)?),
+        Field::I64(v) => *v.get(k)? as f64,
+        Field::U8(v) => f64::from(*v.get(k)?),
+        Field::U16(v) => f64::from(*v.get(k)?),
+        Field::U32(v) => f64::from(*v.get(k)?),
+        Field::U64(v) => *v.get(k)? as f64,
+        Field::F32(v) => f64::from(*v.get(k)?),
+        Field::F64(v) => *v.get(k)?,
+    };
+    Some(match slot.packed_byte {
+        Some(byte) => packed(v as u32, byte),
+        None => v,
+    })
+}
+
+/// An attribute value of an ascii line (a packed colour spelled as its float or integer).
+fn ascii_value(tok: &str, slot: &Slot, kind: ValueKind) -> Option<f64> {
+    match (slot.packed_byte, kind) {
+        (Some(byte), ValueKind::F32) => Some(packed(tok.parse::<f32>().ok()?.to_bits(), byte)),
+        (Some(byte), _) => Some(packed(tok.parse::<i64>().ok()? as u32, byte)),
+        (None, _) => tok.parse::<f64>().ok(),
+    }
+}
+
 /// The header, the indices of x/y/z in a record and the checked point count.
 struct Layout {
     xyz: [usize; 3],
@@ -51,6 +159,10 @@ struct Layout {
     columns: [usize; 3],
     ascii: bool,
     count: u64,
+    /// The attributes and where their values are.
+    slots: Vec<Slot>,
+    fields: Vec<AttributeField>,
+    kinds: Vec<ValueKind>,
 }
 
 /// Parses and checks the header from the bytes `r` has buffered (it consumes nothing).
@@ -132,12 +244,24 @@ fn layout<R: BufRead>(r: &mut R, file_bytes: Option<u64>) -> Result<Layout, Fail
             }));
         }
     }
+    let (slots, fields) = attribute_slots(&meta.field_defs.fields);
     Ok(Layout {
         xyz,
         columns,
         ascii,
         count,
+        slots,
+        fields,
+        kinds: meta.field_defs.iter().map(|d| d.kind).collect(),
     })
+}
+
+/// The attribute fields of a PCD file, from its header.
+pub(crate) fn fields<R: BufRead>(
+    mut r: R,
+    file_bytes: Option<u64>,
+) -> Result<Vec<AttributeField>, Fail> {
+    Ok(layout(&mut r, file_bytes)?.fields)
 }
 
 fn coord(record: &DynRecord, i: usize) -> Option<f64> {
@@ -153,21 +277,29 @@ pub(crate) fn declared<R: BufRead>(mut r: R, file_bytes: Option<u64>) -> Result<
     Ok(layout(&mut r, file_bytes)?.count)
 }
 
-/// Streams the points of a PCD file in chunks; returns their number.
+/// Streams the points of a PCD file in chunks (with their attribute values when `attrs`);
+/// returns their number and the fields (none unless `attrs`).
 pub(crate) fn stream<R: BufRead>(
     mut r: R,
     file_bytes: Option<u64>,
-    f: &mut dyn FnMut(&[[f64; 3]]),
-) -> Result<u64, Fail> {
-    let Layout {
-        xyz,
-        columns,
-        ascii,
-        count,
-    } = layout(&mut r, file_bytes)?;
-    if ascii {
-        return stream_ascii(r, columns, count, f);
+    attrs: bool,
+    f: &mut Sink<'_>,
+) -> Result<(u64, Vec<AttributeField>), Fail> {
+    let mut layout = layout(&mut r, file_bytes)?;
+    if !attrs {
+        layout.slots.clear();
+        layout.fields.clear();
     }
+    let n = if layout.ascii {
+        stream_ascii(r, &layout, f)?
+    } else {
+        stream_binary(r, &layout, f)?
+    };
+    Ok((n, layout.fields))
+}
+
+fn stream_binary<R: BufRead>(r: R, layout: &Layout, f: &mut Sink<'_>) -> Result<u64, Fail> {
+    let (xyz, count) = (layout.xyz, layout.count);
     let reader = DynReader::from_reader(r).map_err(pcd_error)?;
     let mut out = Batches::default();
     for record in reader {
@@ -184,6 +316,11 @@ pub(crate) fn stream<R: BufRead>(
         let [Some(x), Some(y), Some(z)] = p else {
             return Err(bad(format!("point {done} has no x/y/z values")));
         };
+        for slot in &layout.slots {
+            let v = record_value(&record, slot)
+                .ok_or_else(|| bad(format!("point {done} lacks a value of its fields")))?;
+            out.values.push(v);
+        }
         out.push([x, y, z], f);
     }
     out.finish(count, f)
@@ -191,16 +328,17 @@ pub(crate) fn stream<R: BufRead>(
 
 /// ASCII data: the decimals are parsed straight to f64 (as Open3D reads them), not through
 /// the header's `F 4`, so the points are the values the text spells.
-fn stream_ascii<R: BufRead>(
-    mut r: R,
-    columns: [usize; 3],
-    count: u64,
-    f: &mut dyn FnMut(&[[f64; 3]]),
-) -> Result<u64, Fail> {
+fn stream_ascii<R: BufRead>(mut r: R, layout: &Layout, f: &mut Sink<'_>) -> Result<u64, Fail> {
+    let (columns, count) = (layout.columns, layout.count);
     PcdMeta::from_reader(&mut r).map_err(pcd_error)?;
     let mut out = Batches::default();
     let mut line = String::new();
-    let last = columns.iter().copied().max().unwrap_or(0);
+    let last = columns
+        .iter()
+        .copied()
+        .chain(layout.slots.iter().map(|s| s.column))
+        .max()
+        .unwrap_or(0);
     while out.done < count {
         let done = out.done;
         line.clear();
@@ -224,32 +362,41 @@ fn stream_ascii<R: BufRead>(
                 .parse::<f64>()
                 .map_err(|_| bad(format!("point {done}: '{}' is not a number", toks[c])))?;
         }
+        for slot in &layout.slots {
+            let tok = toks[slot.column];
+            let v = ascii_value(tok, slot, layout.kinds[slot.field])
+                .ok_or_else(|| bad(format!("point {done}: '{tok}' is not a number")))?;
+            out.values.push(v);
+        }
         out.push(p, f);
     }
     out.finish(count, f)
 }
 
 /// Points handed on in chunks of [`CHUNK`], counted against the header's declaration.
+/// The attribute values of a point are pushed to `values` before the point itself.
 #[derive(Default)]
 struct Batches {
     chunk: Vec<[f64; 3]>,
+    values: Vec<f64>,
     done: u64,
 }
 
 impl Batches {
-    fn push(&mut self, p: [f64; 3], f: &mut dyn FnMut(&[[f64; 3]])) {
+    fn push(&mut self, p: [f64; 3], f: &mut Sink<'_>) {
         self.chunk.push(p);
         self.done += 1;
         if self.chunk.len() == CHUNK {
-            f(&self.chunk);
+            f(&self.chunk, &self.values);
             self.chunk.clear();
+            self.values.clear();
         }
     }
 
     /// Hands on the last chunk; a file with fewer points than declared is truncated.
-    fn finish(self, count: u64, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64, Fail> {
+    fn finish(self, count: u64, f: &mut Sink<'_>) -> Result<u64, Fail> {
         if !self.chunk.is_empty() {
-            f(&self.chunk);
+            f(&self.chunk, &self.values);
         }
         if self.done != count {
             return Err(Fail::Format(FormatError::Truncated {
@@ -260,11 +407,4 @@ impl Batches {
         }
         Ok(self.done)
     }
-}
-
-/// Reads every point of a PCD file.
-pub(crate) fn read<R: BufRead>(r: R, file_bytes: Option<u64>) -> Result<Vec<[f64; 3]>, Fail> {
-    let mut points = Vec::new();
-    stream(r, file_bytes, &mut |c| points.extend_from_slice(c))?;
-    Ok(points)
 }

@@ -1,10 +1,12 @@
-//! PLY body reading: vertices (x/y/z of any numeric type, other properties skipped) and faces
-//! (`vertex_indices` / `vertex_index` lists, fan-triangulated), ASCII or binary.
+//! PLY body reading: vertices (x/y/z of any numeric type; the other scalar properties, when
+//! asked for, as attributes of their own type) and faces (`vertex_indices` / `vertex_index`
+//! lists, fan-triangulated), ASCII or binary.
 
+use super::attributes::{unique_names, AttributeField, Attributes};
 use super::error::FormatError;
 use super::ply_header::{parse_header, Element, Encoding, Header, PropKind, Scalar};
 use super::tokens::Tokens;
-use super::{fan_triangulate, Fail};
+use super::{fan_triangulate, Fail, Sink};
 use std::io::{BufRead, Read};
 
 /// Records decoded per read in the binary fast path.
@@ -20,12 +22,40 @@ pub struct PlyData {
     pub points: Vec<[f64; 3]>,
     /// `None` when faces were not requested or the file has no face element.
     pub faces: Option<Vec<[u32; 3]>>,
+    /// The vertex attributes when requested.
+    pub attributes: Attributes,
+}
+
+/// The vertex element's scalar properties other than x, y, z, as attributes: each property's
+/// index in the record (`None` for the others) and the fields.
+fn vertex_attributes(element: &Element) -> (Vec<Option<usize>>, Vec<AttributeField>) {
+    let mut slots = vec![None; element.props.len()];
+    let mut fields = Vec::new();
+    for (i, p) in element.props.iter().enumerate() {
+        if let (PropKind::Scalar(ty), false) = (p.kind, ["x", "y", "z"].contains(&p.name.as_str()))
+        {
+            slots[i] = Some(fields.len());
+            fields.push(AttributeField::new(p.name.clone(), ty));
+        }
+    }
+    unique_names(&mut fields);
+    (slots, fields)
+}
+
+/// The attributes of a PLY file's vertices, from its header.
+pub fn fields<R: BufRead>(mut r: R) -> Result<Vec<AttributeField>, Fail> {
+    let header = parse_header(&mut r)?;
+    let (_, vertex) = header
+        .element("vertex")
+        .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
+    Ok(vertex_attributes(vertex).1)
 }
 
 /// `file_bytes`, when known, bounds what the header may declare (see [`check_declared`]).
 pub fn read_ply<R: BufRead>(
     mut r: R,
     want_faces: bool,
+    attrs: bool,
     file_bytes: Option<u64>,
 ) -> Result<PlyData, Fail> {
     let header = parse_header(&mut r)?;
@@ -40,10 +70,11 @@ pub fn read_ply<R: BufRead>(
     let last = face_idx.map_or(vertex_idx, |f| f.max(vertex_idx));
     let mut body = Body::new(r, &header);
     let mut points = Vec::new();
+    let mut attributes = Attributes::default();
     let mut faces = None;
     for (i, element) in header.elements.iter().enumerate().take(last + 1) {
         if i == vertex_idx {
-            points = body.read_vertices(element)?;
+            (points, attributes) = body.read_vertices(element, attrs)?;
         } else if Some(i) == face_idx {
             faces = Some(body.read_faces(element)?);
         } else {
@@ -65,6 +96,7 @@ pub fn read_ply<R: BufRead>(
         encoding: header.encoding,
         points,
         faces,
+        attributes,
     })
 }
 
@@ -314,25 +346,47 @@ impl<R: BufRead> Body<R> {
         Ok(true)
     }
 
-    fn read_vertices(&mut self, element: &Element) -> Result<Vec<[f64; 3]>, Fail> {
-        let mut points = Vec::with_capacity(element.count.min(MAX_RESERVE) as usize);
-        self.stream_vertices(element, &mut points, &mut |_| {})?;
-        Ok(points)
+    fn read_vertices(
+        &mut self,
+        element: &Element,
+        attrs: bool,
+    ) -> Result<(Vec<[f64; 3]>, Attributes), Fail> {
+        let mut out = Chunk {
+            points: Vec::with_capacity(element.count.min(MAX_RESERVE) as usize),
+            values: Vec::new(),
+        };
+        let fields = self.stream_vertices(element, attrs, &mut out, &mut |_| {})?;
+        Ok((
+            out.points,
+            Attributes {
+                fields,
+                values: out.values,
+            },
+        ))
     }
 
-    /// Reads the vertex element into `points`, calling `flush` whenever a chunk of records
-    /// has been added (a streaming consumer drains `points` there).
+    /// Reads the vertex element into `out` (attribute values too when `attrs`), calling
+    /// `flush` whenever a chunk of records has been added (a streaming consumer drains `out`
+    /// there). Returns the attribute fields (none unless `attrs`).
     fn stream_vertices(
         &mut self,
         element: &Element,
-        points: &mut Vec<[f64; 3]>,
-        flush: &mut dyn FnMut(&mut Vec<[f64; 3]>),
-    ) -> Result<(), Fail> {
+        attrs: bool,
+        out: &mut Chunk,
+        flush: &mut dyn FnMut(&mut Chunk),
+    ) -> Result<Vec<AttributeField>, Fail> {
         let slots = coord_slots(element)?;
+        let (attr_slots, fields) = match attrs {
+            true => vertex_attributes(element),
+            false => (vec![None; element.props.len()], Vec::new()),
+        };
         if let (Body::Binary { r, big_endian }, Some(size)) = (&mut *self, element.fixed_size()) {
-            return read_fixed_vertices(r, *big_endian, element, size, points, flush);
+            let layout = FixedLayout::new(element, &attr_slots, fields.len());
+            read_fixed_vertices(r, *big_endian, element, size, &layout, out, flush)?;
+            return Ok(fields);
         }
         let mut scratch = Vec::new();
+        let mut row = vec![0.0; fields.len()];
         for i in 0..element.count {
             let mut p = [0.0; 3];
             let complete = self.record(
@@ -341,6 +395,8 @@ impl<R: BufRead> Body<R> {
                 |prop, v| {
                     if let Some(axis) = slots[prop] {
                         p[axis] = v;
+                    } else if let Some(k) = attr_slots[prop] {
+                        row[k] = v;
                     }
                 },
                 |_| false,
@@ -349,12 +405,13 @@ impl<R: BufRead> Body<R> {
             if !complete {
                 return Err(truncated(element, i));
             }
-            points.push(p);
-            if points.len() >= CHUNK_RECORDS {
-                flush(points);
+            out.points.push(p);
+            out.values.extend_from_slice(&row);
+            if out.points.len() >= CHUNK_RECORDS {
+                flush(out);
             }
         }
-        Ok(())
+        Ok(fields)
     }
 
     fn read_faces(&mut self, element: &Element) -> Result<Vec<[u32; 3]>, Fail> {
@@ -410,31 +467,55 @@ impl<R: BufRead> Body<R> {
     }
 }
 
+/// Points and their attribute values (row-major) read so far.
+pub(crate) struct Chunk {
+    pub points: Vec<[f64; 3]>,
+    pub values: Vec<f64>,
+}
+
+/// Where a fixed-size binary record holds x, y, z and each attribute.
+struct FixedLayout {
+    xyz: [(usize, Scalar); 3],
+    attrs: Vec<(usize, Scalar)>,
+}
+
+impl FixedLayout {
+    fn new(element: &Element, attr_slots: &[Option<usize>], n_attrs: usize) -> Self {
+        let mut xyz = [(0usize, Scalar::F32); 3];
+        let mut attrs = vec![(0usize, Scalar::F32); n_attrs];
+        let mut offset = 0;
+        for (prop, slot) in element.props.iter().zip(attr_slots) {
+            if let PropKind::Scalar(ty) = prop.kind {
+                if let Some(axis) = ["x", "y", "z"].iter().position(|n| *n == prop.name) {
+                    xyz[axis] = (offset, ty);
+                } else if let Some(k) = slot {
+                    attrs[*k] = (offset, ty);
+                }
+                offset += ty.size();
+            }
+        }
+        FixedLayout { xyz, attrs }
+    }
+}
+
 /// Binary fast path: all-scalar vertex records decoded a chunk at a time.
 fn read_fixed_vertices<R: Read>(
     r: &mut R,
     big_endian: bool,
     element: &Element,
     size: usize,
-    points: &mut Vec<[f64; 3]>,
-    flush: &mut dyn FnMut(&mut Vec<[f64; 3]>),
+    layout: &FixedLayout,
+    out: &mut Chunk,
+    flush: &mut dyn FnMut(&mut Chunk),
 ) -> Result<(), Fail> {
-    let mut fields = [(0usize, Scalar::F32); 3];
-    let mut offset = 0;
-    for prop in &element.props {
-        if let PropKind::Scalar(ty) = prop.kind {
-            if let Some(axis) = ["x", "y", "z"].iter().position(|n| *n == prop.name) {
-                fields[axis] = (offset, ty);
-            }
-            offset += ty.size();
-        }
-    }
     if size == 0 {
         return Err(Fail::Format(FormatError::bad_value(
             "PLY header",
             "empty vertex record",
         )));
     }
+    let decode =
+        |rec: &[u8], (off, ty): (usize, Scalar)| ty.decode(&rec[off..off + ty.size()], big_endian);
     let chunk = (CHUNK_BYTES / size).clamp(1, CHUNK_RECORDS);
     let mut buf = vec![0u8; size * chunk.min(element.count.min(MAX_RESERVE) as usize)];
     let mut done = 0u64;
@@ -443,13 +524,15 @@ fn read_fixed_vertices<R: Read>(
         let want = records * size;
         let got = read_full(r, &mut buf[..want])?;
         for rec in buf[..got - got % size].chunks_exact(size) {
-            points.push(fields.map(|(off, ty)| ty.decode(&rec[off..off + ty.size()], big_endian)));
+            out.points.push(layout.xyz.map(|f| decode(rec, f)));
+            out.values
+                .extend(layout.attrs.iter().map(|&f| decode(rec, f)));
         }
         done += (got / size) as u64;
         if got < want {
             return Err(truncated(element, done));
         }
-        flush(points);
+        flush(out);
     }
     Ok(())
 }
@@ -458,29 +541,35 @@ fn read_fixed_vertices<R: Read>(
 /// read); returns the vertex count.
 pub fn stream_ply_points<R: BufRead>(
     mut r: R,
-    f: &mut dyn FnMut(&[[f64; 3]]),
+    attrs: bool,
+    f: &mut Sink<'_>,
     file_bytes: Option<u64>,
-) -> Result<u64, Fail> {
+) -> Result<(u64, Vec<AttributeField>), Fail> {
     let header = parse_header(&mut r)?;
     check_declared(&header, file_bytes)?;
     let (vertex_idx, _) = header
         .element("vertex")
         .ok_or(Fail::Format(FormatError::MissingElement("vertex")))?;
     let mut body = Body::new(r, &header);
-    let mut points = Vec::with_capacity(CHUNK_RECORDS);
+    let mut out = Chunk {
+        points: Vec::with_capacity(CHUNK_RECORDS),
+        values: Vec::new(),
+    };
     let mut count = 0u64;
+    let mut fields = Vec::new();
     for (i, element) in header.elements.iter().enumerate().take(vertex_idx + 1) {
         if i == vertex_idx {
-            body.stream_vertices(element, &mut points, &mut |p| {
-                count += p.len() as u64;
-                f(p);
-                p.clear();
+            fields = body.stream_vertices(element, attrs, &mut out, &mut |c| {
+                count += c.points.len() as u64;
+                f(&c.points, &c.values);
+                c.points.clear();
+                c.values.clear();
             })?;
-            count += points.len() as u64;
-            f(&points);
+            count += out.points.len() as u64;
+            f(&out.points, &out.values);
         } else {
             body.skip_element(element)?;
         }
     }
-    Ok(count)
+    Ok((count, fields))
 }

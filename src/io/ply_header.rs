@@ -90,6 +90,65 @@ impl Scalar {
     pub fn is_integer(self) -> bool {
         !matches!(self, Scalar::F32 | Scalar::F64)
     }
+
+    /// The PLY type name a writer declares.
+    pub fn ply_name(self) -> &'static str {
+        match self {
+            Scalar::I8 => "char",
+            Scalar::U8 => "uchar",
+            Scalar::I16 => "short",
+            Scalar::U16 => "ushort",
+            Scalar::I32 => "int",
+            Scalar::U32 => "uint",
+            Scalar::F32 => "float",
+            Scalar::F64 => "double",
+        }
+    }
+
+    /// Appends `v` in this type, little endian. `v` is a value of the type (read from one):
+    /// the conversion is exact.
+    pub fn encode_le(self, v: f64, out: &mut Vec<u8>) {
+        match self {
+            Scalar::I8 => out.extend_from_slice(&(v as i8).to_le_bytes()),
+            Scalar::U8 => out.extend_from_slice(&(v as u8).to_le_bytes()),
+            Scalar::I16 => out.extend_from_slice(&(v as i16).to_le_bytes()),
+            Scalar::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+            Scalar::I32 => out.extend_from_slice(&(v as i32).to_le_bytes()),
+            Scalar::U32 => out.extend_from_slice(&(v as u32).to_le_bytes()),
+            Scalar::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
+            Scalar::F64 => out.extend_from_slice(&v.to_le_bytes()),
+        }
+    }
+
+    /// `v` as ASCII PLY text: integers as integers, floats as the shortest decimal that reads
+    /// back to the same value of the type.
+    pub fn format(self, v: f64) -> String {
+        match self {
+            Scalar::F32 => format!("{}", v as f32),
+            Scalar::F64 => format!("{v}"),
+            _ => format!("{}", v as i64),
+        }
+    }
+
+    /// The smallest type that holds both (for one field read from sources that differ).
+    pub fn wider(self, other: Scalar) -> Scalar {
+        if self == other {
+            return self;
+        }
+        if self.is_integer() && other.is_integer() && self.size() != other.size() {
+            let (small, big) = if self.size() < other.size() {
+                (self, other)
+            } else {
+                (other, self)
+            };
+            // an unsigned small type fits a signed bigger one; otherwise signedness decides
+            let signed = |t: Scalar| matches!(t, Scalar::I8 | Scalar::I16 | Scalar::I32);
+            if signed(big) || !signed(small) {
+                return big;
+            }
+        }
+        Scalar::F64
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

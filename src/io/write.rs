@@ -4,6 +4,7 @@
 //! checks the destination and writes with [`super::atomic::write_atomically`] (data synced,
 //! renamed into place, directory synced), so a failure leaves nothing partial.
 
+use super::attributes::{colour_fields, AttributeField, Attributes};
 use super::error::OutputError;
 use super::output_path::check_destination;
 use super::stl;
@@ -77,6 +78,18 @@ impl MeshFormat {
     fn is_ply(self) -> bool {
         matches!(self, MeshFormat::Ply | MeshFormat::PlyAscii)
     }
+
+    /// Which of `fields` the format stores: all in PLY, the colours in OBJ, none in OFF/STL.
+    pub fn stores(self, fields: &[AttributeField]) -> Vec<bool> {
+        let colours = colour_fields(fields).map(|(at, _)| at);
+        (0..fields.len())
+            .map(|i| match self {
+                MeshFormat::Ply | MeshFormat::PlyAscii => true,
+                MeshFormat::Obj => colours.is_some_and(|at| at.contains(&i)),
+                _ => false,
+            })
+            .collect()
+    }
 }
 
 /// What a mesh file declares before its body. PLY and OFF need the counts in their header
@@ -95,6 +108,10 @@ pub struct MeshLayout {
     pub vertex_ids: bool,
     /// PLY only: each face carries a `uint fragment` (its winding fragment).
     pub face_fragments: bool,
+    /// Per-vertex attributes after the coordinates: PLY stores each with its name and type,
+    /// OBJ the colours among them ([`colour_fields`]), OFF and STL none
+    /// ([`MeshFormat::stores`]).
+    pub attributes: Vec<AttributeField>,
 }
 
 impl MeshLayout {
@@ -108,7 +125,13 @@ impl MeshLayout {
             double,
             vertex_ids: false,
             face_fragments: false,
+            attributes: Vec::new(),
         }
+    }
+
+    /// This layout with per-vertex `attributes`.
+    pub fn with_attributes(self, attributes: Vec<AttributeField>) -> MeshLayout {
+        MeshLayout { attributes, ..self }
     }
 
     fn write_header(&self, w: &mut impl Write) -> io::Result<()> {
@@ -136,6 +159,9 @@ impl MeshLayout {
              property {ty} x\nproperty {ty} y\nproperty {ty} z\n",
             self.comment, self.vertices
         )?;
+        for a in &self.attributes {
+            writeln!(w, "property {} {}", a.ty.ply_name(), a.name)?;
+        }
         if self.vertex_ids {
             writeln!(w, "property uint gid")?;
         }
@@ -187,11 +213,28 @@ pub struct MeshEncoder<'a, W: Write> {
     faces: u64,
     /// STL only: the vertices as stored (float32), for the triangles that name them.
     stl_vertices: Vec<[f32; 3]>,
+    /// OBJ only: the colour attributes and their full-intensity values.
+    obj_colours: Option<([usize; 3], [f64; 3])>,
+    /// A binary PLY record's attribute bytes, reused.
+    scratch: Vec<u8>,
 }
 
 impl<W: Write> MeshEncoder<'_, W> {
-    /// The next vertex; `id` is given exactly when the layout has vertex ids.
+    /// The next vertex of a layout without attributes; `id` is given exactly when the layout
+    /// has vertex ids.
     pub fn vertex(&mut self, p: &[f64; 3], id: Option<u32>) -> io::Result<()> {
+        self.vertex_with(p, id, &[])
+    }
+
+    /// The next vertex with its values of the layout's attributes (one per attribute).
+    pub fn vertex_with(&mut self, p: &[f64; 3], id: Option<u32>, values: &[f64]) -> io::Result<()> {
+        if values.len() != self.layout.attributes.len() {
+            return Err(invalid(format!(
+                "{} attribute values for {} attributes",
+                values.len(),
+                self.layout.attributes.len()
+            )));
+        }
         if self.faces > 0 || self.vertices == self.layout.vertices {
             return Err(invalid(
                 "more vertices than declared, or a vertex after faces",
@@ -205,10 +248,26 @@ impl<W: Write> MeshEncoder<'_, W> {
         self.vertices += 1;
         match self.layout.format {
             // `{}` prints the shortest representation that reads back to the same f64.
-            MeshFormat::Obj => writeln!(self.w, "v {} {} {}", p[0], p[1], p[2]),
+            MeshFormat::Obj => match self.obj_colours {
+                // the common extension: `v x y z r g b`, colours in 0..1
+                Some((at, full)) => writeln!(
+                    self.w,
+                    "v {} {} {} {} {} {}",
+                    p[0],
+                    p[1],
+                    p[2],
+                    values[at[0]] / full[0],
+                    values[at[1]] / full[1],
+                    values[at[2]] / full[2]
+                ),
+                None => writeln!(self.w, "v {} {} {}", p[0], p[1], p[2]),
+            },
             MeshFormat::Off => writeln!(self.w, "{} {} {}", p[0], p[1], p[2]),
             MeshFormat::PlyAscii => {
                 write!(self.w, "{} {} {}", p[0], p[1], p[2])?;
+                for (a, &v) in self.layout.attributes.iter().zip(values) {
+                    write!(self.w, " {}", a.ty.format(v))?;
+                }
                 match id {
                     Some(g) => writeln!(self.w, " {g}"),
                     None => writeln!(self.w),
@@ -221,6 +280,13 @@ impl<W: Write> MeshEncoder<'_, W> {
                     } else {
                         self.w.write_all(&(c as f32).to_le_bytes())?;
                     }
+                }
+                if !values.is_empty() {
+                    self.scratch.clear();
+                    for (a, &v) in self.layout.attributes.iter().zip(values) {
+                        a.ty.encode_le(v, &mut self.scratch);
+                    }
+                    self.w.write_all(&self.scratch)?;
                 }
                 match id {
                     Some(g) => self.w.write_all(&g.to_le_bytes()),
@@ -319,6 +385,11 @@ pub fn encode_mesh<W: Write>(
         vertices: 0,
         faces: 0,
         stl_vertices: Vec::new(),
+        obj_colours: match layout.format {
+            MeshFormat::Obj => colour_fields(&layout.attributes),
+            _ => None,
+        },
+        scratch: Vec::new(),
     };
     body(&mut enc)?;
     enc.finish()
@@ -358,15 +429,52 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), OutputError> {
 /// ([`needs_double`]); OBJ and OFF print shortest round-trip decimals: the output vertices
 /// are the input points bit for bit. STL stores float32 ([`MeshFormat::is_float32`]).
 pub fn write_mesh_as(path: &Path, mesh: &Mesh, format: MeshFormat) -> Result<(), OutputError> {
+    write_mesh_with(path, mesh, format, &Attributes::default())
+}
+
+/// [`write_mesh_as`] with per-vertex `attributes` (one row per vertex, or no fields): those
+/// the format stores ([`MeshFormat::stores`]) are written, the others left out.
+pub fn write_mesh_with(
+    path: &Path,
+    mesh: &Mesh,
+    format: MeshFormat,
+    attributes: &Attributes,
+) -> Result<(), OutputError> {
     check_indices(mesh)?;
+    let n = mesh.vertices.len();
+    if !attributes.fields.is_empty() && attributes.values.len() != n * attributes.fields.len() {
+        return Err(OutputError::Io {
+            path: path.to_path_buf(),
+            err: invalid(format!(
+                "{} attribute values for {n} vertices of {} attributes",
+                attributes.values.len(),
+                attributes.fields.len()
+            )),
+        });
+    }
+    let keep: Vec<usize> = format
+        .stores(&attributes.fields)
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &k)| k.then_some(i))
+        .collect();
+    let kept = attributes.select(&keep);
     let layout = MeshLayout::output(
         format,
-        mesh.vertices.len() as u64,
+        n as u64,
         mesh.faces.len() as u64,
         needs_double(mesh.vertices.iter().flatten()),
-    );
+    )
+    .with_attributes(kept.fields.clone());
     write_mesh_file(path, &layout, |enc| {
-        mesh.vertices.iter().try_for_each(|p| enc.vertex(p, None))?;
+        for (i, p) in mesh.vertices.iter().enumerate() {
+            let row = if kept.fields.is_empty() {
+                &[][..]
+            } else {
+                kept.row(i)
+            };
+            enc.vertex_with(p, None, row)?;
+        }
         mesh.faces.iter().try_for_each(|&f| enc.face(f, None))
     })
 }
@@ -399,6 +507,7 @@ mod tests {
             double: false,
             vertex_ids: false,
             face_fragments: false,
+            attributes: Vec::new(),
         }
     }
 

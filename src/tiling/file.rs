@@ -1,7 +1,8 @@
 //! Out-of-core meshing of a file: two-pass ingestion (pass 1 streams the file for the bounding
 //! box and the per-cell counts, pass 2 spills each tile's points to a temporary file), tiled
 //! meshing from the spill files, and a streaming writer (faces go to a temporary file as tiles
-//! are finalised; the output is then written from a third pass over the input plus that file).
+//! are finalised; the output is then written from a third pass over the input plus that file,
+//! which also reads the points' attributes: they are never held for the whole cloud).
 //! Clouds of at most `TileOptions::spill_above` points are read into memory instead.
 
 use super::budget;
@@ -65,6 +66,14 @@ pub fn mesh_file_tiled(
     progress: &Progress,
 ) -> Result<TiledSummary, MeshError> {
     let mut times = StageTimes::default();
+    let format =
+        io::MeshFormat::for_output(output, topts.output_ascii).unwrap_or(io::MeshFormat::Ply);
+    let selection = &topts.output_attributes;
+    let fields = match selection.wants_any() {
+        true => io::attribute_fields(input)?,
+        false => Vec::new(),
+    };
+    let chosen = io::OutputAttributes::choose(input, &fields, selection, format)?;
     let claim = StreamDir::claim_for_run(topts.stream_dir.as_deref(), Some(input), Some(output))?;
     // pass 1a: count, bounding box, non-finite points
     let t = Instant::now();
@@ -153,12 +162,12 @@ pub fn mesh_file_tiled(
     if (n as usize) <= topts.spill_above {
         // small: in memory
         times.add("read", t.elapsed().as_secs_f64());
-        let cloud = io::read_points(input)?;
+        let (cloud, attributes) = io::read_points_chosen(input, &fields, &chosen)?;
         check_unchanged(input, &digest, &PointDigest::of(&cloud.points))?;
         let (mesh, mut summary) =
             mesh_tiled_claimed(&cloud, detector, opts, topts, claim, progress)?;
         let t = Instant::now();
-        io::write_mesh(output, &mesh)?;
+        io::write_mesh_with(output, &mesh, format, &attributes)?;
         summary.mesh.times.add("write", t.elapsed().as_secs_f64());
         summary.mesh.times.add("read", times.total());
         return Ok(summary);
@@ -253,7 +262,7 @@ pub fn mesh_file_tiled(
     let t = Instant::now();
     write_streamed(
         input,
-        (output, topts.output_ascii),
+        (output, format, &chosen),
         &digest,
         exact_in_f32,
         faces_tmp.path(),
@@ -297,25 +306,47 @@ fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
 /// Memory stays bounded: neither is held whole.
 fn write_streamed(
     input: &Path,
-    (output, ascii): (&Path, bool),
+    (output, format, chosen): (&Path, io::MeshFormat, &io::OutputAttributes),
     digest: &PointDigest,
     exact_in_f32: bool,
     faces: &Path,
     n_faces: u64,
     flips: &[bool],
 ) -> Result<(), MeshError> {
-    let format = io::MeshFormat::for_output(output, ascii).unwrap_or(io::MeshFormat::Ply);
-    let layout = MeshLayout::output(format, digest.points(), n_faces, !exact_in_f32);
+    let layout = MeshLayout::output(format, digest.points(), n_faces, !exact_in_f32)
+        .with_attributes(chosen.fields.clone());
     let mut input_result = Ok(0);
     let mut again = PointDigest::default();
     let written = io::write_mesh_file(output, &layout, |enc| {
         let mut vertex_err = None;
-        input_result = io::stream_points(input, &mut |chunk| {
+        let mut row = Vec::new();
+        let mut vertices = |chunk: &[[f64; 3]], values: &[f64]| {
             again.update(chunk);
-            if vertex_err.is_none() {
-                vertex_err = chunk.iter().try_for_each(|p| enc.vertex(p, None)).err();
+            if vertex_err.is_some() {
+                return;
             }
-        });
+            let width = values.len().checked_div(chunk.len()).unwrap_or(0);
+            vertex_err = chunk
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, p)| {
+                    row.clear();
+                    if !chosen.pick.is_empty() {
+                        io::project(
+                            &values[i * width..(i + 1) * width],
+                            width,
+                            &chosen.pick,
+                            &mut row,
+                        );
+                    }
+                    enc.vertex_with(p, None, &row)
+                })
+                .err();
+        };
+        input_result = match chosen.pick.is_empty() {
+            true => io::stream_points(input, &mut |c| vertices(c, &[])),
+            false => io::stream_points_with_attributes(input, &mut vertices),
+        };
         if let Some(e) = vertex_err {
             return Err(e);
         }

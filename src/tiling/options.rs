@@ -4,6 +4,7 @@
 //! `--max-memory` is measured, not chosen, and lives in [`super::budget`].)
 
 use crate::detect::Detector;
+use crate::io::AttributeSelection;
 use crate::mesh::AssembleOptions;
 use crate::pipeline::{DetectScope, MeshOptions};
 use crate::progress::{Cancel, Progress};
@@ -44,6 +45,9 @@ pub struct TileOptions {
     /// Write the output in its format's text encoding (PLY, STL; `--ascii`); it does not
     /// change the mesh (nor the run key).
     pub output_ascii: bool,
+    /// Which per-point attributes of the input the output's vertices carry (`--attributes`);
+    /// tile files carry none. It does not change the mesh (nor the run key).
+    pub output_attributes: AttributeSelection,
     /// Testing hook: abort the process (no cleanup, like a kill) right after the N-th tile
     /// this run finalised was saved, so that tests can resume a killed run. The CLI sets it
     /// from `CIRCMESH_TEST_ABORT_AFTER_TILES`; it does not change the result (nor the run key).
@@ -69,6 +73,7 @@ impl Default for TileOptions {
             resume: false,
             max_memory: None,
             output_ascii: false,
+            output_attributes: AttributeSelection::All,
             abort_after_tiles: None,
         }
     }

@@ -104,6 +104,8 @@ pub fn write_tile_ply(path: &Path, r: &TileResult) -> io::Result<()> {
         double: needs_double(r.vertices.iter().flat_map(|v| &v.1)),
         vertex_ids: true,
         face_fragments: true,
+        // tiles are positions only; the final output carries the attributes
+        attributes: Vec::new(),
     };
     let local = |g: u32| {
         r.vertices
