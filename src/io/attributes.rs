@@ -168,9 +168,9 @@ impl AttributeSelection {
 }
 
 /// Makes names usable as PLY property names, once each: whitespace becomes `_`, an empty
-/// name or one of the writer's own (`x`, `y`, `z`, `gid`) or a repeated one gets a suffix.
+/// name, a coordinate's (`x`, `y`, `z`) or a repeated one gets a suffix.
 pub(crate) fn unique_names(fields: &mut [AttributeField]) {
-    let mut seen: Vec<String> = ["x", "y", "z", "gid"].map(String::from).to_vec();
+    let mut seen: Vec<String> = ["x", "y", "z"].map(String::from).to_vec();
     for f in fields {
         let mut base: String = f
             .name
@@ -306,7 +306,7 @@ mod tests {
         let mut f = fields(&["x", "a b", "a_b", "", "gid"]);
         unique_names(&mut f);
         let names: Vec<&str> = f.iter().map(|f| f.name.as_str()).collect();
-        assert_eq!(names, ["x_2", "a_b", "a_b_2", "attribute", "gid_2"]);
+        assert_eq!(names, ["x_2", "a_b", "a_b_2", "attribute", "gid"]);
         let a = Attributes {
             fields: fields(&["p", "q", "r"]),
             values: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],

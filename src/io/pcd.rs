@@ -57,8 +57,9 @@ struct Slot {
 
 /// The attributes of a PCD header: every field but x/y/z and PCL's `_` padding, a field of
 /// count c as `name_0`..; a packed `rgb` (or `rgba`) of 4 bytes as uchar red, green, blue
-/// (and alpha), as PCL and Open3D store colours.
-fn attribute_slots(defs: &[FieldDef]) -> (Vec<Slot>, Vec<AttributeField>) {
+/// (and alpha), as PCL and Open3D store colours. In ascii data a float field is the decimal
+/// as spelled, read as Open3D reads it (double), so it is a double.
+fn attribute_slots(defs: &[FieldDef], ascii: bool) -> (Vec<Slot>, Vec<AttributeField>) {
     let mut slots = Vec::new();
     let mut fields = Vec::new();
     let mut column = 0;
@@ -90,9 +91,11 @@ fn attribute_slots(defs: &[FieldDef]) -> (Vec<Slot>, Vec<AttributeField>) {
                 ValueKind::I8 => AttributeType::I8,
                 ValueKind::I16 => AttributeType::I16,
                 ValueKind::I32 => AttributeType::I32,
-                ValueKind::F32 => AttributeType::F32,
+                ValueKind::F32 if !ascii => AttributeType::F32,
                 // 64-bit integers have no PLY type: double (exact up to 2^53)
-                ValueKind::U64 | ValueKind::I64 | ValueKind::F64 => AttributeType::F64,
+                ValueKind::U64 | ValueKind::I64 | ValueKind::F32 | ValueKind::F64 => {
+                    AttributeType::F64
+                }
             };
             for k in 0..count {
                 slots.push(Slot {
@@ -244,7 +247,7 @@ fn layout<R: BufRead>(r: &mut R, file_bytes: Option<u64>) -> Result<Layout, Fail
             }));
         }
     }
-    let (slots, fields) = attribute_slots(&meta.field_defs.fields);
+    let (slots, fields) = attribute_slots(&meta.field_defs.fields, ascii);
     Ok(Layout {
         xyz,
         columns,

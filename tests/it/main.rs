@@ -17,6 +17,7 @@ mod gpu_fallback;
 mod gpu_parity;
 mod gpu_shaders;
 mod interrupt;
+mod io_attributes;
 mod io_e57;
 mod io_exact;
 mod io_formats;

@@ -1,0 +1,215 @@
+"""Writes point clouds with per-point attributes using independent tools (laspy + lazrs,
+pye57, Open3D, NumPy's savetxt) into OUT_DIR and, beside each FILE, what the writing tool
+reads back: FILE.f64 (x/y/z rows, little-endian f64), FILE.names (one `name type` line per
+attribute, in the order circmesh must give them; type as PLY names it) and FILE.values (the
+attribute values as little-endian f64 rows, in that order). Used by tests/it/io_attributes.rs."""
+
+import sys
+from pathlib import Path
+
+import laspy
+import numpy as np
+import open3d as o3d
+import pye57
+
+PLY_TYPES = {
+    "int8": "char",
+    "uint8": "uchar",
+    "int16": "short",
+    "uint16": "ushort",
+    "int32": "int",
+    "uint32": "uint",
+    "float32": "float",
+    "float64": "double",
+}
+
+
+def sheet(n_side, seed, origin=(512_345.0, 4_123_456.0)):
+    """A wavy sheet of about 0.5 m spacing at UTM-like coordinates, jittered."""
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.arange(n_side) * 0.5, np.arange(n_side) * 0.5, indexing="ij")
+    u = u.ravel() + rng.uniform(0, 0.137, u.size)
+    v = v.ravel() + rng.uniform(0, 0.113, v.size)
+    z = 100.0 + 1.3 * np.sin(u * 0.31) * np.cos(v * 0.27)
+    return np.column_stack([origin[0] + u, origin[1] + v, z])
+
+
+def save(path, xyz, attrs):
+    """attrs: (name, PLY type, values) in circmesh's order."""
+    np.ascontiguousarray(xyz, dtype="<f8").tofile(str(path) + ".f64")
+    Path(str(path) + ".names").write_text("".join(f"{n} {t}\n" for n, t, _ in attrs))
+    cols = [np.asarray(v, dtype="<f8") for _, _, v in attrs]
+    np.ascontiguousarray(np.column_stack(cols), dtype="<f8").tofile(str(path) + ".values")
+
+
+def write_las(path, pts, version, fmt, seed):
+    rng = np.random.default_rng(seed)
+    n = len(pts)
+    header = laspy.LasHeader(point_format=fmt, version=version)
+    header.scales = np.array([0.01, 0.01, 0.001])
+    header.offsets = np.array([512_000.0, 4_123_000.0, 0.0])
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = pts[:, 0], pts[:, 1], pts[:, 2]
+    dims = set(las.point_format.dimension_names)
+    las.intensity = rng.integers(0, 65536, n)
+    las.return_number = rng.integers(1, 4, n)
+    las.number_of_returns = rng.integers(1, 4, n)
+    las.classification = rng.integers(0, 19, n)
+    las.user_data = rng.integers(0, 256, n)
+    las.point_source_id = rng.integers(0, 65536, n)
+    las.scan_direction_flag = rng.integers(0, 2, n)
+    las.edge_of_flight_line = rng.integers(0, 2, n)
+    las.synthetic = rng.integers(0, 2, n)
+    las.key_point = rng.integers(0, 2, n)
+    las.withheld = rng.integers(0, 2, n)
+    if "overlap" in dims:
+        las.overlap = rng.integers(0, 2, n)
+        las.scanner_channel = rng.integers(0, 4, n)
+        las.scan_angle = rng.integers(-15000, 15000, n)
+    else:
+        las.scan_angle_rank = rng.integers(-90, 91, n)
+    if "gps_time" in dims:
+        las.gps_time = 1.5e8 + rng.uniform(0, 1e4, n)
+    for c in ("red", "green", "blue", "nir"):
+        if c in dims:
+            setattr(las, c, rng.integers(0, 65536, n))
+    las.write(str(path))
+    back = laspy.read(str(path))
+    attrs = []
+    for name in back.point_format.dimension_names:
+        if name in ("X", "Y", "Z"):
+            continue
+        values = np.asarray(back[name])
+        dtype = back.point_format.dimension_by_name(name).dtype
+        ply = PLY_TYPES[np.dtype(dtype).name if dtype is not None else "uint8"]
+        attrs.append((name, ply, values.astype("f8")))
+    save(path, np.column_stack([back.x, back.y, back.z]), attrs)
+
+
+def write_e57(path, pts, seed):
+    """Two scans with colours and intensity, each posed; what pye57 reads back, posed."""
+    rng = np.random.default_rng(seed)
+    half = len(pts) // 2
+    e = pye57.E57(str(path), mode="w")
+    t = np.array([512_340.0, 4_123_450.0, 99.0])
+    for part in (pts[:half], pts[half:]):
+        local = part - t
+        n = len(part)
+        e.write_scan_raw(
+            {
+                "cartesianX": local[:, 0],
+                "cartesianY": local[:, 1],
+                "cartesianZ": local[:, 2],
+                "colorRed": rng.integers(0, 256, n).astype(np.uint8),
+                "colorGreen": rng.integers(0, 256, n).astype(np.uint8),
+                "colorBlue": rng.integers(0, 256, n).astype(np.uint8),
+                "intensity": rng.uniform(0, 1, n).astype(np.float32),
+            },
+            rotation=np.array([1.0, 0.0, 0.0, 0.0]),
+            translation=t,
+        )
+    e.close()
+    back = pye57.E57(str(path))
+    xyz, cols = [], {k: [] for k in ("colorRed", "colorGreen", "colorBlue", "intensity")}
+    for k in range(back.scan_count):
+        d = back.read_scan(
+            k, transform=True, colors=True, intensity=True, ignore_missing_fields=True
+        )
+        xyz.append(np.column_stack([d["cartesianX"], d["cartesianY"], d["cartesianZ"]]))
+        for c in cols:
+            cols[c].append(d[c])
+    attrs = [
+        ("red", "uchar", np.concatenate(cols["colorRed"])),
+        ("green", "uchar", np.concatenate(cols["colorGreen"])),
+        ("blue", "uchar", np.concatenate(cols["colorBlue"])),
+        ("intensity", "float", np.concatenate(cols["intensity"])),
+    ]
+    save(path, np.vstack(xyz), attrs)
+
+
+def open3d_cloud(pts, seed):
+    rng = np.random.default_rng(seed)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    cloud.colors = o3d.utility.Vector3dVector(rng.integers(0, 256, (len(pts), 3)) / 255.0)
+    normals = rng.normal(size=(len(pts), 3))
+    cloud.normals = o3d.utility.Vector3dVector(
+        normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    )
+    return cloud
+
+
+def o3d_attrs(back, normal_names, normal_type):
+    rgb = np.rint(np.asarray(back.colors) * 255.0)
+    normals = np.asarray(back.normals)
+    return [(n, normal_type, normals[:, k]) for k, n in enumerate(normal_names)] + [
+        (c, "uchar", rgb[:, k]) for k, c in enumerate(("red", "green", "blue"))
+    ]
+
+
+def write_open3d(out):
+    # PLY: double x/y/z, double nx/ny/nz, uchar red/green/blue, as Open3D writes them
+    pts = sheet(24, 21, origin=(0.0, 0.0))
+    ply = out / "o3d.ply"
+    assert o3d.io.write_point_cloud(str(ply), open3d_cloud(pts, 22))
+    back = o3d.io.read_point_cloud(str(ply))
+    save(ply, np.asarray(back.points), o3d_attrs(back, ("nx", "ny", "nz"), "double"))
+    # PCD in its three encodings: float normals, a packed uint `rgb`
+    for enc, kw in (
+        ("ascii", dict(write_ascii=True)),
+        ("binary", dict()),
+        ("compressed", dict(compressed=True)),
+    ):
+        path = out / f"o3d_{enc}.pcd"
+        pts = sheet(24, 23, origin=(10.0, 20.0))
+        assert o3d.io.write_point_cloud(str(path), open3d_cloud(pts, 24), **kw)
+        back = o3d.io.read_point_cloud(str(path))
+        names = ("normal_x", "normal_y", "normal_z")
+        # ascii decimals are read as doubles (by Open3D too), binary floats as floats
+        attrs = o3d_attrs(back, names, "double" if enc == "ascii" else "float")
+        # circmesh's order is the file's: normals, then the colour channels
+        save(path, np.asarray(back.points), attrs)
+    # PTS: x y z intensity r g b (Open3D writes intensity 0)
+    path = out / "o3d.pts"
+    pts = sheet(24, 25, origin=(5.0, 5.0))
+    assert o3d.io.write_point_cloud(str(path), open3d_cloud(pts, 26))
+    rows = np.array(
+        [[float(v) for v in ln.split()] for ln in path.read_text().splitlines()[1:]]
+    )
+    attrs = [("intensity", "double", rows[:, 3])] + [
+        (c, "uchar", rows[:, 4 + k]) for k, c in enumerate(("red", "green", "blue"))
+    ]
+    save(path, rows[:, :3], attrs)
+
+
+def write_csv(out, seed):
+    """CloudCompare-style `//X,Y,Z,R,G,B,Intensity` written by NumPy."""
+    rng = np.random.default_rng(seed)
+    pts = sheet(24, seed)
+    rgb = rng.integers(0, 256, (len(pts), 3))
+    intensity = rng.uniform(0, 1000, len(pts))
+    path = out / "cc_attrs.csv"
+    np.savetxt(
+        path,
+        np.column_stack([pts, rgb, intensity]),
+        delimiter=",",
+        header="X,Y,Z,R,G,B,Intensity",
+        comments="//",
+        fmt=["%.17g"] * 3 + ["%d"] * 3 + ["%.17g"],
+    )
+    attrs = [(c, "uchar", rgb[:, k]) for k, c in enumerate(("red", "green", "blue"))]
+    save(path, pts, attrs + [("Intensity", "double", intensity)])
+
+
+def main(out):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_las(out / "attrs_v2_f3.las", sheet(24, 1), "1.2", 3, 2)
+    write_las(out / "attrs_v4_f8.laz", sheet(24, 3), "1.4", 8, 4)
+    write_las(out / "attrs_v4_f6.las", sheet(24, 5), "1.4", 6, 6)
+    write_e57(out / "attrs.e57", sheet(24, 7), 8)
+    write_open3d(out)
+    write_csv(out, 9)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
