@@ -1,6 +1,6 @@
 //! `circmesh info`: a short summary of an input file.
 
-use super::{read_input, InputError, InputFormat};
+use super::{attribute_fields, read_input, AttributeField, InputError, InputFormat};
 use crate::cloud::{mean_spacing, Bbox, PointCloud, ValidateOptions};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -21,6 +21,8 @@ pub struct FileInfo {
     pub mean_spacing: Option<f64>,
     /// Why the cloud could not be meshed with default options, if it could not.
     pub problem: Option<String>,
+    /// The per-point attributes (what `mesh --attributes` chooses from).
+    pub attributes: Vec<AttributeField>,
 }
 
 /// Reads `path` and summarises it. Fails only when the file itself cannot be read.
@@ -44,6 +46,7 @@ pub fn info(path: &Path) -> Result<FileInfo, InputError> {
         duplicates: stats.duplicates,
         mean_spacing: mean_spacing(&cloud.points, &stats.usable),
         problem,
+        attributes: attribute_fields(path)?,
     })
 }
 
@@ -65,6 +68,10 @@ impl FileInfo {
             "mean_spacing": self.mean_spacing,
             "meshable": self.problem.is_none(),
             "problem": self.problem,
+            "attributes": self.attributes.iter().map(|a| serde_json::json!({
+                "name": a.name,
+                "type": a.ty.ply_name(),
+            })).collect::<Vec<_>>(),
         })
     }
 }
@@ -111,6 +118,14 @@ impl fmt::Display for FileInfo {
                 num(s)
             )?,
             None => writeln!(f, "NN spacing:  n/a")?,
+        }
+        if !self.attributes.is_empty() {
+            let list: Vec<String> = self
+                .attributes
+                .iter()
+                .map(|a| format!("{} ({})", a.name, a.ty.ply_name()))
+                .collect();
+            writeln!(f, "attributes:  {}", list.join(", "))?;
         }
         match &self.problem {
             None => write!(f, "meshable:    yes"),

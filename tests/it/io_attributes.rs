@@ -173,12 +173,35 @@ fn io_attributes_reach_the_output_vertices_in_memory() {
     for name in ALL {
         let input = dir.join(name);
         let t = truth(&input);
-        mesh_and_check(&input, &out.path().join("m.ply"), &[], &every(&t));
+        mesh_and_check(
+            &input,
+            &out.path().join(format!("{name}.ply")),
+            &[],
+            &every(&t),
+        );
     }
+    open3d_reads_back(&dir.join("o3d.ply"), &out.path().join("o3d.ply.ply"));
     // ASCII PLY prints each value so that it reads back the same
     let input = dir.join("attrs_v2_f3.las");
     let t = truth(&input);
     mesh_and_check(&input, &out.path().join("a.ply"), &["--ascii"], &every(&t));
+}
+
+/// Open3D reads `output` (meshed from the Open3D PLY fixture `input`) with the fixture's
+/// positions, normals and colours.
+fn open3d_reads_back(input: &Path, output: &Path) {
+    if !run_script("open3d_read_back.py", &[output]) {
+        return;
+    }
+    let t = truth(input);
+    let rows = f64s(&side(output, ".o3d"));
+    assert_eq!(rows.len(), t.xyz.len() * 9);
+    for (i, row) in rows.chunks_exact(9).enumerate() {
+        assert_eq!(&row[..3], &t.xyz[i][..], "vertex {i}");
+        assert_eq!(&row[3..6], &t.values[i * 6..i * 6 + 3], "vertex {i} normal");
+        let rgb = row[6..].iter().map(|c| c.round()).collect::<Vec<_>>();
+        assert_eq!(rgb, &t.values[i * 6 + 3..i * 6 + 6], "vertex {i} colour");
+    }
 }
 
 #[test]
@@ -195,8 +218,14 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
     ] {
         let input = dir.join(name);
         let t = truth(&input);
-        mesh_and_check(&input, &out.path().join("m.ply"), &spilled, &every(&t));
+        mesh_and_check(
+            &input,
+            &out.path().join(format!("{name}.ply")),
+            &spilled,
+            &every(&t),
+        );
     }
+    open3d_reads_back(&dir.join("o3d.ply"), &out.path().join("o3d.ply.ply"));
     // in-memory tiles of a file meshed with --tile-points (not spilled)
     let input = dir.join("o3d.pts");
     let t = truth(&input);
@@ -242,6 +271,14 @@ fn io_attributes_flag_picks_orders_and_refuses_unknown_names_first() {
         flags[1] = "none";
         mesh_and_check(&input, &out.path().join("n.ply"), &flags, &[]);
     }
+    // `info` lists what the flag chooses from
+    let info = circmesh(&["info", input.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        text.contains("attributes:  intensity (ushort), return_number (uchar)")
+            && text.contains("gps_time (double)"),
+        "{text}"
+    );
     // unknown names: exit 2 before any work, naming them and what the input has
     let target = out.path().join("never.ply");
     let run = mesh_cpu(&input, &target, &["--attributes", "intensity,colour,rgb"]);
