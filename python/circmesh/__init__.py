@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -160,6 +161,7 @@ def mesh_file(
     progress: bool = False,
     drop_invalid: bool = False,
     drop_outliers: bool = False,
+    attributes: str | Sequence[str] = "all",
 ) -> dict[str, Any]:
     """Meshes the cloud in `input` into `output`, exactly as `circmesh mesh INPUT -o OUTPUT`.
 
@@ -168,7 +170,10 @@ def mesh_file(
     error nothing is left at `output`. The options are the CLI's flags of the same names:
     `tile_points` as in `mesh` (files of more than 1,000,000 points are meshed out of core),
     `stream` a directory for each finalised tile, `resume` continues a killed streamed run,
-    `max_memory` a byte count or a size such as "2G" that the run must stay within.
+    `max_memory` a byte count or a size such as "2G" that the run must stay within,
+    `attributes` "all" (default), "none" or the names of the per-point attributes (colours,
+    normals, intensity, ...) the output's vertices carry, in that order (a name the input
+    lacks raises ValueError before any work; PLY keeps each with its type, OBJ the colours).
 
     Returns:
         the run's summary dict (see `mesh(..., return_summary=True)`).
@@ -197,7 +202,18 @@ def mesh_file(
         progress=progress,
         drop_invalid=drop_invalid,
         drop_outliers=drop_outliers,
+        attributes=_attribute_names(attributes),
     )
+
+
+def _attribute_names(attributes: str | Sequence[str]) -> str:
+    """The `--attributes` value: "all", "none", or names joined by commas."""
+    if isinstance(attributes, str):
+        return attributes
+    names = list(attributes)
+    if not names or not all(isinstance(n, str) and n and "," not in n for n in names):
+        raise ValueError(f"attributes: expected 'all', 'none' or attribute names, got {names!r}")
+    return ",".join(names)
 
 
 def _mesh_arg(m: Any, name: str) -> Any:

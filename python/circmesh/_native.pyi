@@ -36,6 +36,7 @@ def mesh_file(
     progress: bool = False,
     drop_invalid: bool = False,
     drop_outliers: bool = False,
+    attributes: str = "all",
 ) -> dict[str, Any]: ...
 def evaluate(
     mesh: str | tuple[npt.NDArray[np.floating[Any]], npt.NDArray[np.uint32]],

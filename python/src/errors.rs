@@ -50,7 +50,9 @@ pub fn input_error(e: &InputError) -> PyErr {
 pub fn output_error(e: &OutputError) -> PyErr {
     match e {
         OutputError::MissingDir { .. } => PyFileNotFoundError::new_err(e.to_string()),
-        OutputError::SameAsInput { .. } => PyValueError::new_err(e.to_string()),
+        OutputError::SameAsInput { .. } | OutputError::UnknownAttributes { .. } => {
+            PyValueError::new_err(e.to_string())
+        }
         _ => PyOSError::new_err(e.to_string()),
     }
 }

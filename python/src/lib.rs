@@ -189,7 +189,7 @@ fn mesh<'py>(
 #[pyfunction]
 #[pyo3(signature = (input, output, *, threshold=None, max_hole=20, tile_points=None,
     stream=None, resume=false, max_memory=None, backend="auto", threads=None, model=None,
-    progress=false, drop_invalid=false, drop_outliers=false))]
+    progress=false, drop_invalid=false, drop_outliers=false, attributes="all"))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_file<'py>(
     py: Python<'py>,
@@ -207,6 +207,7 @@ fn mesh_file<'py>(
     progress: bool,
     drop_invalid: bool,
     drop_outliers: bool,
+    attributes: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let common = Common::new(
         threshold,
@@ -225,6 +226,9 @@ fn mesh_file<'py>(
     let mut opts = common.run_options();
     opts.tiles.stream_dir = stream;
     opts.tiles.resume = resume;
+    opts.tiles.output_attributes = attributes
+        .parse()
+        .map_err(|e| PyValueError::new_err(format!("attributes: {e}")))?;
     opts.tiles.max_memory = match max_memory {
         Some(s) => Some(
             circmesh::tiling::budget::parse_size(&s)

@@ -78,3 +78,32 @@ def test_info_is_the_clis(tmp_path):
     assert i["summary"] == r.stdout.strip()
     with pytest.raises(FileNotFoundError):
         circmesh.info(tmp_path / "none.xyz")
+
+
+def _ply_header(path):
+    with open(path, "rb") as f:
+        head = f.read(2048)
+    return head[: head.index(b"end_header")].decode().splitlines()
+
+
+def test_mesh_file_attributes_are_the_clis(tmp_path):
+    # kitten.ply has float normals: written on the vertices by default, as the CLI does
+    out = tmp_path / "all.ply"
+    circmesh.mesh_file(KITTEN, out, backend="cpu")
+    assert "property float nx" in _ply_header(out)
+    cli = tmp_path / "cli.ply"
+    r = run_cli("mesh", KITTEN, "-o", cli, "-q", "--backend", "cpu")
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes() == cli.read_bytes()
+    picked = tmp_path / "picked.ply"
+    circmesh.mesh_file(KITTEN, picked, backend="cpu", attributes=["nz", "nx"])
+    props = [ln for ln in _ply_header(picked) if ln.startswith("property float n")]
+    assert props == ["property float nz", "property float nx"]
+    circmesh.mesh_file(KITTEN, picked, backend="cpu", attributes="none")
+    assert not any(" nx" in ln for ln in _ply_header(picked))
+    never = tmp_path / "never.ply"
+    with pytest.raises(ValueError, match=r"no attribute 'red'.*'nx'"):
+        circmesh.mesh_file(KITTEN, never, attributes=["red"])
+    with pytest.raises(ValueError, match="attributes"):
+        circmesh.mesh_file(KITTEN, never, attributes=[])
+    assert not never.exists()

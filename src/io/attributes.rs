@@ -220,6 +220,8 @@ pub struct OutputAttributes {
     pub fields: Vec<AttributeField>,
     pub pick: Vec<usize>,
     pub dropped: Vec<String>,
+    /// How many attributes the input has (the width of the rows `pick` indexes).
+    pub input_width: usize,
 }
 
 impl OutputAttributes {
@@ -238,7 +240,10 @@ impl OutputAttributes {
                 error,
             })?;
         let picked: Vec<AttributeField> = chosen.iter().map(|&i| fields[i].clone()).collect();
-        let mut out = OutputAttributes::default();
+        let mut out = OutputAttributes {
+            input_width: fields.len(),
+            ..OutputAttributes::default()
+        };
         for ((field, i), stored) in picked.iter().zip(&chosen).zip(format.stores(&picked)) {
             if stored {
                 out.fields.push(field.clone());

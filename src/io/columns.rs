@@ -9,7 +9,7 @@
 use super::attributes::{unique_names, AttributeField, AttributeType};
 use super::error::FormatError;
 use super::tokens::read_line_capped;
-use super::{Fail, Sink};
+use super::{Fail, PointSink};
 use std::io::BufRead;
 use std::path::Path;
 
@@ -131,7 +131,7 @@ impl Columns {
         self,
         r: R,
         attrs: bool,
-        f: &mut Sink<'_>,
+        f: &mut PointSink<'_>,
     ) -> Result<(u64, Vec<AttributeField>), Fail> {
         let mut reader = self.reader(attrs);
         let mut chunk = Vec::with_capacity(CHUNK);
@@ -226,8 +226,7 @@ impl ColumnReader {
         let Some(attrs) = &mut self.attrs else {
             return;
         };
-        let mut extra = 0;
-        for at in (0..width).filter(|c| !xyz.contains(c)) {
+        for (extra, at) in (0..width).filter(|c| !xyz.contains(c)).enumerate() {
             let named = self.names.as_ref().and_then(|n| n.get(at));
             let field = match named {
                 Some(name) => match colour_name(name) {
@@ -239,7 +238,6 @@ impl ColumnReader {
                     _ => AttributeField::new(format!("column_{}", at + 1), AttributeType::F64),
                 },
             };
-            extra += 1;
             attrs.push(AttrColumn { at, field });
         }
     }

@@ -10,7 +10,7 @@
 
 use super::attributes::{AttributeField, AttributeType};
 use super::las::Seekable;
-use super::{Fail, FormatError, Sink};
+use super::{Fail, FormatError, PointSink};
 use e57::{CartesianCoordinate, E57Reader, PointCloud, Record, RecordDataType, RecordName};
 use std::io::{Read, Seek};
 
@@ -45,7 +45,7 @@ trait PointSets {
     fn fields(&self) -> Vec<AttributeField>;
     /// Streams the positioned points of every point set, posed, in chunks (with their
     /// attribute values when `attrs`); returns their number.
-    fn stream(&mut self, attrs: bool, f: &mut Sink<'_>) -> Result<u64, Fail>;
+    fn stream(&mut self, attrs: bool, f: &mut PointSink<'_>) -> Result<u64, Fail>;
 }
 
 /// The type that holds every value of a record as the simple reader hands it on (an f32).
@@ -113,7 +113,7 @@ impl<T: Read + Seek> PointSets for E57Reader<T> {
         file_fields(&self.pointclouds())
     }
 
-    fn stream(&mut self, attrs: bool, f: &mut Sink<'_>) -> Result<u64, Fail> {
+    fn stream(&mut self, attrs: bool, f: &mut PointSink<'_>) -> Result<u64, Fail> {
         let fields = if attrs { self.fields() } else { Vec::new() };
         let colour = fields.iter().any(|f| f.name == "red");
         let intensity = fields.iter().any(|f| f.name == "intensity");
@@ -181,7 +181,7 @@ pub(crate) fn fields<F: Read + Seek>(src: Seekable<F>) -> Result<Vec<AttributeFi
 pub(crate) fn stream<F: Read + Seek>(
     src: Seekable<F>,
     attrs: bool,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail> {
     with_reader(src, |sets| {
         checked_records(sets)?;

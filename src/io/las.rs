@@ -7,7 +7,7 @@
 //! angle); extra bytes are not read.
 
 use super::attributes::{AttributeField, AttributeType as T};
-use super::{Fail, FormatError, Sink};
+use super::{Fail, FormatError, PointSink};
 use std::io::{Cursor, Read, Seek};
 
 /// Points decoded per chunk.
@@ -184,7 +184,7 @@ fn stream_reader(
     mut reader: las::Reader,
     count: u64,
     attrs: bool,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail> {
     let fields = match attrs {
         true => format_fields(reader.header().point_format()),
@@ -229,7 +229,7 @@ pub(crate) fn stream<F>(
     src: Seekable<F>,
     file_bytes: Option<u64>,
     attrs: bool,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail>
 where
     F: Read + Seek + Send + Sync + 'static,

@@ -121,7 +121,7 @@ pub struct InputData {
 
 /// A chunk of points and, when attributes were asked for, their values row-major (one row
 /// of the input's [`attribute_fields`] per point; empty otherwise).
-pub(crate) type Sink<'a> = dyn FnMut(&[[f64; 3]], &[f64]) + 'a;
+pub type PointSink<'a> = dyn FnMut(&[[f64; 3]], &[f64]) + 'a;
 
 /// Reads the points of any supported input (PLY, XYZ, OFF, OBJ, LAS/LAZ, PCD, any of them
 /// gzip-compressed); faces are not read.
@@ -169,6 +169,10 @@ pub fn read_points_chosen(
             after: n,
         });
     }
+    // all of them in the input's order (the default): no second copy
+    if chosen.pick.iter().copied().eq(0..all.fields.len()) {
+        return Ok((cloud, all));
+    }
     Ok((cloud, all.select(&chosen.pick)))
 }
 
@@ -187,7 +191,7 @@ pub fn attribute_fields(path: &Path) -> Result<Vec<AttributeField>, InputError> 
 /// [`attribute_fields`]; memory stays at one chunk.
 pub fn stream_points_with_attributes(
     path: &Path,
-    f: &mut dyn FnMut(&[[f64; 3]], &[f64]),
+    f: &mut PointSink<'_>,
 ) -> Result<u64, InputError> {
     stream_job(path, f, true)
 }
@@ -200,7 +204,7 @@ pub fn stream_points(path: &Path, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<u64,
     stream_job(path, &mut |c, _| f(c), false)
 }
 
-fn stream_job(path: &Path, f: &mut Sink<'_>, attrs: bool) -> Result<u64, InputError> {
+fn stream_job(path: &Path, f: &mut PointSink<'_>, attrs: bool) -> Result<u64, InputError> {
     let (r, size) = open(path)?;
     let n = match dispatch(r, path, size, Job::Stream { f, attrs }, seekable_file) {
         Ok(Outcome::Streamed(n)) => n,
@@ -284,7 +288,7 @@ fn regular_file_size(file: &File) -> Option<u64> {
 enum Job<'a> {
     /// Chunks to `f`, with attribute values when `attrs`.
     Stream {
-        f: &'a mut Sink<'a>,
+        f: &'a mut PointSink<'a>,
         attrs: bool,
     },
     Read {
@@ -402,7 +406,7 @@ fn stream_detected<R, F>(
     attrs: bool,
     columns: columns::Columns,
     to_seekable: impl FnOnce(R) -> Result<las::Seekable<F>, Fail>,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail>
 where
     R: BufRead,

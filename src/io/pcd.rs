@@ -6,7 +6,7 @@
 //! by one (a compressed block is decompressed whole by `pcd-rs`).
 
 use super::attributes::{unique_names, AttributeField, AttributeType};
-use super::{Fail, FormatError, Sink};
+use super::{Fail, FormatError, PointSink};
 use pcd_rs::{DataKind, DynReader, DynRecord, Field, FieldDef, PcdMeta, ValueKind};
 use std::io::BufRead;
 
@@ -286,7 +286,7 @@ pub(crate) fn stream<R: BufRead>(
     mut r: R,
     file_bytes: Option<u64>,
     attrs: bool,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail> {
     let mut layout = layout(&mut r, file_bytes)?;
     if !attrs {
@@ -301,7 +301,7 @@ pub(crate) fn stream<R: BufRead>(
     Ok((n, layout.fields))
 }
 
-fn stream_binary<R: BufRead>(r: R, layout: &Layout, f: &mut Sink<'_>) -> Result<u64, Fail> {
+fn stream_binary<R: BufRead>(r: R, layout: &Layout, f: &mut PointSink<'_>) -> Result<u64, Fail> {
     let (xyz, count) = (layout.xyz, layout.count);
     let reader = DynReader::from_reader(r).map_err(pcd_error)?;
     let mut out = Batches::default();
@@ -331,7 +331,7 @@ fn stream_binary<R: BufRead>(r: R, layout: &Layout, f: &mut Sink<'_>) -> Result<
 
 /// ASCII data: the decimals are parsed straight to f64 (as Open3D reads them), not through
 /// the header's `F 4`, so the points are the values the text spells.
-fn stream_ascii<R: BufRead>(mut r: R, layout: &Layout, f: &mut Sink<'_>) -> Result<u64, Fail> {
+fn stream_ascii<R: BufRead>(mut r: R, layout: &Layout, f: &mut PointSink<'_>) -> Result<u64, Fail> {
     let (columns, count) = (layout.columns, layout.count);
     PcdMeta::from_reader(&mut r).map_err(pcd_error)?;
     let mut out = Batches::default();
@@ -386,7 +386,7 @@ struct Batches {
 }
 
 impl Batches {
-    fn push(&mut self, p: [f64; 3], f: &mut Sink<'_>) {
+    fn push(&mut self, p: [f64; 3], f: &mut PointSink<'_>) {
         self.chunk.push(p);
         self.done += 1;
         if self.chunk.len() == CHUNK {
@@ -397,7 +397,7 @@ impl Batches {
     }
 
     /// Hands on the last chunk; a file with fewer points than declared is truncated.
-    fn finish(self, count: u64, f: &mut Sink<'_>) -> Result<u64, Fail> {
+    fn finish(self, count: u64, f: &mut PointSink<'_>) -> Result<u64, Fail> {
         if !self.chunk.is_empty() {
             f(&self.chunk, &self.values);
         }

@@ -6,7 +6,7 @@ use super::attributes::{unique_names, AttributeField, Attributes};
 use super::error::FormatError;
 use super::ply_header::{parse_header, Element, Encoding, Header, PropKind, Scalar};
 use super::tokens::Tokens;
-use super::{fan_triangulate, Fail, Sink};
+use super::{fan_triangulate, Fail, PointSink};
 use std::io::{BufRead, Read};
 
 /// Records decoded per read in the binary fast path.
@@ -542,7 +542,7 @@ fn read_fixed_vertices<R: Read>(
 pub fn stream_ply_points<R: BufRead>(
     mut r: R,
     attrs: bool,
-    f: &mut Sink<'_>,
+    f: &mut PointSink<'_>,
     file_bytes: Option<u64>,
 ) -> Result<(u64, Vec<AttributeField>), Fail> {
     let header = parse_header(&mut r)?;

@@ -325,7 +325,12 @@ fn write_streamed(
             if vertex_err.is_some() {
                 return;
             }
-            let width = values.len().checked_div(chunk.len()).unwrap_or(0);
+            let width = chosen.input_width;
+            if !chosen.pick.is_empty() && values.len() != chunk.len() * width {
+                // other attributes than the header named: the file was replaced meanwhile
+                vertex_err = Some(std::io::Error::other("input changed while meshing"));
+                return;
+            }
             vertex_err = chunk
                 .iter()
                 .enumerate()

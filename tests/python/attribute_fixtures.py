@@ -39,7 +39,9 @@ def save(path, xyz, attrs):
     np.ascontiguousarray(xyz, dtype="<f8").tofile(str(path) + ".f64")
     Path(str(path) + ".names").write_text("".join(f"{n} {t}\n" for n, t, _ in attrs))
     cols = [np.asarray(v, dtype="<f8") for _, _, v in attrs]
-    np.ascontiguousarray(np.column_stack(cols), dtype="<f8").tofile(str(path) + ".values")
+    np.ascontiguousarray(np.column_stack(cols), dtype="<f8").tofile(
+        str(path) + ".values"
+    )
 
 
 def write_las(path, pts, version, fmt, seed):
@@ -110,14 +112,17 @@ def write_e57(path, pts, seed):
         )
     e.close()
     back = pye57.E57(str(path))
-    xyz, cols = [], {k: [] for k in ("colorRed", "colorGreen", "colorBlue", "intensity")}
+    xyz, cols = (
+        [],
+        {k: [] for k in ("colorRed", "colorGreen", "colorBlue", "intensity")},
+    )
     for k in range(back.scan_count):
         d = back.read_scan(
             k, transform=True, colors=True, intensity=True, ignore_missing_fields=True
         )
         xyz.append(np.column_stack([d["cartesianX"], d["cartesianY"], d["cartesianZ"]]))
-        for c in cols:
-            cols[c].append(d[c])
+        for c, parts in cols.items():
+            parts.append(d[c])
     attrs = [
         ("red", "uchar", np.concatenate(cols["colorRed"])),
         ("green", "uchar", np.concatenate(cols["colorGreen"])),
@@ -130,7 +135,9 @@ def write_e57(path, pts, seed):
 def open3d_cloud(pts, seed):
     rng = np.random.default_rng(seed)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    cloud.colors = o3d.utility.Vector3dVector(rng.integers(0, 256, (len(pts), 3)) / 255.0)
+    cloud.colors = o3d.utility.Vector3dVector(
+        rng.integers(0, 256, (len(pts), 3)) / 255.0
+    )
     normals = rng.normal(size=(len(pts), 3))
     cloud.normals = o3d.utility.Vector3dVector(
         normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -155,9 +162,9 @@ def write_open3d(out):
     save(ply, np.asarray(back.points), o3d_attrs(back, ("nx", "ny", "nz"), "double"))
     # PCD in its three encodings: float normals, a packed uint `rgb`
     for enc, kw in (
-        ("ascii", dict(write_ascii=True)),
-        ("binary", dict()),
-        ("compressed", dict(compressed=True)),
+        ("ascii", {"write_ascii": True}),
+        ("binary", {}),
+        ("compressed", {"compressed": True}),
     ):
         path = out / f"o3d_{enc}.pcd"
         pts = sheet(24, 23, origin=(10.0, 20.0))

@@ -12,6 +12,10 @@ path = sys.argv[1]
 cloud = o3d.io.read_point_cloud(path)
 assert cloud.has_normals() and cloud.has_colors(), path
 rows = np.column_stack(
-    [np.asarray(cloud.points), np.asarray(cloud.normals), np.asarray(cloud.colors) * 255.0]
+    [
+        np.asarray(cloud.points),
+        np.asarray(cloud.normals),
+        np.asarray(cloud.colors) * 255.0,
+    ]
 )
 np.ascontiguousarray(rows, dtype="<f8").tofile(path + ".o3d")
