@@ -277,10 +277,14 @@ fn out_of_core_file_equals_in_memory_tiling() {
     assert_eq!(s.mesh.report.faces, m.faces.len());
     check_stream(&dir.path().join("tiles"), &m);
     check_tiles_share_the_writer(&dir.path().join("tiles"));
-    // the streamed output and the in-memory writer give the same bytes for the same mesh
+    // the streamed output (vertices and their normals from a pass over the input) and the
+    // in-memory writer give the same bytes for the same mesh and attributes
     let written = tempfile::tempdir().unwrap();
     let from_memory = written.path().join("mem.ply");
-    circmesh::io::write_mesh(&from_memory, &mem).unwrap();
+    let (_, normals) = circmesh::io::read_points_with_attributes(&input).unwrap();
+    assert_eq!(normals.fields.len(), 3, "kitten.ply's nx, ny, nz");
+    let ply = circmesh::io::MeshFormat::Ply;
+    circmesh::io::write_mesh_with(&from_memory, &mem, ply, &normals).unwrap();
     assert!(
         std::fs::read(&out).unwrap() == std::fs::read(&from_memory).unwrap(),
         "streamed and in-memory PLY differ"
