@@ -2,10 +2,11 @@
 //! chance → geometric proposals → cracks → hole filling → orientation (see [`super::complete`]).
 
 use super::checks::{check_faces, MeshReport};
-use super::complete::{cut_cracks, geometric, long_loops, second_chance, Scope};
+use super::complete::{cut_cracks, geometric, second_chance, Scope};
 use super::complete::{CompleteOptions, CompleteStats};
 use super::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
-use super::holes::{fill_holes, fill_holes_where, HoleOptions, HoleStats};
+use super::cracks::fill_crack_holes;
+use super::holes::{fill_holes, HoleOptions, HoleStats};
 use super::manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
 use super::orient::{orient_faces, OrientStats};
 use super::proposals::PointIndex;
@@ -230,26 +231,8 @@ pub fn assemble(
     };
     stats.holes = fill_holes(vertices, &mut faces, &hopts);
     if let (true, Some(index)) = (c.close_cracks, &index) {
-        // what is left of the cracks, whatever its length, when one normal fits it
-        let (boundary, _, long) =
-            long_loops(vertices, &faces, index, opts.max_hole, &c.crack, None);
-        let mut closable: Vec<u32> = long
-            .into_iter()
-            .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
-            .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
-            .collect();
-        closable.sort_unstable();
-        if !closable.is_empty() {
-            let all = HoleOptions {
-                max_hole: usize::MAX,
-                ..hopts.clone()
-            };
-            stats.crack_holes = fill_holes_where(vertices, &mut faces, &all, |lp| {
-                lp.iter()
-                    .min()
-                    .is_some_and(|v| closable.binary_search(v).is_ok())
-            });
-        }
+        let (crack, all) = (&c.crack, |_: &[u32]| true);
+        stats.crack_holes = fill_crack_holes(vertices, &mut faces, index, &hopts, crack, None, all);
     }
     tags.resize(faces.len(), HOLE_FILLING);
     let t3 = Instant::now();

@@ -10,7 +10,7 @@
 //! Every stage adds faces through [`extend_manifold`] (the selection's rules: edge- and
 //! vertex-manifold, orientable, no folds) and never removes one, so each face has one source.
 
-use super::cracks::{classify_loop, zipper_candidates, Boundary, CrackOptions, LoopGeometry};
+use super::cracks::{long_loops, zipper_candidates, Boundary, CrackOptions};
 use super::extend::{extend_manifold, open_vertices, retain_open};
 use super::geom::point;
 use super::holes::boundary_loops;
@@ -30,9 +30,12 @@ pub struct Scope<'a> {
     pub accept: Accept<'a>,
     /// Orientation group of each of the first faces given (`u32::MAX`: none), for faces tied
     /// together outside them (see [`extend_manifold`]); they must be wound consistently within
-    /// each. Faces are only appended while it is set: crack erosion, which removes faces, does
-    /// not run with it.
+    /// each. While it is set, crack erosion (which removes faces) runs only when `keep` is set
+    /// too, and never removes the faces `keep` marks.
     pub groups: Option<&'a [u32]>,
+    /// Which of the first faces given no stage may remove (a tile: the final faces of earlier
+    /// tiles and the competitors it accepted, which other tiles decide).
+    pub keep: Option<&'a [bool]>,
     /// Vertices whose faces are all known, the only ones that measure a loop (see
     /// [`classify_loop`]); `None`: all.
     pub measured: Option<&'a [bool]>,
@@ -260,37 +263,6 @@ pub fn geometric(
     }
 }
 
-/// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
-/// than `max_hole` (by loop index); `measured` as in [`classify_loop`].
-pub fn long_loops(
-    vertices: &[[f64; 3]],
-    faces: &[[u32; 3]],
-    index: &PointIndex,
-    max_hole: usize,
-    copts: &CrackOptions,
-    measured: Option<&[bool]>,
-) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
-    let nv = vertices.len();
-    let mut used = vec![false; nv];
-    for t in faces {
-        for &v in t {
-            if let Some(u) = used.get_mut(v as usize) {
-                *u = true;
-            }
-        }
-    }
-    let boundary = Boundary::new(vertices, boundary_loops(nv, faces), max_hole);
-    let long = (0..boundary.loops.len())
-        .map(|l| {
-            (
-                l,
-                classify_loop(vertices, index, &used, &boundary, l, copts, measured),
-            )
-        })
-        .collect();
-    (boundary, used, long)
-}
-
 /// Crack stage, first half: the cracks zipped, then proposals across them (wider radius: up
 /// to the crack width) seeded at their vertices and the open points around them; in up to
 /// `crack_rounds` rounds (what one round leaves is measured again). `stats.long_loops` and
@@ -318,9 +290,26 @@ pub fn cut_cracks(
         }
     }
     tags.resize(faces.len(), GEOMETRIC);
+    // with orientation groups, erosion needs to know which faces stay (`keep`)
+    let mut marks = match (scope.groups, scope.keep) {
+        (Some(g), Some(k)) => Some(Marks {
+            groups: g.to_vec(),
+            keep: k.to_vec(),
+        }),
+        _ => None,
+    };
     for _ in 0..opts.erode_rounds {
         if !erode_cracks(
-            vertices, faces, tags, index, max_hole, opts, mopts, stats, scope,
+            vertices,
+            faces,
+            tags,
+            index,
+            max_hole,
+            opts,
+            mopts,
+            stats,
+            scope,
+            marks.as_mut(),
         ) {
             break;
         }
@@ -351,7 +340,8 @@ fn boundary_edge_count(faces: &[[u32; 3]]) -> usize {
 /// faces around the crack are removed and the region is triangulated again from scratch by
 /// proposals and the zipper. Kept only when the crack's boundary shrinks; returns whether it
 /// was kept. Faces removed come off the face list (and `tags`, the source of each face, in
-/// step; new faces are tagged [`GEOMETRIC`]).
+/// step; new faces are tagged [`GEOMETRIC`]). With orientation groups (a tile) it runs only
+/// when `scope.keep` says which faces must stay; groups and keep marks follow the removals.
 #[allow(clippy::too_many_arguments)]
 fn erode_cracks(
     vertices: &[[f64; 3]],
@@ -363,9 +353,10 @@ fn erode_cracks(
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
     scope: Scope,
+    marks: Option<&mut Marks>,
 ) -> bool {
     let nv = vertices.len();
-    if scope.groups.is_some() {
+    if scope.groups.is_some() != marks.is_some() {
         return false;
     }
     let (boundary, _, loops) = long_loops(
@@ -390,19 +381,42 @@ fn erode_cracks(
     let saved = (faces.clone(), tags.clone(), stats.clone());
     let b0 = boundary_edge_count(faces);
     let n_before = faces.len();
+    let mut marks = marks;
+    let kept: Vec<bool> = (0..faces.len())
+        .map(|f| {
+            marks
+                .as_deref()
+                .and_then(|m| m.keep.get(f))
+                .copied()
+                .unwrap_or(false)
+        })
+        .collect();
     let mut alive: Vec<bool> = faces
         .iter()
-        .map(|t| !t.iter().any(|&v| on_crack[v as usize]))
+        .zip(&kept)
+        .map(|(t, &k)| k || !t.iter().any(|&v| on_crack[v as usize]))
         .collect();
-    // removing faces can pinch a vertex: keep its largest fan
+    // removing faces can pinch a vertex: keep its largest fan (and the faces that must stay)
     let rank: Vec<u32> = (0..faces.len() as u32).collect();
     let dead: Vec<[u32; 3]> = faces
         .iter()
         .zip(&alive)
         .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
         .collect();
-    super::manifold::enforce_manifold(nv, &dead, &rank, &mut alive);
+    super::manifold::enforce_manifold_keep(nv, &dead, &rank, &mut alive, &kept);
+    let saved_marks = marks.as_ref().map(|m| (m.groups.clone(), m.keep.clone()));
+    if let Some(m) = marks.as_deref_mut() {
+        m.groups.resize(n_before, u32::MAX);
+        m.keep.resize(n_before, false);
+        retain_by(&mut m.groups, &alive);
+        retain_by(&mut m.keep, &alive);
+    }
     retain_alive(faces, tags, &alive);
+    let scope = Scope {
+        groups: marks.as_deref().map(|m| m.groups.as_slice()),
+        keep: marks.as_deref().map(|m| m.keep.as_slice()),
+        ..scope
+    };
     let removed = n_before - faces.len();
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
@@ -443,8 +457,18 @@ fn erode_cracks(
         true
     } else {
         (*faces, *tags, *stats) = saved;
+        if let (Some(m), Some((g, k))) = (marks, saved_marks) {
+            (m.groups, m.keep) = (g, k);
+        }
         false
     }
+}
+
+/// A tile's marks on the faces it gives the completion (see [`Scope::groups`] and
+/// [`Scope::keep`]), carried through the erosion rounds as faces come and go.
+struct Marks {
+    groups: Vec<u32>,
+    keep: Vec<bool>,
 }
 
 /// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.
@@ -512,8 +536,12 @@ fn cut_cracks_once(
 
 /// Keeps the faces (and their per-face tags) whose `alive` entry is set.
 pub(crate) fn retain_alive<T, U>(faces: &mut Vec<T>, tags: &mut Vec<U>, alive: &[bool]) {
+    retain_by(faces, alive);
+    retain_by(tags, alive);
+}
+
+/// Keeps the entries whose `alive` entry is set.
+fn retain_by<T>(v: &mut Vec<T>, alive: &[bool]) {
     let mut keep = alive.iter();
-    faces.retain(|_| *keep.next().unwrap_or(&false));
-    let mut keep = alive.iter();
-    tags.retain(|_| *keep.next().unwrap_or(&false));
+    v.retain(|_| *keep.next().unwrap_or(&false));
 }

@@ -22,10 +22,79 @@
 //! near-planar (at most `max_planarity`), since ear clipping needs one normal for the loop.
 
 use super::geom::{point, triangle_quality};
+use super::holes::{boundary_loops, fill_holes_where, HoleOptions, HoleStats};
 use super::proposals::{circumradius, PointIndex};
 use super::topo::{fx_map_with_capacity, FxMap};
 use super::Candidate;
 use glam::DVec3;
+
+/// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
+/// than `max_hole` (by loop index); `measured` as in [`classify_loop`].
+pub fn long_loops(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    index: &PointIndex,
+    max_hole: usize,
+    copts: &CrackOptions,
+    measured: Option<&[bool]>,
+) -> (Boundary, Vec<bool>, Vec<(usize, LoopGeometry)>) {
+    let nv = vertices.len();
+    let mut used = vec![false; nv];
+    for t in faces {
+        for &v in t {
+            if let Some(u) = used.get_mut(v as usize) {
+                *u = true;
+            }
+        }
+    }
+    let boundary = Boundary::new(vertices, boundary_loops(nv, faces), max_hole);
+    let long = (0..boundary.loops.len())
+        .map(|l| {
+            (
+                l,
+                classify_loop(vertices, index, &used, &boundary, l, copts, measured),
+            )
+        })
+        .collect();
+    (boundary, used, long)
+}
+
+/// Hole filling of what is left of the cracks, whatever its length: the loops of `faces`
+/// longer than `hopts.max_hole` that are cracks and near-planar (one normal fits them, as ear
+/// clipping needs), and that `allow` accepts (a tile: only loops whose vertices are settled);
+/// `measured` as in [`classify_loop`]. The in-memory assembly and each tile close cracks
+/// through this one rule.
+pub fn fill_crack_holes(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    index: &PointIndex,
+    hopts: &HoleOptions,
+    copts: &CrackOptions,
+    measured: Option<&[bool]>,
+    allow: impl Fn(&[u32]) -> bool,
+) -> HoleStats {
+    let (boundary, _, long) = long_loops(vertices, faces, index, hopts.max_hole, copts, measured);
+    // each closable loop named by its smallest vertex (loops of a manifold mesh share none)
+    let mut closable: Vec<u32> = long
+        .into_iter()
+        .filter(|(_, g)| g.crack && g.planarity <= copts.max_planarity)
+        .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
+        .collect();
+    if closable.is_empty() {
+        return HoleStats::default();
+    }
+    closable.sort_unstable();
+    let all = HoleOptions {
+        max_hole: usize::MAX,
+        ..hopts.clone()
+    };
+    fill_holes_where(vertices, faces, &all, |lp| {
+        lp.iter()
+            .min()
+            .is_some_and(|v| closable.binary_search(v).is_ok())
+            && allow(lp)
+    })
+}
 
 /// Options of [`classify_loop`].
 #[derive(Debug, Clone, PartialEq)]

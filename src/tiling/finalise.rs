@@ -9,9 +9,9 @@
 //! 3. [`select`]: manifold selection around the fixed faces, windings free across fragments
 //!    (see `fragments`), each new face given its component's fragment.
 //! 4. [`complete_owned`]: the in-memory completion stages (`mesh::complete`: second chance,
-//!    geometric proposals, crack cuts) over the tile's neighbourhood, the fixed faces and the
-//!    competitors the selection accepted taken as they are, their fragment roots as orientation
-//!    groups; only triangles whose vertices' stars are complete and that the tile owns (owner
+//!    geometric proposals, crack cuts and crack erosion) over the tile's neighbourhood, the
+//!    fixed faces and the competitors the selection accepted taken as they are (erosion
+//!    removes only the tile's own new faces), their fragment roots as orientation groups; only triangles whose vertices' stars are complete and that the tile owns (owner
 //!    rule of `route`) or whose vertices are all settled (see 5) are added.
 //! 5. [`fill_settled_holes`]: hole filling over fixed and new faces, only of loops whose
 //!    vertices are *settled* (no pending triangle touches them and every tile that could add
@@ -28,10 +28,9 @@ use super::options::EngineOptions;
 use super::plan::TilePlan;
 use super::route::{carry_lost, Routing};
 use super::tile_soup::TileSoup;
-use crate::mesh::complete::{
-    cut_cracks, geometric, long_loops, second_chance, CompleteStats, Scope,
-};
+use crate::mesh::complete::{cut_cracks, geometric, second_chance, CompleteStats, Scope};
 use crate::mesh::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
+use crate::mesh::cracks::fill_crack_holes;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
@@ -293,8 +292,9 @@ fn orientation_groups(sel: &Selection, frags: &mut Fragments) -> Vec<u32> {
 
 /// The completion stages of the in-memory assembly (`mesh::complete`) on the tile's
 /// neighbourhood: second chance (the tile's own cells below the threshold), geometric
-/// proposals and crack cuts (erosion, which removes faces, is left out). The fixed faces and
-/// the competitors the selection accepted are the mesh they grow. Offered: the triangles the
+/// proposals, crack cuts and crack erosion, which may remove and remesh the tile's own new
+/// faces around a crack. The fixed faces and the competitors the selection accepted are the
+/// mesh they grow and stay as they are. Offered: the triangles the
 /// tile owns (smallest vertex in the tile) with every vertex's star complete, and any other
 /// one whose three vertices are settled (see [`settled`]: no later selection can add a face
 /// there, so it preempts no candidate, and no later tile can offer it without seeing it as
@@ -333,7 +333,13 @@ fn complete_owned(
     let mut faces = sel.faces.clone();
     faces.extend_from_slice(&sel.won_tris);
     let n0 = faces.len();
+    let given = faces.clone();
     let groups = orientation_groups(sel, frags);
+    // crack erosion may remove the tile's own new faces, never the fixed ones nor the
+    // competitors (their tiles decide them)
+    let keep: Vec<bool> = (0..n0)
+        .map(|f| f < sel.n_fixed || f >= sel.faces.len())
+        .collect();
     let measured: Vec<bool> = (0..lv.len() as u32)
         .map(|l| settled(ctx, local, routing, l))
         .collect();
@@ -341,41 +347,80 @@ fn complete_owned(
         accept: Some(&owned),
         groups: Some(&groups),
         measured: Some(&measured),
+        keep: Some(&keep),
     };
     let st = &mut counts.complete;
     if !local.low.is_empty() {
         second_chance(lv, &mut faces, local.low.clone(), &mopts, st, scope);
     }
-    let n_second = faces.len();
+    let mut second: Vec<[u32; 3]> = faces[n0..].iter().map(|&t| sorted(t)).collect();
+    second.sort_unstable();
     if c.proposals || c.close_cracks {
         let index = PointIndex::new(lv);
         if c.proposals {
             geometric(lv, &mut faces, &index, a.max_hole, c, &mopts, st, scope);
         }
         if c.close_cracks {
-            let copts = crate::mesh::CompleteOptions {
-                erode_rounds: 0,
-                ..c.clone()
-            };
             let mut tags = vec![0u8; faces.len()];
             cut_cracks(
-                lv, &mut faces, &mut tags, &index, a.max_hole, &copts, &mopts, st, scope,
+                lv, &mut faces, &mut tags, &index, a.max_hole, c, &mopts, st, scope,
             );
         }
     }
+    let (alive, n_kept) = survivors(&given, &faces);
+    debug_assert!(
+        alive[sel.faces.len()..].iter().all(|&a| a),
+        "competitors stay"
+    );
+    drop_eroded(sel, &alive);
     let n_sel = sel.faces.len();
-    sel.faces.extend_from_slice(&faces[n0..]);
-    sel.tags.extend((n0..faces.len()).map(|f| {
-        if f < n_second {
-            SECOND_CHANCE
-        } else {
-            GEOMETRIC
-        }
-    }));
+    for &t in &faces[n_kept..] {
+        sel.faces.push(t);
+        let first = second.binary_search(&sorted(t)).is_ok();
+        sel.tags.push(if first { SECOND_CHANCE } else { GEOMETRIC });
+    }
     orient_added(&mut sel.faces, n_sel);
     // their fragments are tied to their neighbours' by the shared edges (hole filling)
     sel.frags
         .extend((n_sel..sel.faces.len()).map(|_| frags.add()));
+}
+
+/// The vertices of `t` in ascending order (the key of a triangle whatever its winding).
+fn sorted(mut t: [u32; 3]) -> [u32; 3] {
+    t.sort_unstable();
+    t
+}
+
+/// Which of the `given` faces (the first ones handed to the completion) are still there in
+/// `after`, the faces it returns: erosion removes some and appends what it meshes again at
+/// the end, so the survivors come first, in their order. A given triangle that erosion took
+/// out and meshed again counts as new (its winding follows its new neighbours).
+fn survivors(given: &[[u32; 3]], after: &[[u32; 3]]) -> (Vec<bool>, usize) {
+    let mut alive = vec![false; given.len()];
+    let (mut i, mut j) = (0, 0);
+    while i < after.len() {
+        let k = sorted(after[i]);
+        while j < given.len() && sorted(given[j]) != k {
+            j += 1;
+        }
+        if j == given.len() {
+            break;
+        }
+        alive[j] = true;
+        (i, j) = (i + 1, j + 1);
+    }
+    (alive, i)
+}
+
+/// Drops from `sel` its new faces that `alive` (see [`survivors`]) marks as gone.
+fn drop_eroded(sel: &mut Selection, alive: &[bool]) {
+    let alive = &alive[..sel.faces.len()];
+    let mut keep = alive.iter();
+    sel.frags.retain(|_| *keep.next().unwrap_or(&true));
+    let mut keep = alive.iter();
+    sel.tags.retain(|_| *keep.next().unwrap_or(&true));
+    let mut keep = alive.iter();
+    sel.faces.retain(|_| *keep.next().unwrap_or(&true));
 }
 
 /// Closes holes over the fixed and new faces whose loops are settled and complete; the fills
@@ -404,32 +449,15 @@ fn fill_settled_holes(
         let measured: Vec<bool> = (0..lv.len() as u32)
             .map(|l| settled(ctx, local, routing, l))
             .collect();
-        let (boundary, _, long) = long_loops(
+        counts.crack_holes = fill_crack_holes(
             lv,
-            &sel.faces,
+            &mut sel.faces,
             &index,
-            hopts.max_hole,
+            &hopts,
             &c.crack,
             Some(&measured),
+            all_settled,
         );
-        let mut closable: Vec<u32> = long
-            .into_iter()
-            .filter(|(_, g)| g.crack && g.planarity <= c.crack.max_planarity)
-            .filter_map(|(l, _)| boundary.loops[l].iter().min().copied())
-            .collect();
-        closable.sort_unstable();
-        if !closable.is_empty() {
-            let all = HoleOptions {
-                max_hole: usize::MAX,
-                ..hopts.clone()
-            };
-            counts.crack_holes = fill_holes_where(lv, &mut sel.faces, &all, |lp| {
-                lp.iter()
-                    .min()
-                    .is_some_and(|v| closable.binary_search(v).is_ok())
-                    && all_settled(lp)
-            });
-        }
     }
     orient_added(&mut sel.faces, n_sel);
     sel.tags.resize(sel.faces.len(), HOLE_FILLING);
