@@ -299,12 +299,23 @@ fn open_cap_keeps_its_rim() {
 }
 
 fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
+    let (rep, ts) = tiled_sphere_of(opts, 4000, 800);
+    (rep, ts.tiling.tiles)
+}
+
+/// The white-noise sphere of `n` points meshed in tiles of `tile_points`, checked: manifold,
+/// consistently wound, no winding conflict, each face once, sources adding up.
+fn tiled_sphere_of(
+    opts: &MeshOptions,
+    n: usize,
+    tile_points: usize,
+) -> (circmesh::mesh::MeshReport, circmesh::TiledSummary) {
     use circmesh::{mesh_tiled, TileOptions};
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
-    let cloud = sphere_white_noise(4000, 21);
+    let cloud = sphere_white_noise(n, 21);
     let dir = tempfile::tempdir().unwrap();
     let topts = TileOptions {
-        tile_points: 800,
+        tile_points,
         stream_dir: Some(dir.path().join("tiles")),
         ..Default::default()
     };
@@ -332,10 +343,27 @@ fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
         })
         .collect();
     keys.sort_unstable();
-    let n = keys.len();
+    let nk = keys.len();
     keys.dedup();
-    assert_eq!(keys.len(), n);
-    (rt, ts.tiling.tiles)
+    assert_eq!(keys.len(), nk);
+    (rt, ts)
+}
+
+/// Tiles erode cracks as the in-memory assembly does: around the cracks a tile measures, its
+/// own new faces are removed and the region meshed again. A triangle removed and meshed
+/// again winds with its new neighbours, so windings tied across tiles are never contradicted
+/// (`tiled_sphere_of` asserts no conflict and no inconsistent edge: this sphere in eight
+/// tiles left 8 inconsistent edges when such a triangle kept its old winding).
+#[test]
+fn tiles_erode_cracks_and_keep_windings() {
+    let (rep, ts) = tiled_sphere_of(&v1_options(true), 12_000, 2400);
+    let c = &ts.tiling.complete;
+    eprintln!(
+        "white-noise sphere 12k, {} tiles: eroded {}, boundary edges {}",
+        ts.tiling.tiles, c.eroded_faces, rep.boundary_edges
+    );
+    assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
+    assert!(c.eroded_faces > 0, "{c:?}");
 }
 
 /// Tiled runs run the completion stages too (issue 12, "Seams"): the white-noise sphere meshed
@@ -364,8 +392,9 @@ fn tiled_white_noise_sphere_is_finished() {
 }
 
 /// The target of issue 12 for seams: a tiled mesh has no more boundary edges than the
-/// in-memory mesh, +0.1 % of the edges. Not met yet (see bench/results/cracks.md, "Tiled
-/// runs"); run with `--ignored`.
+/// in-memory mesh, +0.1 % of the edges. Not met yet: the extra boundary lies on crack loops
+/// that run through several tiles, which no tile sees whole (see bench/results/cracks.md,
+/// "Where the tiled boundary lies"); run with `--ignored`.
 #[test]
 #[ignore]
 fn tiled_white_noise_sphere_matches_in_memory() {
