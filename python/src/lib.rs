@@ -6,6 +6,7 @@
 mod convert;
 mod detached;
 mod errors;
+mod steps;
 
 use circmesh::detect::backend::{Backend, BackendChoice, BackendOptions};
 use circmesh::mesh::Mesh;
@@ -20,12 +21,12 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 /// The options `mesh` and `mesh_file` share, as the CLI's flags of the same names.
-struct Common {
+pub(crate) struct Common {
     threshold: Option<f32>,
     max_hole: usize,
     tile_points: Option<u64>,
     backend: BackendChoice,
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     model: Option<PathBuf>,
     progress: bool,
     drop_invalid: bool,
@@ -34,7 +35,7 @@ struct Common {
 
 impl Common {
     #[allow(clippy::too_many_arguments)]
-    fn new(
+    pub(crate) fn new(
         threshold: Option<f32>,
         max_hole: usize,
         tile_points: Option<u64>,
@@ -78,7 +79,7 @@ impl Common {
         })
     }
 
-    fn run_options(&self) -> RunOptions {
+    pub(crate) fn run_options(&self) -> RunOptions {
         let mut mesh = MeshOptions {
             threshold: self.threshold,
             drop_invalid: self.drop_invalid,
@@ -95,7 +96,7 @@ impl Common {
         opts
     }
 
-    fn progress(&self) -> Progress {
+    pub(crate) fn progress(&self) -> Progress {
         if self.progress {
             Progress::new(Verbosity::Normal)
         } else {
@@ -105,7 +106,7 @@ impl Common {
 
     /// Loads the model and sets up the backend (on the worker thread: a GPU probe takes time);
     /// the backend's warnings are collected for Python's `warnings`.
-    fn backend(&self, warnings: &Arc<Mutex<Vec<String>>>) -> PyResult<Backend> {
+    pub(crate) fn backend(&self, warnings: &Arc<Mutex<Vec<String>>>) -> PyResult<Backend> {
         let model = load_or_shipped(self.model.as_deref()).map_err(|e| errors::model_error(&e))?;
         let sink = Arc::clone(warnings);
         let warn = move |w: &str| {
@@ -132,7 +133,7 @@ impl Common {
 }
 
 /// Emits the backend's warnings (a GPU that could not be used, a fallback to the CPU).
-fn emit_warnings(py: Python<'_>, warnings: &Mutex<Vec<String>>) -> PyResult<()> {
+pub(crate) fn emit_warnings(py: Python<'_>, warnings: &Mutex<Vec<String>>) -> PyResult<()> {
     let category = py.get_type::<pyo3::exceptions::PyRuntimeWarning>();
     for w in warnings.lock().unwrap_or_else(|e| e.into_inner()).drain(..) {
         let msg = std::ffi::CString::new(format!("circmesh: {w}")).unwrap_or_default();
@@ -347,5 +348,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mesh_file, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(info, m)?)?;
+    steps::register(m)?;
     Ok(())
 }

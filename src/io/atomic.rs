@@ -118,8 +118,8 @@ fn keep_mode_and_owner(file: &File, old: Option<&std::fs::Metadata>) -> io::Resu
     }
 }
 
-/// Makes a rename in `dir` durable.
-fn sync_dir(dir: &Path) -> io::Result<()> {
+/// Makes a rename in `dir` durable (also a directory renamed into place whole).
+pub fn sync_dir(dir: &Path) -> io::Result<()> {
     #[cfg(unix)]
     {
         File::open(dir)?.sync_all()

@@ -97,7 +97,7 @@ pub fn run(
     let relations = Relations::new(plan, &halos);
     times.add("halo", t.elapsed().as_secs_f64());
     let mut sweep = Sweep::new(plan, &halos, &relations);
-    for ti in 0..plan.tiles.len() {
+    'sweep: for ti in 0..plan.tiles.len() {
         sweep.detect(ti, source, params, eo, times, hooks)?;
         while let Some(tf) = sweep.next_ready() {
             if eo.cancelled() {
@@ -105,6 +105,9 @@ pub fn run(
             }
             sweep.finalise(tf, eo, times, hooks)?;
             sweep.release(tf, hooks)?;
+            if hooks.stop_after(tf) {
+                break 'sweep;
+            }
         }
     }
     sweep.stats.winding_conflicts = sweep.frags.conflicts;
@@ -314,7 +317,7 @@ impl<'a> Sweep<'a> {
 
 /// Detects the owned points of tile `ti` with their halo: candidates in global indices, and
 /// how many owned points went through the detector.
-fn detect_tile(
+pub(crate) fn detect_tile(
     plan: &TilePlan,
     source: &mut dyn TileSource,
     ti: usize,

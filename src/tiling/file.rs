@@ -2,22 +2,21 @@
 //! box and the per-cell counts, pass 2 spills each tile's points to a temporary file), tiled
 //! meshing from the spill files, and a streaming writer (faces go to a temporary file as tiles
 //! are finalised; the output is then written from a third pass over the input plus that file).
-//! Clouds of at most `TileOptions::spill_above` points are read into memory instead.
+//! Clouds of at most `TileOptions::spill_above` points are read into memory instead. The
+//! passes before meshing are `ingest`'s (shared with the run-directory steps).
 
 use super::budget;
 use super::engine;
-use super::grid::Grid;
 use super::hooks::TileResult;
 use super::identity::{check_unchanged, run_key, PointDigest};
+use super::ingest;
 use super::memory::mesh_tiled_claimed;
-use super::options::{target_cells, EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
-use super::plan::{check_tiles_fit, TilePlan};
+use super::options::{EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
+use super::plan::check_tiles_fit;
 use super::run_hooks::RunHooks;
 use super::spill::SpillWriter;
 use super::stream_dir::StreamDir;
 use super::summary::TiledSummary;
-use crate::cloud::outliers::{FarLimit, StreamSample};
-use crate::cloud::{Bbox, CloudError};
 use crate::detect::Detector;
 use crate::io::{self, MeshLayout, OutputError};
 use crate::mesh::check_faces_streamed;
@@ -26,34 +25,6 @@ use crate::progress::{Progress, StageTimes};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 use std::time::Instant;
-
-/// A pass counting the far outliers beyond `limit`: their number, the first one's index, and
-/// the bounding box of the other finite points.
-fn far_outliers(
-    input: &Path,
-    limit: &FarLimit,
-    digest: &PointDigest,
-) -> Result<(usize, usize, Option<Bbox>), MeshError> {
-    let (mut count, mut first, mut i) = (0usize, 0usize, 0usize);
-    let mut again = PointDigest::default();
-    let mut rest: Option<Bbox> = None;
-    io::stream_points(input, &mut |chunk| {
-        again.update(chunk);
-        for p in chunk {
-            if p.iter().all(|c| c.is_finite()) {
-                if limit.is_far(p) {
-                    first = if count == 0 { i } else { first };
-                    count += 1;
-                } else {
-                    Bbox::grow(&mut rest, p);
-                }
-            }
-            i += 1;
-        }
-    })?;
-    check_unchanged(input, digest, &again)?;
-    Ok((count, first, rest))
-}
 
 /// Meshes `input` into `output` tile by tile with bounded memory (see the module docs).
 pub fn mesh_file_tiled(
@@ -68,35 +39,10 @@ pub fn mesh_file_tiled(
     let claim = StreamDir::claim_for_run(topts.stream_dir.as_deref(), Some(input), Some(output))?;
     // pass 1a: count, bounding box, non-finite points
     let t = Instant::now();
-    let mut n = 0u64;
-    let mut bbox: Option<Bbox> = None;
-    let mut non_finite = 0usize;
-    let mut first_non_finite = None;
-    let mut exact_in_f32 = true;
-    let mut digest = PointDigest::default();
-    let mut sample = StreamSample::default();
-    io::stream_points(input, &mut |chunk| {
-        digest.update(chunk);
-        for p in chunk {
-            if p.iter().all(|c| c.is_finite()) {
-                sample.push(p);
-                Bbox::grow(&mut bbox, p);
-                exact_in_f32 &= p.iter().all(|&c| io::exact_in_f32(c));
-            } else {
-                non_finite += 1;
-                first_non_finite.get_or_insert(n as usize);
-            }
-            n += 1;
-        }
-    })?;
+    let scan = ingest::scan(input)?;
+    let n = scan.n;
     let k = detector.model().config.k;
-    if let (false, Some(first)) = (opts.drop_invalid, first_non_finite) {
-        return Err(CloudError::NonFinite {
-            count: non_finite,
-            first,
-        }
-        .into());
-    }
+    ingest::check_finite(&scan, opts)?;
     // the memory budget decides the tile size and whether to spill
     let budgeted;
     let topts = match topts.max_memory {
@@ -117,44 +63,13 @@ pub fn mesh_file_tiled(
         None => topts,
     };
     let spilled = n as usize > topts.spill_above;
-    // far outliers: in memory the cloud's validation handles them; here they would stretch
-    // the grid, so they are refused, or dropped from pass 1b on (bbox of the rest)
-    let mut far = None;
-    if let (true, Some(limit), Some(b)) = (spilled, sample.far_limit(), &bbox) {
-        if !limit.contains(b) {
-            let (count, first, rest) = far_outliers(input, &limit, &digest)?;
-            if count > 0 && !opts.drop_outliers {
-                return Err(CloudError::FarOutliers {
-                    count,
-                    first,
-                    factor: crate::cloud::outliers::FAR_FACTOR,
-                }
-                .into());
-            }
-            far = Some((limit, count));
-            bbox = rest;
-        }
-    }
-    let is_far = |p: &[f64; 3]| far.is_some_and(|(l, _)| l.is_far(p));
-    let usable_max = n as usize - non_finite - far.map_or(0, |f| f.1);
-    let Some(bbox) = bbox.filter(|_| usable_max > k) else {
-        return Err(CloudError::TooFewPoints {
-            needed: k + 1,
-            got: usable_max,
-        }
-        .into());
-    };
-    crate::cloud::check_tiled_scale(&bbox)?;
-    if n > u32::MAX as u64 {
-        return Err(MeshError::Tiling(format!(
-            "{n} points exceed the u32 index range"
-        )));
-    }
-    if (n as usize) <= topts.spill_above {
+    let kept = ingest::far_outliers_and_checks(input, &scan, k, opts, spilled)?;
+    let digest = &scan.digest;
+    if !spilled {
         // small: in memory
         times.add("read", t.elapsed().as_secs_f64());
         let cloud = io::read_points(input)?;
-        check_unchanged(input, &digest, &PointDigest::of(&cloud.points))?;
+        check_unchanged(input, digest, &PointDigest::of(&cloud.points))?;
         let (mesh, mut summary) =
             mesh_tiled_claimed(&cloud, detector, opts, topts, claim, progress)?;
         let t = Instant::now();
@@ -164,49 +79,19 @@ pub fn mesh_file_tiled(
         return Ok(summary);
     }
     // pass 1b: per-cell counts
-    let grid = Grid::new(&bbox, target_cells(n as usize));
-    let mut counts = vec![0u32; grid.n_cells()];
-    let mut again = PointDigest::default();
-    io::stream_points(input, &mut |chunk| {
-        again.update(chunk);
-        for p in chunk
-            .iter()
-            .filter(|p| p.iter().all(|c| c.is_finite()) && !is_far(p))
-        {
-            counts[grid.cell_index(p)] += 1;
-        }
-    })?;
-    check_unchanged(input, &digest, &again)?;
-    let plan = TilePlan::new(grid, &counts, topts.tile_points.max(1));
-    drop(counts);
+    let plan = ingest::plan_pass(input, &scan, &kept, topts.tile_points)?;
     check_tiles_fit(&plan, topts)?;
     times.add("read", t.elapsed().as_secs_f64());
     // pass 2: spill
     let t = Instant::now();
-    let mut spill = SpillWriter::new(&plan, topts.spill_dir.as_deref())
+    let spill = SpillWriter::new(&plan, topts.spill_dir.as_deref())
         .map_err(|e| MeshError::Tiling(format!("creating spill files: {e}")))?;
-    let mut gid = 0u32;
-    let mut spill_err = None;
-    let mut again = PointDigest::default();
-    io::stream_points(input, &mut |chunk| {
-        again.update(chunk);
-        for p in chunk {
-            if spill_err.is_none() && !is_far(p) {
-                if let Err(e) = spill.push(&plan.grid, gid, p) {
-                    spill_err = Some(e);
-                }
-            }
-            gid += 1;
-        }
-    })?;
-    if let Some(e) = spill_err {
-        return Err(MeshError::Tiling(format!("writing spill files: {e}")));
-    }
-    check_unchanged(input, &digest, &again)?;
-    let mut source = spill
-        .finish()
-        .map_err(|e| MeshError::Tiling(format!("writing spill files: {e}")))?;
+    let far = kept.far.as_ref().map(|f| &f.0);
+    let (mut source, again) = ingest::spill_pass(input, &plan, far, spill)?;
+    check_unchanged(input, digest, &again)?;
     times.add("spill", t.elapsed().as_secs_f64());
+    let usable_max = kept.usable_max;
+    let exact_in_f32 = scan.exact_in_f32;
     // faces to a temporary file next to the output
     let out_dir = match output.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -227,7 +112,7 @@ pub fn mesh_file_tiled(
     let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
     let mut n_faces = 0u64;
     let eo = EngineOptions::new(detector, opts, progress);
-    let key = run_key(&digest, detector, opts, topts);
+    let key = run_key(digest, detector, opts, topts);
     let (stats, flips, usable) = {
         // 16 bytes per face: 3 indices, then the winding fragment
         let mut sink = |r: &TileResult| -> std::io::Result<()> {
@@ -254,7 +139,7 @@ pub fn mesh_file_tiled(
     write_streamed(
         input,
         (output, topts.output_ascii),
-        &digest,
+        digest,
         exact_in_f32,
         faces_tmp.path(),
         n_faces,
@@ -280,7 +165,7 @@ pub fn mesh_file_tiled(
 }
 
 /// One record of the faces file, wound by its fragment's final flip.
-fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
+pub(crate) fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
     let mut rec = [0u8; 16];
     r.read_exact(&mut rec)?;
     let w: [u32; 4] =
@@ -295,7 +180,7 @@ fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
 /// Writes the final mesh through the one mesh writer (atomic, format by extension): vertices
 /// streamed from a pass over `input`, faces from the faces file, wound by their fragment's flip.
 /// Memory stays bounded: neither is held whole.
-fn write_streamed(
+pub(crate) fn write_streamed(
     input: &Path,
     (output, ascii): (&Path, bool),
     digest: &PointDigest,

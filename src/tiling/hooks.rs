@@ -53,6 +53,11 @@ pub trait Hooks {
     fn saved_final(&mut self, _tile: usize) -> std::io::Result<Option<FinalRecord>> {
         Ok(None)
     }
+    /// Whether the run ends right after tile `tile` was finalised (a run-directory step
+    /// finalises one tile and stops).
+    fn stop_after(&mut self, _tile: usize) -> bool {
+        false
+    }
     /// A tile's detection is no longer needed (every tile that owns its candidates is final).
     fn detection_consumed(&mut self, _tile: usize) -> std::io::Result<()> {
         Ok(())

@@ -81,10 +81,20 @@ pub(crate) fn run_key(
     opts: &MeshOptions,
     topts: &TileOptions,
 ) -> String {
+    run_key_of(&input.summary(), detector, opts, topts)
+}
+
+/// [`run_key`] from the points' [`PointDigest::summary`] (as a run directory stores it).
+pub(crate) fn run_key_of(
+    points: &str,
+    detector: &dyn Detector,
+    opts: &MeshOptions,
+    topts: &TileOptions,
+) -> String {
     let text = format!(
         "points {} model {} threshold {:?} second_chance {:?} assemble {:?} drop_invalid {} \
          drop_outliers {} tile_points {}",
-        input.summary(),
+        points,
         model_digest(detector.model()).to_hex(),
         opts.threshold,
         opts.second_chance,
@@ -108,6 +118,22 @@ pub(crate) fn check_unchanged(
     Err(MeshError::Input(crate::io::InputError::Changed {
         path: input.to_path_buf(),
         before: first.points(),
+        after: again.points(),
+    }))
+}
+
+/// [`check_unchanged`] against a stored [`PointDigest::summary`] of `points` points.
+pub(crate) fn check_unchanged_summary(
+    input: &Path,
+    (summary, points): (&str, u64),
+    again: &PointDigest,
+) -> Result<(), MeshError> {
+    if again.summary() == summary {
+        return Ok(());
+    }
+    Err(MeshError::Input(crate::io::InputError::Changed {
+        path: input.to_path_buf(),
+        before: points,
         after: again.points(),
     }))
 }

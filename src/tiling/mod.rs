@@ -11,7 +11,10 @@
 //! `fragments` (windings across tiles). Where points come from: `source`, `spill`; where
 //! results go: `hooks`, `run_hooks`, `stream` with `tile_file`, `checkpoint` and `stream_dir`
 //! (`--stream DIR`, `--resume`). Entries: `memory` ([`mesh_tiled`]) and `file`
-//! ([`mesh_file_tiled`]); `budget` is the cost model of `--max-memory`.
+//! ([`mesh_file_tiled`]), whose passes over the input are `ingest`'s; `budget` is the cost
+//! model of `--max-memory`. The same work as separate steps over one run directory, for
+//! distributed runs: `steps` ([`Steps`]) with `run_dir` (its files) and `schedule` (each
+//! step's exact dependencies).
 //!
 //! This file only declares and re-exports: submodules import from each other, never from here.
 
@@ -25,13 +28,17 @@ pub mod fragments;
 pub mod grid;
 pub mod hooks;
 pub mod identity;
+mod ingest;
 pub mod memory;
 pub mod options;
 pub mod plan;
 mod route;
 mod run_hooks;
+pub mod run_dir;
+pub mod schedule;
 pub mod source;
 pub mod spill;
+pub mod steps;
 pub mod stream;
 pub mod stream_dir;
 pub mod summary;
@@ -46,6 +53,7 @@ pub use memory::mesh_tiled;
 pub use options::{target_cells, EngineOptions, TileOptions};
 pub use plan::{plan_halo, TilePlan};
 pub use source::{HaloPoints, MemorySource, TileSource};
+pub use steps::{DetectOutcome, FinaliseOutcome, Steps, WriteOutcome};
 pub use stream::{Manifest, TileStreamer};
 pub use stream_dir::StreamDir;
 pub use summary::TiledSummary;

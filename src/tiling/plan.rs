@@ -28,6 +28,11 @@ pub struct TilePlan {
 impl TilePlan {
     pub fn new(grid: Grid, counts: &[u32], tile_points: usize) -> TilePlan {
         let tiles = plan_tiles(&grid, counts, tile_points);
+        TilePlan::of_tiles(grid, tiles)
+    }
+
+    /// The plan of tiles already chosen (read back from a run directory).
+    pub fn of_tiles(grid: Grid, tiles: Vec<TileBox>) -> TilePlan {
         let mut cell_tile = vec![u32::MAX; grid.n_cells()];
         for (t, tb) in tiles.iter().enumerate() {
             grid.for_each_cell(&tb.cells, |c| cell_tile[c] = t as u32);

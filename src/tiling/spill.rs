@@ -1,20 +1,47 @@
 //! Per-tile spill files: pass 2 of ingestion writes each point `(global index, x, y, z)` into
 //! the file of its tile, in a temporary directory removed when the source is dropped (also on
-//! error, and on Ctrl-C through crate::cleanup). A halo region is gathered by reading the files of the tiles it overlaps.
+//! error, and on Ctrl-C through crate::cleanup), or into a directory the caller keeps (the
+//! run directory of `steps`). A halo region is gathered by reading the files of the tiles it
+//! overlaps.
 
 use super::grid::{CellBox, Grid};
 use super::plan::TilePlan;
 use super::source::{HaloPoints, TileSource};
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
 
 const RECORD: usize = 4 + 3 * 8;
 
+/// Where the spill files are.
+enum SpillDir {
+    /// Removed when dropped; the guard registers it for removal on Ctrl-C (crate::cleanup)
+    /// and is dropped after it.
+    Temporary {
+        dir: tempfile::TempDir,
+        _guard: crate::cleanup::TempGuard,
+    },
+    /// The caller's.
+    Kept(PathBuf),
+}
+
+impl SpillDir {
+    fn path(&self) -> &Path {
+        match self {
+            SpillDir::Temporary { dir, .. } => dir.path(),
+            SpillDir::Kept(p) => p,
+        }
+    }
+}
+
+/// The spill file of tile `t` in `dir`.
+pub fn spill_file(dir: &Path, t: usize) -> PathBuf {
+    dir.join(format!("{t}.bin"))
+}
+
 /// Spill files of the tiles of a plan.
 pub struct SpillSource {
-    dir: tempfile::TempDir,
-    /// Registers `dir` for removal on Ctrl-C (crate::cleanup); dropped after it.
-    _guard: crate::cleanup::TempGuard,
+    dir: SpillDir,
     tile_cells: Vec<CellBox>,
     cell_tile: Vec<u32>,
     /// Spilled bytes in all.
@@ -37,20 +64,23 @@ impl SpillWriter {
             Some(d) => b.tempdir_in(d),
             None => b.tempdir(),
         })?;
+        SpillWriter::in_dir(plan, SpillDir::Temporary { dir, _guard: guard })
+    }
+
+    /// Spill files in `dir` (an existing, empty directory), which the caller keeps.
+    pub fn kept(plan: &TilePlan, dir: &Path) -> io::Result<SpillWriter> {
+        SpillWriter::in_dir(plan, SpillDir::Kept(dir.to_path_buf()))
+    }
+
+    fn in_dir(plan: &TilePlan, dir: SpillDir) -> io::Result<SpillWriter> {
         let writers = (0..plan.tiles.len())
             .map(|t| {
-                File::create(dir.path().join(format!("{t}.bin")))
+                File::create(spill_file(dir.path(), t))
                     .map(|f| BufWriter::with_capacity(1 << 16, f))
             })
             .collect::<io::Result<Vec<_>>>()?;
         Ok(SpillWriter {
-            source: SpillSource {
-                dir,
-                _guard: guard,
-                tile_cells: plan.tiles.iter().map(|t| t.cells).collect(),
-                cell_tile: plan.cell_tile.clone(),
-                bytes: 0,
-            },
+            source: SpillSource::in_dir(plan, dir),
             writers,
         })
     }
@@ -73,12 +103,33 @@ impl SpillWriter {
         self.writers[t as usize].write_all(&rec)
     }
 
-    pub fn finish(mut self) -> io::Result<SpillSource> {
-        for w in &mut self.writers {
-            w.flush()?;
+    /// Flushes the files (and syncs them when the directory is kept: it must outlive a
+    /// crash once the caller publishes it).
+    pub fn finish(self) -> io::Result<SpillSource> {
+        let kept = matches!(self.source.dir, SpillDir::Kept(_));
+        for w in self.writers {
+            let f = w.into_inner().map_err(|e| e.into_error())?;
+            if kept {
+                f.sync_all()?;
+            }
         }
-        drop(self.writers);
         Ok(self.source)
+    }
+}
+
+impl SpillSource {
+    fn in_dir(plan: &TilePlan, dir: SpillDir) -> SpillSource {
+        SpillSource {
+            dir,
+            tile_cells: plan.tiles.iter().map(|t| t.cells).collect(),
+            cell_tile: plan.cell_tile.clone(),
+            bytes: 0,
+        }
+    }
+
+    /// The spill files of `plan` that an earlier [`SpillWriter::kept`] wrote into `dir`.
+    pub fn open_kept(plan: &TilePlan, dir: &Path) -> SpillSource {
+        SpillSource::in_dir(plan, SpillDir::Kept(dir.to_path_buf()))
     }
 }
 
@@ -92,7 +143,7 @@ impl TileSource for SpillSource {
             }
             let inside = cells.lo.iter().zip(&b.lo).all(|(a, b)| a >= b)
                 && cells.hi.iter().zip(&b.hi).all(|(a, b)| a <= b);
-            let mut r = BufReader::new(File::open(self.dir.path().join(format!("{t}.bin")))?);
+            let mut r = BufReader::new(File::open(spill_file(self.dir.path(), t))?);
             loop {
                 let n = read_full(&mut r, &mut buf)?;
                 for rec in buf[..n - n % RECORD].chunks_exact(RECORD) {

@@ -45,4 +45,5 @@ mod stream_ownership;
 mod tiling_cli;
 mod tiling_resume;
 mod tiling_seams;
+mod tiling_steps;
 mod view;
