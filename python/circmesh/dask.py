@@ -26,6 +26,7 @@ circmesh` does not import them.
 from __future__ import annotations
 
 import os
+import time
 import uuid
 from typing import Any
 
@@ -34,26 +35,33 @@ from . import steps
 __all__ = ["mesh_file"]
 
 
+def _timed(fn: Any, *args: Any, **options: Any) -> dict[str, Any]:
+    t = time.perf_counter()
+    out = dict(fn(*args, **options))
+    out["step_seconds"] = time.perf_counter() - t
+    return out
+
+
 def _plan(input: str, run_dir: str, output: str, options: dict[str, Any]) -> dict[str, Any]:
-    return steps.plan(input, run_dir, output, **options)
+    return _timed(steps.plan, input, run_dir, output, **options)
 
 
 def _spill(input: str, run_dir: str, options: dict[str, Any], _plan: Any) -> dict[str, Any]:
-    return steps.spill(input, run_dir, **options)
+    return _timed(steps.spill, input, run_dir, **options)
 
 
 def _detect(run_dir: str, tile: int, options: dict[str, Any], _spill: Any) -> dict[str, Any]:
-    return steps.detect(run_dir, tile, **options)
+    return _timed(steps.detect, run_dir, tile, **options)
 
 
 def _finalise(run_dir: str, tile: int, options: dict[str, Any], *_needs: Any) -> dict[str, Any]:
-    return steps.finalise(run_dir, tile, **options)
+    return _timed(steps.finalise, run_dir, tile, **options)
 
 
 def _write(
     input: str, output: str, run_dir: str, options: dict[str, Any], _last: Any
 ) -> dict[str, Any]:
-    return steps.write(input, output, run_dir, **options)
+    return _timed(steps.write, input, output, run_dir, **options)
 
 
 def _distributed() -> Any:
@@ -99,7 +107,9 @@ def mesh_file(
 
     Returns the write step's summary (points, tiles, triangles, the mesh checks) with
     `resumed_detections` and `resumed_finalisations` (how many were already in `run_dir`)
-    and `processes` (how many worker processes ran detections and finalisations).
+    `processes` (how many worker processes ran detections and finalisations) and
+    `step_seconds` (plan, spill, write, and the sums over the tiles of detect and finalise:
+    plan, spill, finalise and write are the serial part).
     Errors are the steps' (ValueError for options and file contents, OSError for files).
     """
     distributed = _distributed()
@@ -147,4 +157,11 @@ def mesh_file(
     summary["resumed_detections"] = sum(1 for f in detect if f.result()["resumed"])
     summary["resumed_finalisations"] = sum(1 for f in final if f.result()["resumed"])
     summary["processes"] = len({f.result()["pid"] for f in [*detect, *final]})
+    summary["step_seconds"] = {
+        "plan": plan.result()["step_seconds"],
+        "spill": schedule["step_seconds"],
+        "detect": sum(f.result()["step_seconds"] for f in detect),
+        "finalise": sum(f.result()["step_seconds"] for f in final),
+        "write": summary["step_seconds"],
+    }
     return summary

@@ -92,18 +92,23 @@ impl StepArgs {
         work: impl FnOnce(&Steps) -> Result<T, circmesh::MeshError> + Send,
     ) -> PyResult<T> {
         let warnings = Arc::new(Mutex::new(Vec::new()));
-        let result = detached::run(py, self.common.progress(), self.common.threads, |progress| {
-            let backend = self.common.backend(&warnings)?;
-            let steps = Steps {
-                dir: RunDir::new(run_dir),
-                detector: backend.detector(),
-                mesh: &self.opts.mesh,
-                tiles: &self.opts.tiles,
-                progress,
-                pause_before_publish: std::env::var_os(PAUSE_ENV).map(PathBuf::from),
-            };
-            work(&steps).map_err(|e| errors::mesh_error(&e))
-        });
+        let result = detached::run(
+            py,
+            self.common.progress(),
+            self.common.threads,
+            |progress| {
+                let backend = self.common.backend(&warnings)?;
+                let steps = Steps {
+                    dir: RunDir::new(run_dir),
+                    detector: backend.detector(),
+                    mesh: &self.opts.mesh,
+                    tiles: &self.opts.tiles,
+                    progress,
+                    pause_before_publish: std::env::var_os(PAUSE_ENV).map(PathBuf::from),
+                };
+                work(&steps).map_err(|e| errors::mesh_error(&e))
+            },
+        );
         emit_warnings(py, &warnings)?;
         result
     }

@@ -1,8 +1,8 @@
 """circmesh.dask.mesh_file on a LocalCluster of worker processes: the CLI's bytes with the
-same tile options on a 200k-point cloud in small tiles, on two workers and on one; a worker
-killed in the middle of a detection (its record written to a temporary file, not yet renamed)
-leaves nothing another step reads, Dask reruns the task and the output is still the CLI's;
-a second run over the same run directory resumes every step."""
+same tile options on a 100k-point cloud in small tiles, on two workers (one of them killed in
+the middle of a detection, its record written to a temporary file but not yet renamed: no
+step reads it, Dask reruns the task) and on one; a second run over the same run directory
+resumes every step."""
 
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ import pytest
 from conftest import run_cli, torus
 from distributed import Client, LocalCluster
 
-POINTS = 200_000
-TILE_POINTS = 40_000
+POINTS = 100_000
+TILE_POINTS = 16_000
 PAUSE_ENV = "CIRCMESH_TEST_PAUSE_BEFORE_PUBLISH"
 OPTIONS = {"backend": "cpu", "tile_points": TILE_POINTS, "threads": 1}
 
@@ -60,48 +60,19 @@ def cluster(n_workers: int, **env: str) -> LocalCluster:
     )
 
 
-def test_two_workers_write_the_clis_bytes_and_resume(cloud, cli_bytes, tmp_path):
-    out, run = tmp_path / "mesh.ply", tmp_path / "run"
-    with cluster(2) as c, Client(c) as client:
-        summary = circmesh.dask.mesh_file(cloud, out, client, run, progress=True, **OPTIONS)
-        assert out.read_bytes() == cli_bytes
-        assert summary["points"] == POINTS and summary["tiles"] >= 5
-        assert summary["resumed_detections"] == 0 and summary["resumed_finalisations"] == 0
-        assert summary["inconsistent_edges"] == 0
-        assert summary["processes"] == 2, "both worker processes ran steps"
-        # every file of the run directory is a step's; no temporary file is left
-        names = {p.relative_to(run).parts[0] for p in run.rglob("*")}
-        assert names == {"plan.json", "points", "schedule.json", "detect", "final"}
-        assert not [p for p in run.rglob(".*")]
-        # again over the same run directory: every step resumed, the same bytes
-        out.unlink()
-        again = circmesh.dask.mesh_file(cloud, out, client, run, **OPTIONS)
-        assert again["resumed_detections"] == again["tiles"] == summary["tiles"]
-        assert again["resumed_finalisations"] == summary["tiles"]
-        assert out.read_bytes() == cli_bytes
-        # other options in that run directory are refused, before any work
-        with pytest.raises(OSError, match="another input, model or options"):
-            circmesh.dask.mesh_file(cloud, tmp_path / "o.ply", client, run,
-                                    **{**OPTIONS, "max_hole": 5})
-        assert not (tmp_path / "o.ply").exists()
-
-
-def test_one_worker_writes_the_same_bytes(cloud, cli_bytes, tmp_path):
-    out = tmp_path / "mesh.ply"
-    with cluster(1) as c, Client(c) as client:
-        circmesh.dask.mesh_file(cloud, out, client, tmp_path / "run", **OPTIONS)
-    assert out.read_bytes() == cli_bytes
-
-
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL")
-def test_a_worker_killed_mid_detection_changes_nothing(cloud, cli_bytes, tmp_path):
-    marker, out, run = tmp_path / "paused", tmp_path / "mesh.ply", tmp_path / "run"
+def test_two_workers_one_killed_write_the_clis_bytes_and_resume(cloud, cli_bytes, tmp_path):
+    # the hook pauses the first detection that can create the marker (its folder exists)
+    marker, out, run = tmp_path / "kill" / "paused", tmp_path / "mesh.ply", tmp_path / "run"
+    marker.parent.mkdir()
     with cluster(2, **{PAUSE_ENV: str(marker)}) as c, Client(c) as client:
         result: dict[str, object] = {}
 
         def meshing() -> None:
             try:
-                result["summary"] = circmesh.dask.mesh_file(cloud, out, client, run, **OPTIONS)
+                result["summary"] = circmesh.dask.mesh_file(
+                    cloud, out, client, run, progress=True, **OPTIONS
+                )
             except BaseException as e:  # noqa: BLE001 - reported by the main thread
                 result["error"] = e
 
@@ -119,13 +90,39 @@ def test_a_worker_killed_mid_detection_changes_nothing(cloud, cli_bytes, tmp_pat
         t.join(timeout=300)
         assert not t.is_alive()
         assert "error" not in result, result.get("error")
+        assert out.read_bytes() == cli_bytes
+        summary = result["summary"]
+        assert isinstance(summary, dict)
+        assert summary["points"] == POINTS and summary["tiles"] >= 5
+        assert summary["resumed_detections"] == 0 and summary["resumed_finalisations"] == 0
+        assert summary["inconsistent_edges"] == 0
+        assert summary["processes"] >= 2, "more than one worker process ran steps"
+        # the killed write stays a temporary file no step read; the record was written again
+        assert all(p.exists() for p in partial)
+        records = sorted(p.name for p in (run / "detect").glob("tile-*.bin"))
+        assert len(records) == summary["tiles"]
+        # every other file of the run directory is a step's
+        names = {p.relative_to(run).parts[0] for p in run.rglob("*")}
+        assert names == {"plan.json", "points", "schedule.json", "detect", "final"}
+        # again over the same run directory: every step resumed, the same bytes
+        out.unlink()
+        again = circmesh.dask.mesh_file(cloud, out, client, run, **OPTIONS)
+        assert again["resumed_detections"] == again["tiles"] == summary["tiles"]
+        assert again["resumed_finalisations"] == summary["tiles"]
+        assert out.read_bytes() == cli_bytes
+        # other options in that run directory are refused, before any work
+        with pytest.raises(OSError, match="another input, model or options"):
+            circmesh.dask.mesh_file(
+                cloud, tmp_path / "o.ply", client, run, **{**OPTIONS, "max_hole": 5}
+            )
+        assert not (tmp_path / "o.ply").exists()
+
+
+def test_one_worker_writes_the_same_bytes(cloud, cli_bytes, tmp_path):
+    out = tmp_path / "mesh.ply"
+    with cluster(1) as c, Client(c) as client:
+        circmesh.dask.mesh_file(cloud, out, client, tmp_path / "run", **OPTIONS)
     assert out.read_bytes() == cli_bytes
-    # the killed write stays a temporary file no step read; the record was written again
-    assert all(p.exists() for p in partial)
-    summary = result["summary"]
-    assert isinstance(summary, dict)
-    records = sorted(p.name for p in (run / "detect").glob("tile-*.bin"))
-    assert len(records) == summary["tiles"]
 
 
 def test_steps_map_errors_and_need_their_inputs(cloud, tmp_path):

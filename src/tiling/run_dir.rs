@@ -346,17 +346,24 @@ mod tests {
             )),
             plan,
         };
-        let back = RunPlan::from_json(&rp.to_json()).unwrap();
+        let json = rp.to_json();
+        let back = RunPlan::from_json(&json).unwrap();
         assert_eq!(back.plan.grid, rp.plan.grid);
         assert_eq!(back.plan.tiles, rp.plan.tiles);
         assert_eq!(back.plan.cell_tile, rp.plan.cell_tile);
         assert_eq!(back.far, rp.far);
         assert_eq!(
-            (back.key, back.digest, back.points, back.usable_max, back.exact_in_f32),
+            (
+                back.key,
+                back.digest,
+                back.points,
+                back.usable_max,
+                back.exact_in_f32
+            ),
             (rp.key, rp.digest, rp.points, rp.usable_max, rp.exact_in_f32)
         );
         // a tile outside the grid is refused
-        let mut bad = rp.to_json();
+        let mut bad = json;
         bad["tiles"][0]["cells"]["hi"][0] = json!(1u64 << 31);
         assert!(RunPlan::from_json(&bad).is_none());
     }

@@ -117,9 +117,10 @@ impl Steps<'_> {
         let p = self.run_plan()?;
         let s = self.dir.schedule_of(&p)?;
         if let Some(t) = tile.filter(|&t| t >= s.tiles()) {
-            return Err(self
-                .dir
-                .err(format!("tile {t} is not a tile of this plan (0..{})", s.tiles())));
+            return Err(self.dir.err(format!(
+                "tile {t} is not a tile of this plan (0..{})",
+                s.tiles()
+            )));
         }
         Ok((p, s))
     }

@@ -18,7 +18,12 @@ fn kitten() -> PathBuf {
 
 fn cli_mesh(out: &Path, extra: &[&str]) {
     let run = Command::new(env!("CARGO_BIN_EXE_circmesh"))
-        .args(["mesh", kitten().to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args([
+            "mesh",
+            kitten().to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
         .args(["--backend", "cpu", "--tile-points", "400", "-q"])
         .args(extra)
         .env("XDG_RUNTIME_DIR", "/tmp")
@@ -58,7 +63,11 @@ fn run_steps(s: &Steps, output: &Path) -> Schedule {
 fn steps_in_any_order_write_the_cli_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
-    let (opts, topts, hidden) = (MeshOptions::default(), tile_options(400), Progress::hidden());
+    let (opts, topts, hidden) = (
+        MeshOptions::default(),
+        tile_options(400),
+        Progress::hidden(),
+    );
     let steps = Steps {
         dir: RunDir::new(&dir.path().join("run")),
         detector: &det,
@@ -113,7 +122,11 @@ fn steps_in_any_order_write_the_cli_bytes() {
 fn a_finalisation_reads_only_its_listed_detections() {
     let dir = tempfile::tempdir().unwrap();
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
-    let (opts, topts, hidden) = (MeshOptions::default(), tile_options(600), Progress::hidden());
+    let (opts, topts, hidden) = (
+        MeshOptions::default(),
+        tile_options(600),
+        Progress::hidden(),
+    );
     let run = dir.path().join("run");
     let steps = Steps {
         dir: RunDir::new(&run),
@@ -127,7 +140,9 @@ fn a_finalisation_reads_only_its_listed_detections() {
     steps.plan(&input, None).unwrap();
     let (schedule, _) = steps.spill(&input).unwrap();
     let n = schedule.tiles();
-    (0..n).for_each(|t| drop(steps.detect(t).unwrap()));
+    for t in 0..n {
+        assert!(!steps.detect(t).unwrap().resumed);
+    }
     let all = run.join("detect");
     let kept = dir.path().join("all-detections");
     std::fs::rename(&all, &kept).unwrap();
@@ -192,7 +207,10 @@ fn steps_refuse_another_run_and_missing_work() {
     let err = steps(a).finalise(1).unwrap_err().to_string();
     assert!(err.contains("needs the detection of tile"), "{err}");
     let err = steps(a).detect(10_000).unwrap_err().to_string();
-    assert!(err.contains("tile 10000 is not a tile of this plan"), "{err}");
+    assert!(
+        err.contains("tile 10000 is not a tile of this plan"),
+        "{err}"
+    );
     let out = dir.path().join("o.ply");
     let err = steps(a).write(&input, &out).unwrap_err().to_string();
     assert!(err.contains("tile 0 is not final"), "{err}");
