@@ -94,6 +94,8 @@ def main() -> None:
         st = s["step_seconds"]
         serial = st["plan"] + st["spill"] + st["finalise"] + st["write"]
         models[workers] = (serial, st["detect"], s["tiles"])
+        steps = ", ".join(f"{k} {v:.1f}" for k, v in st.items())
+        print(f"{workers} worker(s), seconds per step kind: {steps}", flush=True)
         rows.append((f"dask, {workers} worker(s)", wall, serial, st["detect"], rss,
                      out.read_bytes() == reference))
         shutil.rmtree(run)
