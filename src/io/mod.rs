@@ -7,6 +7,7 @@ mod attributes;
 mod columns;
 mod e57;
 mod error;
+mod exact;
 mod gz;
 mod info;
 mod las;
@@ -25,14 +26,14 @@ pub use attributes::{
     OutputAttributes, UnknownAttributes,
 };
 pub use error::{FormatError, InputError, OutputError};
+pub use exact::{exact_in_f32, needs_double, rounded_in_f32};
 pub use info::{info, FileInfo};
 pub use output_path::{check_output_is_not_input, check_output_path};
 pub use ply_header::Encoding as PlyEncoding;
 pub use stdin::{spill_stdin, StdinFile, STDIN_FORMATS};
 pub use write::{
-    encode_mesh, exact_in_f32, needs_double, rounded_in_f32, write_mesh, write_mesh_as,
-    write_mesh_file, write_mesh_with, MeshEncoder, MeshFormat, MeshLayout, TileFace,
-    OUTPUT_COMMENT,
+    encode_mesh, write_mesh, write_mesh_as, write_mesh_file, write_mesh_with, MeshEncoder,
+    MeshFormat, MeshLayout, TileFace, OUTPUT_COMMENT,
 };
 
 use crate::cloud::PointCloud;
