@@ -18,7 +18,8 @@ def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
     src, dst = sys.argv[1], sys.argv[2]
-    raw = open(src, "rb").read()
+    with open(src, "rb") as f:
+        raw = f.read()
     end = raw.index(b"end_header\n") + 11
     if b"property float x" not in raw[:end]:
         sys.exit(f"{src}: expected a PLY of float x, y, z only")
