@@ -10,7 +10,7 @@ fn kitten() -> PathBuf {
 }
 
 /// An out-of-core tiled run of kitten with TMPDIR (where it spills) set to `tmp`.
-fn spilled_run(tmp: &Path, out: &Path, envs: &[(&str, &str)]) -> Output {
+fn spilled_run(tmp: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_circmesh"));
     c.args([
         "mesh",
@@ -26,6 +26,7 @@ fn spilled_run(tmp: &Path, out: &Path, envs: &[(&str, &str)]) -> Output {
         "--spill-above",
         "0",
     ])
+    .args(extra)
     .env("XDG_RUNTIME_DIR", "/tmp")
     .env("TMPDIR", tmp);
     for (k, v) in envs {
@@ -54,28 +55,9 @@ fn the_spill_of_a_killed_run_is_removed_by_the_next_run() {
     let out = work.path().join("out.ply");
     // abort(): no destructor, no signal handler, as under SIGKILL or the OOM killer
     let st = work.path().join("tiles");
-    let killed = {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_circmesh"));
-        c.args([
-            "mesh",
-            kitten().to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-        ])
-        .args([
-            "--backend",
-            "cpu",
-            "--tile-points",
-            "400",
-            "--spill-above",
-            "0",
-        ])
-        .args(["--stream", st.to_str().unwrap()])
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .env("TMPDIR", tmp.path())
-        .env("CIRCMESH_TEST_ABORT_AFTER_TILES", "2");
-        c.output().unwrap()
-    };
+    let stream = ["--stream", st.to_str().unwrap()];
+    let abort = [("CIRCMESH_TEST_ABORT_AFTER_TILES", "2")];
+    let killed = spilled_run(tmp.path(), &out, &stream, &abort);
     assert!(!killed.status.success());
     let left = spill_dirs(tmp.path());
     assert_eq!(left.len(), 1, "a killed run leaves its spill directory");
@@ -84,7 +66,7 @@ fn the_spill_of_a_killed_run_is_removed_by_the_next_run() {
         "tile files in it"
     );
 
-    let run = spilled_run(tmp.path(), &out, &[]);
+    let run = spilled_run(tmp.path(), &out, &[], &[]);
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{err}");
     assert!(
@@ -125,7 +107,7 @@ fn live_and_foreign_spill_directories_are_left_alone() {
     let orphan = make("circmesh-spill-dead01", &["0.bin", "12.bin", "owner.lock"]);
 
     let out = tmp.path().join("out.ply");
-    let run = spilled_run(tmp.path(), &out, &[]);
+    let run = spilled_run(tmp.path(), &out, &[], &[]);
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{err}");
     assert!(live.join("0.bin").exists() && foreign.join("notes.txt").exists());
