@@ -14,19 +14,19 @@ const DETECTED_MAGIC: &[u8; 8] = b"CMDET\x00\x03\x00";
 const FINAL_MAGIC: &[u8; 8] = b"CMFIN\x00\x05\x00";
 const CHECKSUM_BYTES: usize = 32;
 
-fn invalid(what: &str) -> io::Error {
+pub(super) fn invalid(what: &str) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidData, format!("checkpoint {what}"))
 }
 
 /// The record's bytes followed by their BLAKE3 checksum.
-fn seal(mut body: Vec<u8>) -> Vec<u8> {
+pub(super) fn seal(mut body: Vec<u8>) -> Vec<u8> {
     let sum = blake3::hash(&body);
     body.extend_from_slice(sum.as_bytes());
     body
 }
 
 /// The record's bytes, once its checksum matches.
-fn unseal(b: &[u8]) -> io::Result<&[u8]> {
+pub(super) fn unseal(b: &[u8]) -> io::Result<&[u8]> {
     let Some(split) = b.len().checked_sub(CHECKSUM_BYTES) else {
         return Err(invalid("truncated"));
     };
@@ -91,25 +91,35 @@ pub struct FinalRecord {
     pub tags: Vec<u8>,
 }
 
-struct Enc(Vec<u8>);
+pub(super) struct Enc(pub(super) Vec<u8>);
+
+/// Encoded size of one [`Carried`].
+pub(super) const CARRIED_BYTES: usize = 96;
 
 impl Enc {
-    fn u32(&mut self, x: u32) {
+    pub(super) fn carried(&mut self, c: &Carried) {
+        self.u32(c.dest);
+        c.tri.key.iter().for_each(|&v| self.u32(v));
+        self.u32(c.tri.votes as u32);
+        self.f32(c.tri.confidence);
+        c.coords.iter().for_each(|&p| self.p3(p));
+    }
+    pub(super) fn u32(&mut self, x: u32) {
         self.0.extend_from_slice(&x.to_le_bytes());
     }
-    fn u64(&mut self, x: u64) {
+    pub(super) fn u64(&mut self, x: u64) {
         self.0.extend_from_slice(&x.to_le_bytes());
     }
-    fn f32(&mut self, x: f32) {
+    pub(super) fn f32(&mut self, x: f32) {
         self.0.extend_from_slice(&x.to_le_bytes());
     }
-    fn f64(&mut self, x: f64) {
+    pub(super) fn f64(&mut self, x: f64) {
         self.0.extend_from_slice(&x.to_le_bytes());
     }
-    fn p3(&mut self, p: [f64; 3]) {
+    pub(super) fn p3(&mut self, p: [f64; 3]) {
         p.iter().for_each(|&c| self.f64(c));
     }
-    fn coords(&mut self, v: &[(u32, [f64; 3])]) {
+    pub(super) fn coords(&mut self, v: &[(u32, [f64; 3])]) {
         self.u64(v.len() as u64);
         for &(g, p) in v {
             self.u32(g);
@@ -118,10 +128,26 @@ impl Enc {
     }
 }
 
-struct Dec<'a>(&'a [u8]);
+pub(super) struct Dec<'a>(pub(super) &'a [u8]);
 
 impl Dec<'_> {
-    fn take(&mut self, n: usize) -> io::Result<&[u8]> {
+    pub(super) fn carried(&mut self) -> io::Result<Carried> {
+        let dest = self.u32()?;
+        let key = self.tri()?;
+        let votes = self.u32()?.min(3) as u8;
+        let confidence = self.f32()?;
+        let coords = [self.p3()?, self.p3()?, self.p3()?];
+        Ok(Carried {
+            dest,
+            tri: SoupTriangle {
+                key,
+                votes,
+                confidence,
+            },
+            coords,
+        })
+    }
+    pub(super) fn take(&mut self, n: usize) -> io::Result<&[u8]> {
         if self.0.len() < n {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidData,
@@ -132,27 +158,27 @@ impl Dec<'_> {
         self.0 = b;
         Ok(a)
     }
-    fn u32(&mut self) -> io::Result<u32> {
+    pub(super) fn u32(&mut self) -> io::Result<u32> {
         Ok(u32::from_le_bytes(
             self.take(4)?.try_into().expect("4 bytes"),
         ))
     }
-    fn u64(&mut self) -> io::Result<u64> {
+    pub(super) fn u64(&mut self) -> io::Result<u64> {
         Ok(u64::from_le_bytes(
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
-    fn f32(&mut self) -> io::Result<f32> {
+    pub(super) fn f32(&mut self) -> io::Result<f32> {
         Ok(f32::from_bits(self.u32()?))
     }
-    fn f64(&mut self) -> io::Result<f64> {
+    pub(super) fn f64(&mut self) -> io::Result<f64> {
         Ok(f64::from_bits(self.u64()?))
     }
-    fn p3(&mut self) -> io::Result<[f64; 3]> {
+    pub(super) fn p3(&mut self) -> io::Result<[f64; 3]> {
         Ok([self.f64()?, self.f64()?, self.f64()?])
     }
     /// A count whose records of `size` bytes must fit in what is left.
-    fn count(&mut self, size: usize) -> io::Result<usize> {
+    pub(super) fn count(&mut self, size: usize) -> io::Result<usize> {
         let n = self.u64()? as usize;
         if n.checked_mul(size).is_none_or(|b| b > self.0.len()) {
             return Err(io::Error::new(
@@ -162,14 +188,14 @@ impl Dec<'_> {
         }
         Ok(n)
     }
-    fn coords(&mut self) -> io::Result<Vec<(u32, [f64; 3])>> {
+    pub(super) fn coords(&mut self) -> io::Result<Vec<(u32, [f64; 3])>> {
         let n = self.count(28)?;
         (0..n).map(|_| Ok((self.u32()?, self.p3()?))).collect()
     }
-    fn tri(&mut self) -> io::Result<[u32; 3]> {
+    pub(super) fn tri(&mut self) -> io::Result<[u32; 3]> {
         Ok([self.u32()?, self.u32()?, self.u32()?])
     }
-    fn magic(&mut self, m: &[u8; 8]) -> io::Result<()> {
+    pub(super) fn magic(&mut self, m: &[u8; 8]) -> io::Result<()> {
         if self.take(8)? != m {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidData,
@@ -248,13 +274,7 @@ impl FinalRecord {
             }
         }
         e.u64(self.carried.len() as u64);
-        for c in &self.carried {
-            e.u32(c.dest);
-            c.tri.key.iter().for_each(|&v| e.u32(v));
-            e.u32(c.tri.votes as u32);
-            e.f32(c.tri.confidence);
-            c.coords.iter().for_each(|&p| e.p3(p));
-        }
+        self.carried.iter().for_each(|c| e.carried(c));
         seal(e.0)
     }
 
@@ -287,24 +307,10 @@ impl FinalRecord {
                 _ => return Err(bad()),
             });
         }
-        let n = d.count(96)?;
-        let mut carried = Vec::with_capacity(n);
-        for _ in 0..n {
-            let dest = d.u32()?;
-            let key = d.tri()?;
-            let votes = d.u32()?.min(3) as u8;
-            let confidence = d.f32()?;
-            let coords = [d.p3()?, d.p3()?, d.p3()?];
-            carried.push(Carried {
-                dest,
-                tri: SoupTriangle {
-                    key,
-                    votes,
-                    confidence,
-                },
-                coords,
-            });
-        }
+        let n = d.count(CARRIED_BYTES)?;
+        let carried = (0..n)
+            .map(|_| d.carried())
+            .collect::<io::Result<Vec<_>>>()?;
         if !d.0.is_empty() {
             return Err(bad());
         }

@@ -21,6 +21,7 @@ use super::options::EngineOptions;
 use super::plan::{gather, Halos, Relations, TilePlan};
 use super::route::Routing;
 use super::source::TileSource;
+use super::sweep_state::SweepState;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
 use crate::mesh::{Candidate, CompleteStats, FaceSources, HoleStats};
@@ -97,6 +98,10 @@ pub fn run(
     let relations = Relations::new(plan, &halos);
     times.add("halo", t.elapsed().as_secs_f64());
     let mut sweep = Sweep::new(plan, &halos, &relations);
+    if let Some(saved) = hooks.saved_sweep() {
+        sweep.frags = saved.frags;
+        sweep.routing.hand_on(&saved.carried);
+    }
     'sweep: for ti in 0..plan.tiles.len() {
         sweep.detect(ti, source, params, eo, times, hooks)?;
         while let Some(tf) = sweep.next_ready() {
@@ -106,6 +111,13 @@ pub fn run(
             sweep.finalise(tf, eo, times, hooks)?;
             sweep.release(tf, hooks)?;
             if hooks.stop_after(tf) {
+                let state = SweepState {
+                    frags: sweep.frags.clone(),
+                    carried: sweep.routing.carried_after(tf),
+                };
+                hooks
+                    .stopped(tf, state)
+                    .map_err(|e| hook_err("saving the sweep after", tf, e))?;
                 break 'sweep;
             }
         }

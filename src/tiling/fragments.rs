@@ -38,6 +38,30 @@ impl Fragments {
         self.parent.is_empty()
     }
 
+    /// The union-find without its log: parent, parity to the parent and signed volume of
+    /// every fragment (what a sweep snapshot saves; see `sweep_state`).
+    pub fn parts(&self) -> (&[u32], &[bool], &[f64]) {
+        (&self.parent, &self.par, &self.vol)
+    }
+
+    /// The union-find of [`Fragments::parts`], `None` when a parent is out of range.
+    pub fn from_parts(
+        parent: Vec<u32>,
+        par: Vec<bool>,
+        vol: Vec<f64>,
+        conflicts: usize,
+    ) -> Option<Fragments> {
+        let n = parent.len();
+        let in_range = parent.iter().all(|&p| (p as usize) < n);
+        (in_range && par.len() == n && vol.len() == n).then_some(Fragments {
+            log: Vec::new(),
+            parent,
+            par,
+            vol,
+            conflicts,
+        })
+    }
+
     /// A new fragment.
     pub fn add(&mut self) -> u32 {
         self.log.push(FragOp::Add);

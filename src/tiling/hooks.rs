@@ -3,6 +3,7 @@
 //! `--stream` writer, face sink) is `run_hooks::RunHooks`.
 
 use super::checkpoint::{DetectedTile, FinalRecord};
+use super::sweep_state::SweepState;
 
 /// Where a tile is in its life.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -59,6 +60,16 @@ pub trait Hooks {
     /// finalises one tile and stops).
     fn stop_after(&mut self, _tile: usize) -> bool {
         false
+    }
+    /// The sweep's state after the tiles whose saved finalisations are offered (a
+    /// run-directory step continuing the previous step's sweep); the engine starts from it
+    /// and the saved finalisations then carry neither fragment logs nor handed-on triangles.
+    fn saved_sweep(&mut self) -> Option<SweepState> {
+        None
+    }
+    /// The sweep's state when it stops after `tile` (see [`Hooks::stop_after`]).
+    fn stopped(&mut self, _tile: usize, _state: SweepState) -> std::io::Result<()> {
+        Ok(())
     }
     /// A tile's detection is no longer needed (every tile that owns its candidates is final).
     fn detection_consumed(&mut self, _tile: usize) -> std::io::Result<()> {

@@ -43,6 +43,7 @@ pub mod steps;
 pub mod stream;
 pub mod stream_dir;
 pub mod summary;
+pub mod sweep_state;
 pub mod tile_file;
 mod tile_soup;
 

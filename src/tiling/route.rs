@@ -98,6 +98,26 @@ impl Routing {
     }
 }
 
+impl Routing {
+    /// The triangles handed on to tiles after `tile` and still waiting there, per
+    /// destination in the order they were handed on (a sweep snapshot, `sweep_state`).
+    pub fn carried_after(&self, tile: usize) -> Vec<Carried> {
+        let mut items = Vec::new();
+        for (dest, q) in self.tiles.iter().enumerate().skip(tile + 1) {
+            for t in &q.carried {
+                items.push(Carried {
+                    dest: dest as u32,
+                    tri: *t,
+                    coords: t
+                        .key
+                        .map(|v| q.coords.get(&v).copied().unwrap_or([f64::NAN; 3])),
+                });
+            }
+        }
+        items
+    }
+}
+
 /// Hands on the tile's own triangles (`own`) that are not in its output (`out`) and touch a
 /// competitor it accepted (`won`), to that competitor's tile (`verts`, `coords`: the tile's
 /// local vertices): if the competitor's own tile refuses it (a conflict this tile could not

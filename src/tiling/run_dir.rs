@@ -10,6 +10,8 @@
 //! RUN/detect/tile-N.bin    detect N: candidates (sealed `checkpoint::DetectedTile`)
 //! RUN/final/tile-N.bin     finalise N: final faces, fragments, carried triangles (sealed
 //!                          `checkpoint::FinalRecord`)
+//! RUN/sweep/after-N.bin    finalise N: the sweep's state for step N + 1 (written before
+//!                          final/tile-N.bin; sealed `sweep_state::SweepState`)
 //! ```
 //!
 //! Coordinates are stored as their bits, so a plan read back is the plan written.
@@ -18,6 +20,7 @@ use super::checkpoint::{DetectedTile, FinalRecord};
 use super::grid::{CellBox, Grid, TileBox};
 use super::plan::TilePlan;
 use super::schedule::Schedule;
+use super::sweep_state::SweepState;
 use crate::cloud::outliers::FarLimit;
 use crate::pipeline::MeshError;
 use serde_json::{json, Value};
@@ -179,6 +182,10 @@ impl RunDir {
         self.root.join("final").join(format!("tile-{t:05}.bin"))
     }
 
+    fn sweep_path(&self, t: usize) -> PathBuf {
+        self.root.join("sweep").join(format!("after-{t:05}.bin"))
+    }
+
     pub(crate) fn err(&self, what: impl std::fmt::Display) -> MeshError {
         run_err(&self.root, what)
     }
@@ -308,6 +315,18 @@ impl RunDir {
 
     pub fn write_final(&self, t: usize, rec: &FinalRecord) -> Result<(), MeshError> {
         self.write(&self.final_path(t), &rec.encode())
+    }
+
+    /// The sweep's state after tile `t`, `None` when absent or damaged (then the next
+    /// finalisation replays every earlier record instead).
+    pub fn sweep_state(&self, t: usize) -> Result<Option<SweepState>, MeshError> {
+        Ok(self
+            .read(&self.sweep_path(t))?
+            .and_then(|b| SweepState::decode(&b).ok()))
+    }
+
+    pub fn write_sweep_state(&self, t: usize, s: &SweepState) -> Result<(), MeshError> {
+        self.write(&self.sweep_path(t), &s.encode())
     }
 }
 

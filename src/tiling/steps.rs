@@ -7,9 +7,11 @@
 //!    over the spill files as one process's run plans them) → `schedule.json` with every
 //!    step's exact dependencies (`schedule`).
 //! 3. [`Steps::detect`] one tile → `detect/tile-N.bin` (the engine's `detect_tile`).
-//! 4. [`Steps::finalise`] tile i → `final/tile-N.bin`: the engine's sweep replayed from the
-//!    saved detections and the final records of tiles 0..i (as `--resume` replays them), tile
-//!    i finalised, the sweep stopped.
+//! 4. [`Steps::finalise`] tile i → `final/tile-N.bin` and `sweep/after-N.bin`: the engine's
+//!    sweep continued from step i - 1's saved state (`sweep_state`: fragments, handed-on
+//!    triangles) with the saved detections and the final records whose faces tile i still
+//!    sees, tile i finalised, the sweep stopped. Without that state (absent, damaged) the
+//!    sweep replays every earlier record instead (as `--resume` does), with the same result.
 //! 5. [`Steps::write`]: the output from the final records (fragment flips from their
 //!    fragment logs) and a pass over the input, through `file`'s streaming writer.
 //!
@@ -32,13 +34,14 @@ use super::run_dir::{RunDir, RunPlan};
 use super::schedule::Schedule;
 use super::source::{HaloPoints, TileSource};
 use super::spill::{SpillSource, SpillWriter};
+use super::sweep_state::SweepState;
 use crate::detect::Detector;
 use crate::io::{self, MeshFormat, OutputError};
 use crate::knn::PatchParams;
 use crate::mesh::{check_faces_streamed, MeshReport};
 use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -272,11 +275,21 @@ impl Steps<'_> {
             };
             detections.insert(j as usize, det);
         }
+        // the previous step's sweep state spares replaying every earlier record (the chain
+        // would be quadratic); without it (absent, damaged) the full replay gives the same
+        let state = match tile.checked_sub(1) {
+            Some(prev) => self.dir.sweep_state(prev)?,
+            None => None,
+        };
         let mut hooks = Replay {
             dir: &self.dir,
             tile,
             halos: s.halo_cells.clone(),
             detections,
+            continued: state.is_some(),
+            state,
+            fixed: s.fixed[tile].iter().map(|&f| f as usize).collect(),
+            record: None,
             written: None,
         };
         let eo = self.engine_options();
@@ -391,6 +404,16 @@ struct Replay<'a> {
     /// The detections the schedule says tile `tile` reads; every other one is not needed
     /// (every tile near it is final before `tile`, so the engine passes it by).
     detections: HashMap<usize, DetectedTile>,
+    /// The previous step's sweep state, until the engine takes it.
+    state: Option<SweepState>,
+    /// Whether the sweep continues from that state: then earlier records are offered
+    /// without fragment logs and handed-on triangles, and with faces only when they are in
+    /// `fixed`.
+    continued: bool,
+    /// The earlier tiles whose final faces tile `tile`'s selection still sees.
+    fixed: HashSet<usize>,
+    /// Tile `tile`'s record, saved once the sweep's state after it is.
+    record: Option<FinalRecord>,
     /// Faces of tile `tile`, once saved.
     written: Option<usize>,
 }
@@ -409,11 +432,24 @@ impl Hooks for Replay<'_> {
         resumed: bool,
     ) -> std::io::Result<()> {
         if r.tile == self.tile && !resumed {
-            self.dir
-                .write_final(r.tile, rec)
-                .map_err(|e| std::io::Error::other(e.to_string()))?;
-            self.written = Some(rec.faces.len());
+            self.record = Some(rec.clone());
         }
+        Ok(())
+    }
+
+    fn saved_sweep(&mut self) -> Option<SweepState> {
+        self.state.take()
+    }
+
+    fn stopped(&mut self, tile: usize, state: SweepState) -> std::io::Result<()> {
+        let Some(rec) = self.record.take().filter(|_| tile == self.tile) else {
+            return Ok(());
+        };
+        let io_err = |e: MeshError| std::io::Error::other(e.to_string());
+        // the state first: a final record on disk always has the state after it
+        self.dir.write_sweep_state(tile, &state).map_err(io_err)?;
+        self.dir.write_final(tile, &rec).map_err(io_err)?;
+        self.written = Some(rec.faces.len());
         Ok(())
     }
 
@@ -433,7 +469,15 @@ impl Hooks for Replay<'_> {
         if tile >= self.tile {
             return Ok(None);
         }
+        if self.continued && !self.fixed.contains(&tile) {
+            return Ok(Some(FinalRecord::default()));
+        }
         match self.dir.final_record(tile) {
+            Ok(Some(rec)) if self.continued => Ok(Some(FinalRecord {
+                ops: Vec::new(),
+                carried: Vec::new(),
+                ..rec
+            })),
             Ok(Some(rec)) => Ok(Some(rec)),
             Ok(None) => Err(std::io::Error::other(format!(
                 "the final record of tile {tile} is missing or damaged (finalise it first)"

@@ -7,6 +7,7 @@ use circmesh::detect::CpuDetector;
 use circmesh::progress::Progress;
 use circmesh::tiling::run_dir::RunDir;
 use circmesh::tiling::schedule::Schedule;
+use circmesh::tiling::sweep_state::SweepState;
 use circmesh::tiling::Steps;
 use circmesh::{MeshOptions, TileOptions};
 use std::path::{Path, PathBuf};
@@ -217,4 +218,95 @@ fn steps_refuse_another_run_and_missing_work() {
     assert!(!out.exists());
     let err = steps(a).plan(&input, Some(&input)).unwrap_err().to_string();
     assert!(err.contains("input"), "{err}");
+}
+
+/// Runs finalise 0..n, calling `before(i)` ahead of each and `before(n)` at the end.
+fn finalise_all(steps: &Steps, n: usize, before: &mut dyn FnMut(usize)) {
+    for i in 0..n {
+        before(i);
+        assert!(!steps.finalise(i).unwrap().resumed, "tile {i}");
+    }
+    before(n);
+}
+
+#[test]
+fn a_finalisation_continues_the_previous_sweep_and_reads_only_the_faces_it_sees() {
+    let dir = tempfile::tempdir().unwrap();
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let (opts, topts, hidden) = (
+        MeshOptions::default(),
+        tile_options(400),
+        Progress::hidden(),
+    );
+    let run = dir.path().join("run");
+    let steps = Steps {
+        dir: RunDir::new(&run),
+        detector: &det,
+        mesh: &opts,
+        tiles: &topts,
+        progress: &hidden,
+        pause_before_publish: None,
+    };
+    let out = dir.path().join("steps.ply");
+    let schedule = run_steps(&steps, &out);
+    let n = schedule.tiles();
+    // every step left its sweep state; the snapshots hold handed-on triangles
+    let states: Vec<SweepState> = (0..n)
+        .map(|i| {
+            let b = std::fs::read(run.join(format!("sweep/after-{i:05}.bin"))).unwrap();
+            SweepState::decode(&b).unwrap()
+        })
+        .collect();
+    assert!(states.iter().any(|s| !s.carried.is_empty()));
+    assert!(states
+        .windows(2)
+        .all(|w| w[0].frags.len() <= w[1].frags.len()));
+    let redo = |tag: &str, before: &mut dyn FnMut(usize)| {
+        std::fs::remove_dir_all(run.join("final")).unwrap();
+        std::fs::remove_dir_all(run.join("sweep")).unwrap();
+        finalise_all(&steps, n, before);
+        let again = dir.path().join(format!("{tag}.ply"));
+        steps.write(&kitten(), &again).unwrap();
+        assert!(
+            std::fs::read(&again).unwrap() == std::fs::read(&out).unwrap(),
+            "{tag}: not the first run's bytes"
+        );
+    };
+    // with the previous state, only the records in `fixed` are read: the others are
+    // moved away while tile i is finalised (a read of one would fail)
+    let stash = dir.path().join("stash");
+    std::fs::create_dir(&stash).unwrap();
+    let mut hidden_tiles: Vec<usize> = Vec::new();
+    let name = |j: usize| format!("tile-{j:05}.bin");
+    redo("continued", &mut |i| {
+        for &j in &hidden_tiles {
+            std::fs::rename(stash.join(name(j)), run.join("final").join(name(j))).unwrap();
+        }
+        if i == n {
+            return;
+        }
+        hidden_tiles = (0..i)
+            .filter(|j| !schedule.fixed[i].contains(&(*j as u32)))
+            .collect();
+        for &j in &hidden_tiles {
+            std::fs::rename(run.join("final").join(name(j)), stash.join(name(j))).unwrap();
+        }
+    });
+    assert!(
+        (0..n).any(|i| schedule.fixed[i].len() < i),
+        "some record was released before a later tile"
+    );
+    // without it (missing or damaged), the full replay gives the same bytes
+    redo("replayed", &mut |i| {
+        if let Some(prev) = i.checked_sub(1).filter(|_| i < n) {
+            let p = run.join(format!("sweep/after-{prev:05}.bin"));
+            if prev % 2 == 0 {
+                std::fs::remove_file(&p).unwrap();
+            } else {
+                let mut b = std::fs::read(&p).unwrap();
+                b[10] ^= 1;
+                std::fs::write(&p, b).unwrap();
+            }
+        }
+    });
 }
