@@ -103,7 +103,9 @@ def test_two_workers_one_killed_write_the_clis_bytes_and_resume(cloud, cli_bytes
         assert len(records) == summary["tiles"]
         # every other file of the run directory is a step's
         names = {p.relative_to(run).parts[0] for p in run.rglob("*")}
-        assert names == {"plan.json", "points", "schedule.json", "detect", "final"}
+        assert names == {"plan.json", "points", "schedule.json", "detect", "final", "sweep"}
+        # each finalisation left the sweep state its successor continued from
+        assert len(list((run / "sweep").glob("after-*.bin"))) == summary["tiles"]
         # again over the same run directory: every step resumed, the same bytes
         out.unlink()
         again = circmesh.dask.mesh_file(cloud, out, client, run, **OPTIONS)
