@@ -3,13 +3,21 @@ same cloud: wall time, time per point, the serial part (plan, spill, the finalis
 write), the sum of the per-tile detections, each worker's peak RSS and whether the output is
 the CLI's, byte for byte. Prints a table, the load average, and the model for N machines:
 
-    T(N) = serial + detect / N        (detections are independent; the rest is one chain)
+    T(N) = io + max(chain, (chain + detect) / N)
 
-The cloud: N points uniformly by area on a torus (numpy, seeded), a binary PLY of doubles.
-Run with a Python that has circmesh (release build), dask and distributed, e.g.
+io: plan, spill, write (one process each); chain: the finalisations, one after another;
+detect: the detections, independent; a finalisation runs while other workers detect.
+
+The cloud (`--cloud`): `torus`, N points uniformly by area on a torus (numpy, seeded), a
+binary PLY of doubles; or `scene`, the indoor scene of bench/tiling_bench.py (rooms holding
+evaluation meshes, needs /tmp/cgal/data/meshes: scripts/cgal-data), the benchmark's 20M
+cloud. `--no-cli` skips the CLI run (the 20M one takes long): the outputs of 1 and 2 workers
+are then compared with each other. Run with a Python that has circmesh (release build),
+dask and distributed, e.g.
 
     CIRCMESH_PY_PROFILE=release scripts/python-tests
     ~/.cache/circmesh-py-venv/bin/python bench/dask_scaling.py --points 2000000
+    ~/.cache/circmesh-py-venv/bin/python bench/dask_scaling.py --cloud scene --points 20000000 --no-cli
 """
 
 from __future__ import annotations
@@ -61,6 +69,9 @@ def main() -> None:
     ap.add_argument("--tile-points", type=int, default=200_000)
     ap.add_argument("--cli", default=str(ROOT / "target" / "release" / "circmesh"))
     ap.add_argument("--scratch", default="/tmp/dask-bench")
+    ap.add_argument("--cloud", choices=["torus", "scene"], default="torus")
+    ap.add_argument("--meshes", default="/tmp/cgal/data/meshes")
+    ap.add_argument("--no-cli", action="store_true", help="compare 2 workers with 1 instead")
     args = ap.parse_args()
     import circmesh.dask
     from distributed import Client, LocalCluster
@@ -69,18 +80,27 @@ def main() -> None:
     shutil.rmtree(scratch, ignore_errors=True)
     scratch.mkdir(parents=True)
     cloud = scratch / "cloud.ply"
-    write_ply(cloud, torus(args.points, seed=11))
+    if args.cloud == "torus":
+        write_ply(cloud, torus(args.points, seed=11))
+    else:
+        sys.path.insert(0, str(ROOT / "bench"))
+        import tiling_bench
+
+        rooms = max(1, round(args.points / 500_000))
+        tiling_bench.sample(tiling_bench.scene(args.meshes, rooms), args.points, cloud)
     opts = {"backend": "cpu", "tile_points": args.tile_points, "threads": 1}
     rows = []
-    t = time.perf_counter()
-    cli_out = scratch / "cli.ply"
-    subprocess.run(
-        [args.cli, "mesh", cloud, "-o", cli_out, "--backend", "cpu", "-q", "--threads", "1",
-         "--tile-points", str(args.tile_points)],
-        check=True,
-    )
-    rows.append(("CLI, 1 thread", time.perf_counter() - t, None, None, None, True))
-    reference = cli_out.read_bytes()
+    reference = None
+    if not args.no_cli:
+        t = time.perf_counter()
+        cli_out = scratch / "cli.ply"
+        subprocess.run(
+            [args.cli, "mesh", cloud, "-o", cli_out, "--backend", "cpu", "-q", "--threads", "1",
+             "--tile-points", str(args.tile_points)],
+            check=True,
+        )
+        rows.append(("CLI, 1 thread", time.perf_counter() - t, None, None, None, True))
+        reference = cli_out.read_bytes()
     models = {}
     for workers in (1, 2):
         run = Path(tempfile.mkdtemp(dir=scratch, prefix=f"run{workers}-"))
@@ -93,29 +113,36 @@ def main() -> None:
             rss = max(client.run(peak_rss_kib).values()) * 1024
         st = s["step_seconds"]
         serial = st["plan"] + st["spill"] + st["finalise"] + st["write"]
-        models[workers] = (serial, st["detect"], s["tiles"])
+        io_s = st["plan"] + st["spill"] + st["write"]
+        models[workers] = (serial, st["detect"], s["tiles"], io_s, st["finalise"])
         steps = ", ".join(f"{k} {v:.1f}" for k, v in st.items())
         print(f"{workers} worker(s), seconds per step kind: {steps}", flush=True)
+        if reference is None:
+            reference = out.read_bytes()
         rows.append((f"dask, {workers} worker(s)", wall, serial, st["detect"], rss,
                      out.read_bytes() == reference))
         shutil.rmtree(run)
-    print(f"{args.points} points, tiles of {args.tile_points}, load average "
+        out.unlink()
+    same = "1 worker's output" if args.no_cli else "the CLI's output"
+    print(f"{args.cloud}: {args.points} points, tiles of {args.tile_points}; '= ref': {same}; "
+          "load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
-    print("| run | wall s | us/point | serial s | detect s (sum) | peak RSS/worker | = CLI |")
+    print("| run | wall s | us/point | serial s | detect s (sum) | peak RSS/worker | = ref |")
     print("|---|---|---|---|---|---|---|")
     for name, wall, serial, det, rss, same in rows:
         f = (lambda x, fmt: "" if x is None else fmt.format(x))
         print(f"| {name} | {wall:.1f} | {1e6 * wall / args.points:.2f} | {f(serial, '{:.1f}')} "
               f"| {f(det, '{:.1f}')} | {f(rss and rss / 2**20, '{:.0f} MiB')} | {same} |")
-    one, two = rows[1][1], rows[2][1]
+    one, two = rows[-2][1], rows[-1][1]
     print(f"throughput 2 workers / 1 worker: {one / two:.2f}x")
-    serial, det, tiles = models[1]
-    print(f"serial share (1 worker): {serial / (serial + det):.2f}; per tile: serial "
-          f"{serial / tiles:.2f} s, detect {det / tiles:.2f} s")
+    serial, det, tiles, io_s, chain = models[1]
+    print(f"serial share (1 worker): {serial / (serial + det):.2f}; per tile: chain "
+          f"{chain / tiles:.2f} s, detect {det / tiles:.2f} s; io {io_s:.1f} s")
     scale = 1e9 / args.points
-    print(f"model, 1e9 points on 64 machines: {serial * scale:.0f} s serial + "
-          f"{det * scale / 64:.0f} s detect = {(serial + det / 64) * scale / 3600:.1f} h "
-          "(per-tile costs scaled linearly; finalise replays grow with the tile count)")
+    for n in (2, 64):
+        t_n = io_s + max(chain, (chain + det) / n)
+        print(f"model, {n} workers: {t_n:.0f} s here; 1e9 points: {t_n * scale / 3600:.1f} h "
+              "(per-tile costs scaled linearly with the points)")
     sys.stdout.flush()
 
 

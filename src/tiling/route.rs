@@ -8,6 +8,22 @@ use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{Candidate, SoupTriangle};
 use std::collections::HashSet;
 
+fn coord_of(det: &DetectedTile, v: u32) -> [f64; 3] {
+    det.coords
+        .binary_search_by_key(&v, |c| c.0)
+        .map_or([f64::NAN; 3], |i| det.coords[i].1)
+}
+
+/// The tile owning candidate `c` of `det` (the owner rule), `None` when its smallest vertex
+/// has no finite coordinates (such a candidate is never routed).
+pub fn owner(plan: &TilePlan, det: &DetectedTile, c: &Candidate) -> Option<usize> {
+    let min = c.tri.iter().copied().min().unwrap_or(0);
+    let p = coord_of(det, min);
+    p.iter()
+        .all(|x| x.is_finite())
+        .then(|| plan.tile_of(&p) as usize)
+}
+
 /// The triangles one tile owns that wait for its finalisation.
 #[derive(Default)]
 pub struct Pending {
@@ -47,18 +63,9 @@ impl Routing {
 
     /// Routes a tile's candidates to the tiles that own them, in detection order.
     pub fn route(&mut self, plan: &TilePlan, det: &DetectedTile) {
-        let coord = |v: u32| {
-            det.coords
-                .binary_search_by_key(&v, |c| c.0)
-                .map_or([f64::NAN; 3], |i| det.coords[i].1)
-        };
+        let coord = |v: u32| coord_of(det, v);
         for c in &det.cands {
-            let min = c.tri.iter().copied().min().unwrap_or(0);
-            let p = coord(min);
-            if !p.iter().all(|x| x.is_finite()) {
-                continue;
-            }
-            let Some(q) = self.tiles.get_mut(plan.tile_of(&p) as usize) else {
+            let Some(q) = owner(plan, det, c).and_then(|o| self.tiles.get_mut(o)) else {
                 continue;
             };
             for &v in &c.tri {

@@ -29,7 +29,8 @@ use super::hooks::{Hooks, TileResult, TileState};
 use super::identity::{check_unchanged_summary, run_key_of, PointDigest};
 use super::ingest;
 use super::options::{EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
-use super::plan::Halos;
+use super::plan::{Halos, TilePlan};
+use super::route::owner;
 use super::run_dir::{RunDir, RunPlan};
 use super::schedule::Schedule;
 use super::source::{HaloPoints, TileSource};
@@ -273,7 +274,7 @@ impl Steps<'_> {
                     "finalising tile {tile} needs the detection of tile {j}, which is missing"
                 )));
             };
-            detections.insert(j as usize, det);
+            detections.insert(j as usize, owned_from(&rp.plan, det, tile));
         }
         // the previous step's sweep state spares replaying every earlier record (the chain
         // would be quadratic); without it (absent, damaged) the full replay gives the same
@@ -393,6 +394,17 @@ impl Steps<'_> {
             seconds: t.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// `det` without the candidates of tiles before `tile`: the replayed sweep would route them
+/// to their owners and take them out again, unread, when it replays those tiles' records.
+fn owned_from(plan: &TilePlan, mut det: DetectedTile, tile: usize) -> DetectedTile {
+    let cands = std::mem::take(&mut det.cands);
+    det.cands = cands
+        .into_iter()
+        .filter(|c| owner(plan, &det, c).is_some_and(|o| o >= tile))
+        .collect();
+    det
 }
 
 /// The engine hooks of a finalise step: the sweep up to tile `tile` replayed from the run
