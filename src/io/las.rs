@@ -4,9 +4,10 @@
 //! range and, uncompressed, against the file size) so a corrupt count allocates nothing.
 //! Attributes are the point format's fields under laspy's names and in the types LAS stores
 //! them (u16 intensity and RGB, u8 classification and flags, f64 GPS time, the raw scan
-//! angle); extra bytes are not read.
+//! angle), then the described extra bytes (`io::las_extra`).
 
-use super::attributes::{AttributeField, AttributeType as T};
+use super::attributes::{unique_names, AttributeField, AttributeType as T};
+use super::las_extra::ExtraBytes;
 use super::{Fail, FormatError, PointSink};
 use std::io::{Cursor, Read, Seek};
 
@@ -115,18 +116,35 @@ fn format_fields(format: &las::point::Format) -> Vec<AttributeField> {
         .collect()
 }
 
-/// The attribute fields of a LAS/LAZ file, from its header.
-pub(crate) fn fields<R: Read>(r: R) -> Result<Vec<AttributeField>, Fail> {
-    let raw = las::raw::Header::read_from(r).map_err(las_error)?;
-    let format = las::point::Format::new(raw.point_data_record_format & 0x3F).map_err(las_error)?;
-    Ok(format_fields(&format))
+/// Every attribute field: the point format's, then the extra dimensions', made unique.
+fn all_fields(format: &las::point::Format, extra: &ExtraBytes) -> Vec<AttributeField> {
+    let mut fields = format_fields(format);
+    fields.extend_from_slice(extra.fields());
+    unique_names(&mut fields);
+    fields
 }
 
-/// Appends the attribute rows of a decoded chunk (in [`format_fields`]'s order) to `out`.
+/// The attribute fields of a LAS/LAZ file, from its header and the VLRs that follow it
+/// (read in order, so a stream that cannot seek will do).
+pub(crate) fn fields<R: Read>(mut r: R) -> Result<Vec<AttributeField>, Fail> {
+    let raw = las::raw::Header::read_from(&mut r).map_err(las_error)?;
+    let format = las::point::Format::new(raw.point_data_record_format & 0x3F).map_err(las_error)?;
+    let mut vlrs = Vec::new();
+    for _ in 0..raw.number_of_variable_length_records {
+        let vlr = las::raw::Vlr::read_from(&mut r, false).map_err(las_error)?;
+        vlrs.push(las::Vlr::new(vlr));
+    }
+    let extra_bytes = raw.point_data_record_length.saturating_sub(format.len());
+    let extra = ExtraBytes::from_vlrs(&vlrs, usize::from(extra_bytes))?;
+    Ok(all_fields(&format, &extra))
+}
+
+/// Appends the attribute rows of a decoded chunk (in [`all_fields`]'s order) to `out`.
 /// The flag bits are the LAS 1.4 record layout (R14, tables 7 and 15).
-fn attribute_rows(data: &las::PointData, out: &mut Vec<f64>) {
+fn attribute_rows(data: &las::PointData, extra: &ExtraBytes, out: &mut Vec<f64>) {
     let format = *data.format();
-    let width = format_fields(&format).len();
+    let standard = format_fields(&format).len();
+    let width = standard + extra.fields().len();
     let start = out.len();
     let rows = data.len();
     out.resize(start + rows * width, 0.0);
@@ -158,8 +176,18 @@ fn attribute_rows(data: &las::PointData, out: &mut Vec<f64>) {
         }
         row[..v.len()].copy_from_slice(&v);
     }
+    // the extra bytes end each record
+    if !extra.fields().is_empty() {
+        let tail = data.record_len() - usize::from(format.extra_bytes);
+        for (row, rec) in rows_out
+            .chunks_exact_mut(width)
+            .zip(data.raw_bytes().chunks_exact(data.record_len()))
+        {
+            extra.values(&rec[tail..], &mut row[standard..]);
+        }
+    }
     // the fields whose place depends on the format: the crate's own column readers
-    let mut col = width - usize::from(format.has_nir) - 3 * usize::from(format.has_color);
+    let mut col = standard - usize::from(format.has_nir) - 3 * usize::from(format.has_color);
     if let Some(times) = data.gps_time() {
         col -= 1;
         for (row, t) in rows_out.chunks_exact_mut(width).zip(times) {
@@ -186,8 +214,16 @@ fn stream_reader(
     attrs: bool,
     f: &mut PointSink<'_>,
 ) -> Result<(u64, Vec<AttributeField>), Fail> {
+    let header = reader.header();
+    let extra = match attrs {
+        true => ExtraBytes::from_vlrs(
+            header.vlrs(),
+            usize::from(header.point_format().extra_bytes),
+        )?,
+        false => ExtraBytes::default(),
+    };
     let fields = match attrs {
-        true => format_fields(reader.header().point_format()),
+        true => all_fields(header.point_format(), &extra),
         false => Vec::new(),
     };
     let mut data = las::PointDataBuilder::new()
@@ -216,7 +252,7 @@ fn stream_reader(
         );
         values.clear();
         if attrs {
-            attribute_rows(&data, &mut values);
+            attribute_rows(&data, &extra, &mut values);
         }
         f(&chunk, &values);
         done += n;

@@ -11,6 +11,7 @@ mod exact;
 mod gz;
 mod info;
 mod las;
+mod las_extra;
 mod output_path;
 mod pcd;
 mod ply;

@@ -1,5 +1,7 @@
 //! Per-point attributes from files written by independent tools (laspy + lazrs for LAS 1.2
-//! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8; pye57 for a two-scan E57 with colours and
+//! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8, and extra bytes of every kind in LAS 1.4
+//! format 7 and LAZ 1.2 format 1: uint8, int16, float64, a scaled int32, a scaled int16
+//! array; pye57 for a two-scan E57 with colours and
 //! intensity; Open3D for PLY, PCD in its three encodings and PTS; NumPy for a CloudCompare
 //! CSV; tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
 //! tool's name, in its type, with the values that tool reads back, and the output PLY's
@@ -26,10 +28,12 @@ fn fixtures() -> Option<&'static Path> {
     .map(|d| d.path())
 }
 
-const ALL: [&str; 10] = [
+const ALL: [&str; 12] = [
     "attrs_v2_f3.las",
     "attrs_v4_f6.las",
     "attrs_v4_f8.laz",
+    "extra_v4_f7.las",
+    "extra_v2_f1.laz",
     "attrs.e57",
     "o3d.ply",
     "o3d_ascii.pcd",
@@ -211,6 +215,7 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
     let spilled = ["--tile-points", "150", "--spill-above", "0"];
     for name in [
         "attrs_v4_f8.laz",
+        "extra_v2_f1.laz",
         "attrs.e57",
         "o3d_binary.pcd",
         "o3d.ply",
@@ -236,12 +241,15 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
         &every(&t),
     );
     // streamed tiles: positions only, the final output carries the attributes
-    let input = dir.join("attrs_v2_f3.las");
-    let t = truth(&input);
-    let stream = out.path().join("tiles");
-    let s = stream.to_str().unwrap();
-    let flags = ["--tile-points", "150", "--spill-above", "0", "--stream", s];
-    mesh_and_check(&input, &out.path().join("s.ply"), &flags, &every(&t));
+    for name in ["attrs_v2_f3.las", "extra_v4_f7.las"] {
+        let input = dir.join(name);
+        let t = truth(&input);
+        let stream = out.path().join(format!("tiles-{name}"));
+        let s = stream.to_str().unwrap();
+        let flags = ["--tile-points", "150", "--spill-above", "0", "--stream", s];
+        mesh_and_check(&input, &out.path().join("s.ply"), &flags, &every(&t));
+    }
+    let stream = out.path().join("tiles-attrs_v2_f3.las");
     let tile = std::fs::read_dir(&stream)
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -44,10 +44,62 @@ def save(path, xyz, attrs):
     )
 
 
-def write_las(path, pts, version, fmt, seed):
+def extra_dims(rng, n):
+    """Extra bytes (LAS 1.4 Extra Bytes VLR) of every kind circmesh reads: plain uint8,
+    int16 and float64, a scaled and offset int32, a scaled three-element int16 array."""
+    return [
+        (laspy.ExtraBytesParams("quality", "uint8"), rng.integers(0, 256, n)),
+        (laspy.ExtraBytesParams("height_cm", "int16"), rng.integers(-32768, 32768, n)),
+        (laspy.ExtraBytesParams("reflectance", "float64"), rng.normal(0, 1e3, n)),
+        (
+            laspy.ExtraBytesParams(
+                "temperature",
+                "int32",
+                scales=np.array([0.01]),
+                offsets=np.array([20.0]),
+            ),
+            np.round(rng.uniform(-40, 60, n), 2),
+        ),
+        (
+            laspy.ExtraBytesParams(
+                "tilt",
+                "3i2",
+                scales=np.array([0.001, 0.002, 0.004]),
+                offsets=np.array([0.0, 1.0, -2.0]),
+            ),
+            rng.integers(-5000, 5000, (n, 3)) * np.array([0.001, 0.002, 0.004])
+            + np.array([0.0, 1.0, -2.0]),
+        ),
+    ]
+
+
+def read_back_dims(back):
+    """(name, PLY type, values) of every dimension laspy reads back, beyond X/Y/Z: array
+    dimensions as NAME_0.., scaled ones as double (laspy's scaled values)."""
+    attrs = []
+    for name in back.point_format.dimension_names:
+        if name in ("X", "Y", "Z"):
+            continue
+        info = back.point_format.dimension_by_name(name)
+        values = np.asarray(back[name]).astype("f8")
+        base = np.dtype(info.dtype).base if info.dtype is not None else np.dtype("u1")
+        scaled = getattr(info, "scales", None) is not None
+        ply = "double" if scaled or base.itemsize == 8 else PLY_TYPES[base.name]
+        if values.ndim == 2:
+            attrs.extend(
+                (f"{name}_{k}", ply, values[:, k]) for k in range(values.shape[1])
+            )
+        else:
+            attrs.append((name, ply, values))
+    return attrs
+
+
+def write_las(path, pts, version, fmt, seed, extra=False):
     rng = np.random.default_rng(seed)
     n = len(pts)
     header = laspy.LasHeader(point_format=fmt, version=version)
+    extras = extra_dims(rng, n) if extra else []
+    header.add_extra_dims([p for p, _ in extras])
     header.scales = np.array([0.01, 0.01, 0.001])
     header.offsets = np.array([512_000.0, 4_123_000.0, 0.0])
     las = laspy.LasData(header)
@@ -75,17 +127,11 @@ def write_las(path, pts, version, fmt, seed):
     for c in ("red", "green", "blue", "nir"):
         if c in dims:
             setattr(las, c, rng.integers(0, 65536, n))
+    for params, values in extras:
+        las[params.name] = values
     las.write(str(path))
     back = laspy.read(str(path))
-    attrs = []
-    for name in back.point_format.dimension_names:
-        if name in ("X", "Y", "Z"):
-            continue
-        values = np.asarray(back[name])
-        dtype = back.point_format.dimension_by_name(name).dtype
-        ply = PLY_TYPES[np.dtype(dtype).name if dtype is not None else "uint8"]
-        attrs.append((name, ply, values.astype("f8")))
-    save(path, np.column_stack([back.x, back.y, back.z]), attrs)
+    save(path, np.column_stack([back.x, back.y, back.z]), read_back_dims(back))
 
 
 def write_e57(path, pts, seed):
@@ -213,6 +259,8 @@ def main(out):
     write_las(out / "attrs_v2_f3.las", sheet(24, 1), "1.2", 3, 2)
     write_las(out / "attrs_v4_f8.laz", sheet(24, 3), "1.4", 8, 4)
     write_las(out / "attrs_v4_f6.las", sheet(24, 5), "1.4", 6, 6)
+    write_las(out / "extra_v4_f7.las", sheet(24, 11), "1.4", 7, 12, extra=True)
+    write_las(out / "extra_v2_f1.laz", sheet(24, 13), "1.2", 1, 14, extra=True)
     write_e57(out / "attrs.e57", sheet(24, 7), 8)
     write_open3d(out)
     write_csv(out, 9)
