@@ -1,17 +1,23 @@
 //! E57 through the `e57` crate: every point set of the file (structured grids and unstructured
 //! lists alike), in file order, each with its pose (rotation quaternion and translation)
-//! applied by the crate's simple reader; spherical coordinates are converted to Cartesian.
-//! Records without a position (`cartesianInvalidState` 2, or only a direction) are no points
-//! and are skipped. The crate reads from `Read + Seek` (a page-checksummed binary section per
-//! point set) and decodes a point set in packets, so a stream holds one chunk at a time.
-//! Attributes: colours (`red`, `green`, `blue`) and `intensity`, as stored (not normalised),
-//! in the type their record declares (an integer range picks uchar, ushort or int; floats are
-//! read as float); only those every point set has, 0 where a point's value is invalid.
+//! applied; spherical coordinates are converted to Cartesian. Records without a position
+//! (`cartesianInvalidState` 2, or only a direction) are no points and are skipped. The crate
+//! reads from `Read + Seek` (a page-checksummed binary section per point set) and decodes a
+//! point set in packets, so a stream holds one chunk at a time.
+//!
+//! The records come from the crate's raw reader, which hands on every field of a record; its
+//! simple reader gives only colour, intensity, row and column. Positions are made with that
+//! simple reader's formulas, in its order of operations ([`Pose`]), so they are the same bits.
+//! Attributes: the fields of [`FIELDS`] that every point set has, as stored (not normalised),
+//! in the type their records declare (the widest over the point sets: an integer range picks
+//! uchar, ushort, int or uint, single floats float, doubles and scaled integers double), 0
+//! where a point's value is marked invalid (`isColorInvalid`, `isIntensityInvalid`,
+//! `isTimeStampInvalid`). The colours count only when all three are there.
 
 use super::attributes::{AttributeField, AttributeType};
 use super::las::Seekable;
 use super::{Fail, FormatError, PointSink};
-use e57::{CartesianCoordinate, E57Reader, PointCloud, Record, RecordDataType, RecordName};
+use e57::{E57Reader, PointCloud, Record, RecordDataType, RecordName, RecordValue};
 use std::io::{Read, Seek};
 
 /// Points handed on per chunk.
@@ -19,6 +25,39 @@ const CHUNK: usize = 65_536;
 
 /// The first bytes of every E57 file.
 pub(crate) const MAGIC: &[u8] = b"ASTM-E57";
+
+/// The per-point fields carried as attributes: circmesh's name, the record, its invalid flag.
+const FIELDS: [(&str, RecordName, Option<RecordName>); 9] = [
+    (
+        "red",
+        RecordName::ColorRed,
+        Some(RecordName::IsColorInvalid),
+    ),
+    (
+        "green",
+        RecordName::ColorGreen,
+        Some(RecordName::IsColorInvalid),
+    ),
+    (
+        "blue",
+        RecordName::ColorBlue,
+        Some(RecordName::IsColorInvalid),
+    ),
+    (
+        "intensity",
+        RecordName::Intensity,
+        Some(RecordName::IsIntensityInvalid),
+    ),
+    ("row_index", RecordName::RowIndex, None),
+    ("column_index", RecordName::ColumnIndex, None),
+    ("return_index", RecordName::ReturnIndex, None),
+    ("return_count", RecordName::ReturnCount, None),
+    (
+        "time_stamp",
+        RecordName::TimeStamp,
+        Some(RecordName::IsTimeStampInvalid),
+    ),
+];
 
 fn e57_error(e: e57::Error) -> Fail {
     Fail::Format(FormatError::E57(e.to_string()))
@@ -48,60 +87,189 @@ trait PointSets {
     fn stream(&mut self, attrs: bool, f: &mut PointSink<'_>) -> Result<u64, Fail>;
 }
 
-/// The type that holds every value of a record as the simple reader hands it on (an f32).
+/// The type that holds every value of a record exactly.
 fn record_type(r: &Record) -> AttributeType {
     match r.data_type {
         RecordDataType::Integer { min, max } if min >= 0 && max <= 255 => AttributeType::U8,
         RecordDataType::Integer { min, max } if min >= 0 && max <= 65535 => AttributeType::U16,
-        // f32 holds integers up to 2^24 exactly
-        RecordDataType::Integer { min, max } if min >= -(1 << 24) && max <= 1 << 24 => {
+        RecordDataType::Integer { min, max }
+            if min >= i64::from(i32::MIN) && max <= i64::from(i32::MAX) =>
+        {
             AttributeType::I32
         }
-        _ => AttributeType::F32,
+        RecordDataType::Integer { min, max } if min >= 0 && max <= i64::from(u32::MAX) => {
+            AttributeType::U32
+        }
+        RecordDataType::Single { .. } => AttributeType::F32,
+        _ => AttributeType::F64,
     }
 }
 
-/// The colour and intensity types of one point set, when it has them.
-fn set_fields(pc: &PointCloud) -> (Option<AttributeType>, Option<AttributeType>) {
-    let ty = |name: RecordName| {
-        pc.prototype
-            .iter()
-            .find(|r| r.name == name)
-            .map(record_type)
-    };
-    let colour = match (
-        ty(RecordName::ColorRed),
-        ty(RecordName::ColorGreen),
-        ty(RecordName::ColorBlue),
-    ) {
-        (Some(r), Some(g), Some(b)) => Some(r.wider(g).wider(b)),
-        _ => None,
-    };
-    (colour, ty(RecordName::Intensity))
+fn find(pc: &PointCloud, name: &RecordName) -> Option<usize> {
+    pc.prototype.iter().position(|r| &r.name == name)
 }
 
-/// Colour and intensity types common to all point sets.
+/// The types of [`FIELDS`] common to all point sets (`None`: some set lacks it).
 fn file_fields(sets: &[PointCloud]) -> Vec<AttributeField> {
-    let mut common: Option<(Option<AttributeType>, Option<AttributeType>)> = None;
-    for pc in sets {
-        let (c, i) = set_fields(pc);
-        common = Some(match common {
-            None => (c, i),
-            Some((cc, ci)) => (
-                cc.zip(c).map(|(a, b)| a.wider(b)),
-                ci.zip(i).map(|(a, b)| a.wider(b)),
+    let mut common: Vec<Option<AttributeType>> = vec![None; FIELDS.len()];
+    for (k, (_, name, _)) in FIELDS.iter().enumerate() {
+        common[k] = sets
+            .iter()
+            .map(|pc| find(pc, name).map(|i| record_type(&pc.prototype[i])))
+            .reduce(|a, b| a.zip(b).map(|(a, b)| a.wider(b)))
+            .flatten();
+    }
+    // the colours: all three or none, in one type
+    let colour = common[0..3]
+        .iter()
+        .copied()
+        .reduce(|a, b| a.zip(b).map(|(a, b)| a.wider(b)))
+        .flatten();
+    common[0..3].fill(colour);
+    FIELDS
+        .iter()
+        .zip(common)
+        .filter_map(|((n, _, _), t)| t.map(|t| AttributeField::new(*n, t)))
+        .collect()
+}
+
+/// A point set's pose as the crate's simple reader applies it: the rotation matrix from
+/// the quaternion, then `R p + t`, in that reader's order of operations.
+struct Pose {
+    rotation: [f64; 9],
+    translation: [f64; 3],
+}
+
+impl Pose {
+    fn of(pc: &PointCloud) -> Pose {
+        let t = pc.transform.clone().unwrap_or_default();
+        let q = &t.rotation;
+        Pose {
+            rotation: [
+                q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z,
+                2.0 * (q.x * q.y + q.w * q.z),
+                2.0 * (q.x * q.z - q.w * q.y),
+                2.0 * (q.x * q.y - q.w * q.z),
+                q.w * q.w + q.y * q.y - q.x * q.x - q.z * q.z,
+                2.0 * (q.y * q.z + q.w * q.x),
+                2.0 * (q.x * q.z + q.w * q.y),
+                2.0 * (q.y * q.z - q.w * q.x),
+                q.w * q.w + q.z * q.z - q.x * q.x - q.y * q.y,
+            ],
+            translation: [t.translation.x, t.translation.y, t.translation.z],
+        }
+    }
+
+    fn apply(&self, [x, y, z]: [f64; 3]) -> [f64; 3] {
+        let r = &self.rotation;
+        let t = &self.translation;
+        [
+            r[0] * x + r[3] * y + r[6] * z + t[0],
+            r[1] * x + r[4] * y + r[7] * z + t[1],
+            r[2] * x + r[5] * y + r[8] * z + t[2],
+        ]
+    }
+}
+
+/// Where one point set keeps what a point needs, by prototype index.
+struct Layout<'a> {
+    proto: &'a [Record],
+    cartesian: Option<[usize; 3]>,
+    cartesian_state: Option<usize>,
+    spherical: Option<[usize; 3]>,
+    spherical_state: Option<usize>,
+    /// Per wanted attribute: the value and its invalid flag.
+    attributes: Vec<(usize, Option<usize>)>,
+    pose: Pose,
+}
+
+impl<'a> Layout<'a> {
+    fn new(pc: &'a PointCloud, wanted: &[AttributeField]) -> Layout<'a> {
+        let three = |a: RecordName, b: RecordName, c: RecordName| {
+            Some([find(pc, &a)?, find(pc, &b)?, find(pc, &c)?])
+        };
+        let attributes = wanted
+            .iter()
+            .filter_map(|w| FIELDS.iter().find(|(n, _, _)| *n == w.name))
+            .map(|(_, name, flag)| {
+                let at = find(pc, name).expect("a field every point set has");
+                (at, flag.as_ref().and_then(|f| find(pc, f)))
+            })
+            .collect();
+        Layout {
+            proto: &pc.prototype,
+            cartesian: three(
+                RecordName::CartesianX,
+                RecordName::CartesianY,
+                RecordName::CartesianZ,
             ),
-        });
+            cartesian_state: find(pc, &RecordName::CartesianInvalidState),
+            spherical: three(
+                RecordName::SphericalRange,
+                RecordName::SphericalAzimuth,
+                RecordName::SphericalElevation,
+            ),
+            spherical_state: find(pc, &RecordName::SphericalInvalidState),
+            attributes,
+            pose: Pose::of(pc),
+        }
     }
-    let (colour, intensity) = common.unwrap_or((None, None));
-    let mut fields = Vec::new();
-    if let Some(t) = colour {
-        fields.extend(["red", "green", "blue"].map(|n| AttributeField::new(n, t)));
+
+    fn number(&self, v: &[RecordValue], i: usize) -> Result<f64, Fail> {
+        v[i].to_f64(&self.proto[i].data_type).map_err(e57_error)
     }
-    if let Some(t) = intensity {
-        fields.push(AttributeField::new("intensity", t));
+
+    fn integer(&self, v: &[RecordValue], i: usize) -> Result<i64, Fail> {
+        v[i].to_i64(&self.proto[i].data_type).map_err(e57_error)
     }
-    fields
+
+    /// An invalid state (0 valid, 1 direction only, 2 invalid; 0 without the field).
+    fn state(&self, v: &[RecordValue], at: Option<usize>, what: &str) -> Result<i64, Fail> {
+        let s = at.map_or(Ok(0), |i| self.integer(v, i))?;
+        if !(0..=2).contains(&s) {
+            return Err(Fail::Format(FormatError::E57(format!(
+                "{what} invalid state contains invalid value: {s}"
+            ))));
+        }
+        Ok(s)
+    }
+
+    /// The posed position of a record, `None` when it has none (the simple reader's rules:
+    /// a valid Cartesian coordinate, else a valid spherical one converted).
+    fn position(&self, v: &[RecordValue]) -> Result<Option<[f64; 3]>, Fail> {
+        if let Some([x, y, z]) = self.cartesian {
+            if self.state(v, self.cartesian_state, "Cartesian")? == 0 {
+                let p = [self.number(v, x)?, self.number(v, y)?, self.number(v, z)?];
+                return Ok(Some(self.pose.apply(p)));
+            }
+        }
+        if let Some([r, a, e]) = self.spherical {
+            if self.state(v, self.spherical_state, "Spherical")? == 0 {
+                let (range, azimuth) = (self.number(v, r)?, self.number(v, a)?);
+                let elevation = self.number(v, e)?;
+                let cos_ele = f64::cos(elevation);
+                let p = [
+                    range * cos_ele * f64::cos(azimuth),
+                    range * cos_ele * f64::sin(azimuth),
+                    range * f64::sin(elevation),
+                ];
+                return Ok(Some(self.pose.apply(p)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Appends the wanted attribute values of a record, 0 where its flag says invalid.
+    fn attribute_values(&self, v: &[RecordValue], out: &mut Vec<f64>) -> Result<(), Fail> {
+        for &(at, flag) in &self.attributes {
+            let invalid = match flag {
+                Some(i) => self.integer(v, i)? != 0,
+                None => false,
+            };
+            out.push(if invalid { 0.0 } else { self.number(v, at)? });
+        }
+        Ok(())
+    }
 }
 
 impl<T: Read + Seek> PointSets for E57Reader<T> {
@@ -114,39 +282,24 @@ impl<T: Read + Seek> PointSets for E57Reader<T> {
     }
 
     fn stream(&mut self, attrs: bool, f: &mut PointSink<'_>) -> Result<u64, Fail> {
-        let fields = if attrs { self.fields() } else { Vec::new() };
-        let colour = fields.iter().any(|f| f.name == "red");
-        let intensity = fields.iter().any(|f| f.name == "intensity");
+        let wanted = if attrs { self.fields() } else { Vec::new() };
         let mut chunk = Vec::with_capacity(CHUNK);
         let mut values = Vec::new();
         let mut count = 0u64;
         for pc in self.pointclouds() {
-            let mut points = self.pointcloud_simple(&pc).map_err(e57_error)?;
-            points.apply_pose(true);
-            points.spherical_to_cartesian(true);
-            // the values as stored, and no grey colours made up from intensities
-            points.intensity_to_color(false);
-            points.normalize_color(false);
-            points.normalize_intensity(false);
-            for p in points {
-                let p = p.map_err(e57_error)?;
-                if let CartesianCoordinate::Valid { x, y, z } = p.cartesian {
-                    chunk.push([x, y, z]);
-                    if colour {
-                        let c = p
-                            .color
-                            .map_or([0.0; 3], |c| [c.red, c.green, c.blue].map(f64::from));
-                        values.extend_from_slice(&c);
-                    }
-                    if intensity {
-                        values.push(p.intensity.map_or(0.0, f64::from));
-                    }
-                    if chunk.len() == CHUNK {
-                        count += chunk.len() as u64;
-                        f(&chunk, &values);
-                        chunk.clear();
-                        values.clear();
-                    }
+            let layout = Layout::new(&pc, &wanted);
+            for record in self.pointcloud_raw(&pc).map_err(e57_error)? {
+                let record = record.map_err(e57_error)?;
+                let Some(p) = layout.position(&record)? else {
+                    continue;
+                };
+                chunk.push(p);
+                layout.attribute_values(&record, &mut values)?;
+                if chunk.len() == CHUNK {
+                    count += chunk.len() as u64;
+                    f(&chunk, &values);
+                    chunk.clear();
+                    values.clear();
                 }
             }
         }

@@ -9,7 +9,7 @@
 use super::attributes::{unique_names, AttributeField, AttributeType as T};
 use super::las_extra::ExtraBytes;
 use super::{Fail, FormatError, PointSink};
-use std::io::{Cursor, Read, Seek};
+use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
 
 /// Points decoded per chunk.
 const CHUNK: u64 = 65_536;
@@ -18,6 +18,39 @@ const CHUNK: u64 = 65_536;
 pub(crate) enum Seekable<F> {
     File(F),
     Memory(Cursor<Vec<u8>>),
+}
+
+/// A buffered file whose absolute seeks stay inside its buffer when they can.
+/// `BufReader::seek` always drops the buffer, and the `e57` crate seeks to every 1 KiB page
+/// it reads: with a 1 MiB buffer that re-read a MiB per page (E57 reading was 0.11x pye57).
+pub(crate) struct KeepBuffer<R>(pub(crate) BufReader<R>);
+
+impl<R: Read> Read for KeepBuffer<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.0.read(buf)
+    }
+}
+
+impl<R: Read + Seek> Seek for KeepBuffer<R> {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        match to {
+            SeekFrom::Start(n) => {
+                let here = self.0.stream_position()?;
+                match i64::try_from(n).ok().zip(i64::try_from(here).ok()) {
+                    Some((n, here)) => {
+                        self.0.seek_relative(n - here)?;
+                        self.0.stream_position()
+                    }
+                    None => self.0.seek(to),
+                }
+            }
+            other => self.0.seek(other),
+        }
+    }
+
+    fn stream_position(&mut self) -> std::io::Result<u64> {
+        self.0.stream_position()
+    }
 }
 
 fn las_error(e: las::Error) -> Fail {

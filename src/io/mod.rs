@@ -310,8 +310,8 @@ enum Outcome {
     Fields(Vec<AttributeField>),
 }
 
-fn seekable_file(r: BufReader<File>) -> Result<las::Seekable<BufReader<File>>, Fail> {
-    Ok(las::Seekable::File(r))
+fn seekable_file(r: BufReader<File>) -> Result<las::Seekable<las::KeepBuffer<File>>, Fail> {
+    Ok(las::Seekable::File(las::KeepBuffer(r)))
 }
 
 /// LAS/LAZ from a reader that cannot seek (gzip, bytes): decompressed to memory.
@@ -370,7 +370,8 @@ where
             InputFormat::Las => las::fields(&mut r)?,
             InputFormat::Pcd => pcd::fields(&mut r, size)?,
             InputFormat::E57 => e57::fields(to_seekable(r)?)?,
-            InputFormat::Off | InputFormat::Obj => Vec::new(),
+            InputFormat::Obj => text::obj_fields(&mut r)?,
+            InputFormat::Off => Vec::new(),
         })),
         Job::Stream { f, attrs } => Ok(Outcome::Streamed(
             stream_detected(r, format, size, attrs, columns, to_seekable, f)?.0,
@@ -422,16 +423,21 @@ where
         InputFormat::Pcd => pcd::stream(&mut r, size, attrs, f)?,
         InputFormat::E57 => e57::stream(to_seekable(r)?, attrs, f)?,
         InputFormat::Off | InputFormat::Obj => {
-            let data = read_detected(r, format, false, false, size)?;
-            for c in data.points.chunks(8192) {
-                f(c, &[]);
+            let data = read_detected(r, format, false, attrs, size)?;
+            let width = data.attributes.fields.len();
+            for (k, c) in data.points.chunks(8192).enumerate() {
+                let values = match width {
+                    0 => &[][..],
+                    w => &data.attributes.values[k * 8192 * w..(k * 8192 + c.len()) * w],
+                };
+                f(c, values);
             }
-            (data.points.len() as u64, Vec::new())
+            (data.points.len() as u64, data.attributes.fields)
         }
     })
 }
 
-/// Reads the formats that may hold faces (PLY, OFF, OBJ); only PLY has attributes.
+/// Reads the formats that may hold faces (PLY, OFF, OBJ); PLY and OBJ have attributes.
 fn read_detected<R: BufRead>(
     mut r: R,
     format: InputFormat,
@@ -453,14 +459,16 @@ fn read_detected<R: BufRead>(
             data.faces = ply.faces;
             data.attributes = ply.attributes;
         }
-        InputFormat::Off | InputFormat::Obj => {
-            let (points, faces) = if format == InputFormat::Off {
-                text::read_off(&mut r, want_faces)?
-            } else {
-                text::read_obj(&mut r, want_faces)?
-            };
+        InputFormat::Off => {
+            let (points, faces) = text::read_off(&mut r, want_faces)?;
             data.points = points;
             data.faces = want_faces.then_some(faces);
+        }
+        InputFormat::Obj => {
+            let mut obj = text::read_obj(&mut r, want_faces, attrs)?;
+            data.attributes = obj.attributes();
+            data.points = obj.points;
+            data.faces = want_faces.then_some(obj.faces);
         }
         _ => unreachable!("point formats are read through their stream"),
     }

@@ -1,6 +1,7 @@
-//! Line-based mesh text formats: OFF and OBJ (vertices, optional faces); point columns
-//! (XYZ, CSV, PTS) are `super::columns`.
+//! Line-based mesh text formats: OFF and OBJ (vertices, optional faces, OBJ's vertex colours);
+//! point columns (XYZ, CSV, PTS) are `super::columns`.
 
+use super::attributes::{AttributeField, AttributeType};
 use super::error::FormatError;
 use super::tokens::read_line_capped;
 use super::{fan_triangulate, Fail};
@@ -200,14 +201,96 @@ pub fn read_off<R: BufRead>(r: R, want_faces: bool) -> Result<PointsFaces, Fail>
 
 /// OBJ: `v x y z` lines give vertices; `f a/b/c ...` lines give faces (1-based, negative =
 /// relative to the vertices so far). Everything else is ignored.
-pub fn read_obj<R: BufRead>(r: R, want_faces: bool) -> Result<PointsFaces, Fail> {
+/// The colours of the common OBJ extension `v x y z r g b`: the numbers after the position
+/// when there are exactly three (`v x y z w` is a weight, not a colour).
+fn vertex_colour<'a>(
+    mut toks: impl Iterator<Item = &'a str>,
+    line: usize,
+) -> Result<Option<[f64; 3]>, Fail> {
+    let rest = [toks.next(), toks.next(), toks.next(), toks.next()];
+    match rest {
+        [Some(r), Some(g), Some(b), None] => Ok(Some([
+            parse_f64(r, line)?,
+            parse_f64(g, line)?,
+            parse_f64(b, line)?,
+        ])),
+        _ => Ok(None),
+    }
+}
+
+/// The attribute fields of an OBJ file: `red`, `green`, `blue` (double, the numbers as
+/// written, usually 0..1) when its first vertex has a colour, none otherwise.
+pub fn obj_fields<R: BufRead>(r: R) -> Result<Vec<AttributeField>, Fail> {
+    let mut coloured = false;
+    for_each_line(r, |line, content| {
+        let mut toks = content.split_whitespace();
+        if toks.next() != Some("v") {
+            return Ok(true);
+        }
+        first_three(&mut toks, line)?;
+        coloured = vertex_colour(toks, line)?.is_some();
+        Ok(false)
+    })?;
+    Ok(obj_colour_fields(coloured))
+}
+
+fn obj_colour_fields(coloured: bool) -> Vec<AttributeField> {
+    match coloured {
+        true => ["red", "green", "blue"]
+            .map(|n| AttributeField::new(n, AttributeType::F64))
+            .to_vec(),
+        false => Vec::new(),
+    }
+}
+
+/// An OBJ file read: its vertices and triangles, and the vertex colours (rows of red, green,
+/// blue) when they were asked for and the first vertex has one ([`obj_fields`]).
+pub struct ObjRead {
+    pub points: Vec<[f64; 3]>,
+    pub faces: Vec<[u32; 3]>,
+    pub colours: Option<Vec<f64>>,
+}
+
+impl ObjRead {
+    /// The colours as attributes (none without colours).
+    pub fn attributes(&mut self) -> super::Attributes {
+        match self.colours.take() {
+            Some(values) => super::Attributes {
+                fields: obj_colour_fields(true),
+                values,
+            },
+            None => super::Attributes::default(),
+        }
+    }
+}
+
+/// Reads an OBJ file; with `colours`, a file whose first vertex has a colour must have one
+/// on every vertex (one clear error otherwise: the colours would not line up).
+pub fn read_obj<R: BufRead>(r: R, want_faces: bool, colours: bool) -> Result<ObjRead, Fail> {
     let mut points: Vec<[f64; 3]> = Vec::new();
     let mut faces = Vec::new();
     let mut polygon = Vec::new();
+    let mut rgb: Option<Vec<f64>> = None;
     for_each_line(r, |line, content| {
         let mut toks = content.split_whitespace();
         match toks.next() {
-            Some("v") => points.push(first_three(toks, line)?),
+            Some("v") => {
+                points.push(first_three(&mut toks, line)?);
+                if colours {
+                    match (vertex_colour(toks, line)?, &mut rgb) {
+                        (Some(c), Some(all)) => all.extend_from_slice(&c),
+                        (Some(c), None) if points.len() == 1 => rgb = Some(c.to_vec()),
+                        (None, Some(_)) => {
+                            return Err(Fail::Format(FormatError::bad_value(
+                                format!("line {line}"),
+                                "vertex without the colour the first vertex has \
+                                 (--attributes none reads the positions only)",
+                            )))
+                        }
+                        _ => {}
+                    }
+                }
+            }
             Some("f") if want_faces => {
                 polygon.clear();
                 for tok in toks {
@@ -235,5 +318,9 @@ pub fn read_obj<R: BufRead>(r: R, want_faces: bool) -> Result<PointsFaces, Fail>
         }
         Ok(true)
     })?;
-    Ok((points, faces))
+    Ok(ObjRead {
+        points,
+        faces,
+        colours: rgb,
+    })
 }

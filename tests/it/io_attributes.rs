@@ -1,8 +1,9 @@
 //! Per-point attributes from files written by independent tools (laspy + lazrs for LAS 1.2
 //! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8, and extra bytes of every kind in LAS 1.4
 //! format 7 and LAZ 1.2 format 1: uint8, int16, float64, a scaled int32, a scaled int16
-//! array; pye57 for a two-scan E57 with colours and
-//! intensity; Open3D for PLY, PCD in its three encodings and PTS; NumPy for a CloudCompare
+//! array; pye57 for a two-scan E57 with colours and intensity, and through pye57's
+//! libE57Format bindings one with every per-point field the `e57` crate reads, invalid flags,
+//! invalid records and a scaled-integer time stamp; Open3D for PLY, PCD in its three encodings and PTS; NumPy for a CloudCompare
 //! CSV; tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
 //! tool's name, in its type, with the values that tool reads back, and the output PLY's
 //! vertices carry them, read back per vertex, in memory, out of core (spilled) and streamed.
@@ -28,13 +29,14 @@ fn fixtures() -> Option<&'static Path> {
     .map(|d| d.path())
 }
 
-const ALL: [&str; 12] = [
+const ALL: [&str; 13] = [
     "attrs_v2_f3.las",
     "attrs_v4_f6.las",
     "attrs_v4_f8.laz",
     "extra_v4_f7.las",
     "extra_v2_f1.laz",
     "attrs.e57",
+    "fields.e57",
     "o3d.ply",
     "o3d_ascii.pcd",
     "o3d_binary.pcd",
@@ -217,6 +219,7 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
         "attrs_v4_f8.laz",
         "extra_v2_f1.laz",
         "attrs.e57",
+        "fields.e57",
         "o3d_binary.pcd",
         "o3d.ply",
         "cc_attrs.csv",

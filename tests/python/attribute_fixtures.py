@@ -5,12 +5,14 @@ attribute, in the order circmesh must give them; type as PLY names it) and FILE.
 attribute values as little-endian f64 rows, in that order). Used by tests/it/io_attributes.rs."""
 
 import sys
+import uuid
 from pathlib import Path
 
 import laspy
 import numpy as np
 import open3d as o3d
 import pye57
+from pye57 import libe57
 
 PLY_TYPES = {
     "int8": "char",
@@ -178,6 +180,163 @@ def write_e57(path, pts, seed):
     save(path, np.vstack(xyz), attrs)
 
 
+# The E57 per-point fields pye57's `write_scan_raw` cannot write (it writes coordinates,
+# intensity, colours, row/column and the Cartesian invalid state), with the numpy type of
+# their buffer; the fixture writes them through pye57's own libE57Format bindings.
+E57_MORE_FIELDS = {
+    "isIntensityInvalid": "B",
+    "isColorInvalid": "B",
+    "returnIndex": "H",
+    "returnCount": "H",
+    "timeStamp": "d",
+    "isTimeStampInvalid": "B",
+}
+# (circmesh's name, E57 field, its invalid flag) in circmesh's order
+E57_ATTRIBUTES = [
+    ("red", "colorRed", "isColorInvalid"),
+    ("green", "colorGreen", "isColorInvalid"),
+    ("blue", "colorBlue", "isColorInvalid"),
+    ("intensity", "intensity", "isIntensityInvalid"),
+    ("row_index", "rowIndex", None),
+    ("column_index", "columnIndex", None),
+    ("return_index", "returnIndex", None),
+    ("return_count", "returnCount", None),
+    ("time_stamp", "timeStamp", "isTimeStampInvalid"),
+]
+
+
+def e57_scan(e, data, proto_nodes, q, t):
+    """One scan through libE57Format's node API (as pye57's write_scan_raw does)."""
+    imf = e.image_file
+    scan = libe57.StructureNode(imf)
+    scan.set("guid", libe57.StringNode(imf, f"{{{uuid.uuid4()}}}"))
+    pose = libe57.StructureNode(imf)
+    rotation = libe57.StructureNode(imf)
+    for k, name in enumerate("wxyz"):
+        rotation.set(name, libe57.FloatNode(imf, float(q[k])))
+    translation = libe57.StructureNode(imf)
+    for k, name in enumerate("xyz"):
+        translation.set(name, libe57.FloatNode(imf, float(t[k])))
+    pose.set("rotation", rotation)
+    pose.set("translation", translation)
+    scan.set("pose", pose)
+    proto = libe57.StructureNode(imf)
+    for name, node in proto_nodes:
+        proto.set(name, node)
+    points = libe57.CompressedVectorNode(imf, proto, libe57.VectorNode(imf, True))
+    scan.set("points", points)
+    e.data3d.append(scan)
+    n = len(data["cartesianX"])
+    buffers = libe57.VectorSourceDestBuffer()
+    for name, _ in proto_nodes:
+        buffers.append(libe57.SourceDestBuffer(imf, name, data[name], n, True, True))
+    writer = points.writer(buffers)
+    writer.write(n)
+    writer.close()
+
+
+def write_e57_fields(path, pts, seed):
+    """Two posed scans with every per-point field the e57 crate reads: intensity, colours,
+    row/column, return index/count and time stamps, each with its invalid flag where E57 has
+    one, and invalid records; integer intensity, a double time stamp in the first scan and a
+    scaled-integer one in the second. Truth: what pye57 reads back (posed coordinates from
+    `read_scan`, the fields from `read_scan_raw`), invalid records left out, 0 where a flag
+    marks a value invalid."""
+    rng = np.random.default_rng(seed)
+    poses = [
+        (
+            np.array([0.9238795325112867, 0.0, 0.0, 0.3826834323650898]),
+            np.array([512_345.25, 4_123_456.5, 100.125]),
+        ),
+        (np.array([1.0, 0.0, 0.0, 0.0]), np.array([512_340.0, 4_123_450.0, 99.0])),
+    ]
+    e = pye57.E57(str(path), mode="w")
+    imf = e.image_file
+    for k, part in enumerate(np.array_split(pts, 2)):
+        n = len(part)
+        q, t = poses[k]
+        local = part - t
+        if k == 0:  # R^T (p - t) for the rotation about z by 45 degrees
+            c, s_ = np.cos(np.pi / 4), np.sin(np.pi / 4)
+            local = local @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        state = np.zeros(n, dtype="b")
+        state[5::41] = 2
+        width = 24 if k == 0 else 1
+        data = {
+            "cartesianX": np.where(state == 2, 0.0, local[:, 0]),
+            "cartesianY": np.where(state == 2, 0.0, local[:, 1]),
+            "cartesianZ": np.where(state == 2, 0.0, local[:, 2]),
+            "cartesianInvalidState": state,
+            "intensity": rng.integers(0, 4096, n).astype("H"),
+            "isIntensityInvalid": (rng.random(n) < 0.1).astype("B"),
+            "colorRed": rng.integers(0, 256, n).astype("B"),
+            "colorGreen": rng.integers(0, 256, n).astype("B"),
+            "colorBlue": rng.integers(0, 256, n).astype("B"),
+            "isColorInvalid": (rng.random(n) < 0.1).astype("B"),
+            "rowIndex": (np.arange(n) // width).astype("H"),
+            "columnIndex": (np.arange(n) % width).astype("H"),
+            "returnIndex": rng.integers(0, 4, n).astype("H"),
+            "returnCount": rng.integers(1, 5, n).astype("H"),
+            "isTimeStampInvalid": (rng.random(n) < 0.1).astype("B"),
+        }
+        if k == 0:
+            data["timeStamp"] = rng.uniform(0, 3600, n)
+            stamp = libe57.FloatNode(imf, 0.0, libe57.E57_DOUBLE, 0.0, 3600.0)
+        else:  # microseconds after 1000 s, as a scaled integer
+            data["timeStamp"] = 1000.0 + rng.integers(0, 10**9, n) * 1e-6
+            stamp = libe57.ScaledIntegerNode(imf, 0, 0, 10**9, 1e-6, 1000.0)
+
+        def int_node(lo, hi):
+            return libe57.IntegerNode(imf, lo, lo, hi)
+
+        nodes = [
+            (f"cartesian{c}", libe57.FloatNode(imf, 0.0, libe57.E57_DOUBLE))
+            for c in "XYZ"
+        ] + [
+            ("cartesianInvalidState", int_node(0, 2)),
+            ("intensity", int_node(0, 4095)),
+            ("isIntensityInvalid", int_node(0, 1)),
+            ("colorRed", int_node(0, 255)),
+            ("colorGreen", int_node(0, 255)),
+            ("colorBlue", int_node(0, 255)),
+            ("isColorInvalid", int_node(0, 1)),
+            ("rowIndex", int_node(0, int(data["rowIndex"].max()))),
+            ("columnIndex", int_node(0, int(data["columnIndex"].max()))),
+            ("returnIndex", int_node(0, 3)),
+            ("returnCount", int_node(0, 4)),
+            ("timeStamp", stamp),
+            ("isTimeStampInvalid", int_node(0, 1)),
+        ]
+        e57_scan(e, data, nodes, q, t)
+    e.close()
+    pye57.e57.SUPPORTED_POINT_FIELDS.update(E57_MORE_FIELDS)
+    back = pye57.E57(str(path))
+    xyz, rows = [], []
+    for k in range(back.scan_count):
+        d = back.read_scan(k, transform=True, ignore_missing_fields=True)
+        xyz.append(np.column_stack([d["cartesianX"], d["cartesianY"], d["cartesianZ"]]))
+        raw = back.read_scan_raw(k)
+        valid = raw["cartesianInvalidState"] == 0
+        cols = []
+        for _, field, flag in E57_ATTRIBUTES:
+            v = raw[field].astype("f8")
+            if flag is not None:
+                v = np.where(raw[flag] != 0, 0.0, v)
+            cols.append(v[valid])
+        rows.append(np.column_stack(cols))
+        assert len(xyz[-1]) == valid.sum()
+    rows = np.vstack(rows)
+    # the type of each declared integer range (the widest over both scans): uchar colours,
+    # ushort intensity (0..4095) and rows (the second scan's pass 255), uchar columns (0..23)
+    # and return index/count; double time stamps (a double and a scaled integer)
+    types = ["uchar"] * 3 + ["ushort"] * 2 + ["uchar"] * 3 + ["double"]
+    attrs = [
+        (name, ty, rows[:, k])
+        for k, ((name, _, _), ty) in enumerate(zip(E57_ATTRIBUTES, types))
+    ]
+    save(path, np.vstack(xyz), attrs)
+
+
 def open3d_cloud(pts, seed):
     rng = np.random.default_rng(seed)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
@@ -262,6 +421,7 @@ def main(out):
     write_las(out / "extra_v4_f7.las", sheet(24, 11), "1.4", 7, 12, extra=True)
     write_las(out / "extra_v2_f1.laz", sheet(24, 13), "1.2", 1, 14, extra=True)
     write_e57(out / "attrs.e57", sheet(24, 7), 8)
+    write_e57_fields(out / "fields.e57", sheet(24, 15), 16)
     write_open3d(out)
     write_csv(out, 9)
 
