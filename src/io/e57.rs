@@ -342,3 +342,98 @@ pub(crate) fn stream<F: Read + Seek>(
         Ok((sets.stream(attrs, f)?, fields))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use e57::{CartesianCoordinate, E57Writer, Quaternion, Transform, Translation};
+
+    fn record(name: RecordName, data_type: RecordDataType) -> Record {
+        Record { name, data_type }
+    }
+
+    /// Positions made from raw records are the crate's simple reader's, bit for bit:
+    /// spherical records converted, poses applied, records with only a direction or no
+    /// position skipped.
+    #[test]
+    fn positions_are_the_simple_readers_bits() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("two.e57");
+        let state = RecordDataType::Integer { min: 0, max: 2 };
+        let mut w = E57Writer::from_file(&path, "file").unwrap();
+        let sets = [
+            [
+                RecordName::SphericalRange,
+                RecordName::SphericalAzimuth,
+                RecordName::SphericalElevation,
+                RecordName::SphericalInvalidState,
+            ],
+            [
+                RecordName::CartesianX,
+                RecordName::CartesianY,
+                RecordName::CartesianZ,
+                RecordName::CartesianInvalidState,
+            ],
+        ];
+        for (k, names) in sets.into_iter().enumerate() {
+            let proto = names
+                .into_iter()
+                .enumerate()
+                .map(|(i, n)| {
+                    record(
+                        n,
+                        if i < 3 {
+                            RecordDataType::F64
+                        } else {
+                            state.clone()
+                        },
+                    )
+                })
+                .collect();
+            let mut pc = w.add_pointcloud(&format!("set{k}"), proto).unwrap();
+            pc.set_transform(Some(Transform {
+                rotation: Quaternion {
+                    w: 0.8,
+                    x: 0.0,
+                    y: 0.6 * k as f64,
+                    z: 0.6 * (1 - k) as f64,
+                },
+                translation: Translation {
+                    x: 512_345.25,
+                    y: 4_123_456.5,
+                    z: 100.125,
+                },
+            }));
+            for i in 0..300 {
+                let t = i as f64;
+                pc.add_point(vec![
+                    RecordValue::Double(3.0 + (t * 0.37).sin()),
+                    RecordValue::Double(t * 0.021 - 3.0),
+                    RecordValue::Double((t * 0.013).cos() - 0.5),
+                    RecordValue::Integer([0, 0, 0, 1, 2][i % 5]),
+                ])
+                .unwrap();
+            }
+            pc.finalize().unwrap();
+        }
+        w.finalize().unwrap();
+        drop(w);
+        let mut simple = E57Reader::from_file(&path).unwrap();
+        let mut want = Vec::new();
+        for pc in simple.pointclouds() {
+            for p in simple.pointcloud_simple(&pc).unwrap() {
+                if let CartesianCoordinate::Valid { x, y, z } = p.unwrap().cartesian {
+                    want.push([x, y, z].map(f64::to_bits));
+                }
+            }
+        }
+        let file = std::fs::File::open(&path).unwrap();
+        let mut got = Vec::new();
+        stream(Seekable::File(file), false, &mut |c, _| {
+            got.extend(c.iter().map(|p| p.map(f64::to_bits)))
+        })
+        .unwrap();
+        assert_eq!(want.len(), 2 * 180);
+        assert_eq!(got, want);
+    }
+}
