@@ -324,3 +324,41 @@ pub fn read_obj<R: BufRead>(r: R, want_faces: bool, colours: bool) -> Result<Obj
         colours: rgb,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn obj_vertex_colours_are_all_or_none() {
+        let coloured = "# c\nv 1 2 3 0.5 0.25 1\nv 4 5 6 0 1 0.125\nf 1 2 1\n";
+        let names: Vec<String> = obj_fields(coloured.as_bytes())
+            .unwrap()
+            .into_iter()
+            .map(|f| f.name)
+            .collect();
+        assert_eq!(names, ["red", "green", "blue"]);
+        let obj = read_obj(coloured.as_bytes(), true, true).unwrap();
+        assert_eq!(obj.colours.unwrap(), [0.5, 0.25, 1.0, 0.0, 1.0, 0.125]);
+        assert_eq!(obj.points, [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
+        assert!(read_obj(coloured.as_bytes(), false, false)
+            .unwrap()
+            .colours
+            .is_none());
+        // a weight is no colour; colours after an uncoloured first vertex are not read
+        for plain in ["v 1 2 3 1\nv 4 5 6 1\n", "v 1 2 3\nv 4 5 6 1 1 1\n"] {
+            assert!(obj_fields(plain.as_bytes()).unwrap().is_empty());
+            assert!(read_obj(plain.as_bytes(), false, true)
+                .unwrap()
+                .colours
+                .is_none());
+        }
+        // a vertex without the colour the first one has: one error naming its line
+        let mixed = "v 1 2 3 0.5 0.5 0.5\nv 4 5 6\n";
+        let Err(Fail::Format(e)) = read_obj(mixed.as_bytes(), false, true) else {
+            panic!("mixed colours read");
+        };
+        assert!(e.to_string().contains("line 2"), "{e}");
+        assert!(read_obj(mixed.as_bytes(), false, false).is_ok());
+    }
+}

@@ -2,9 +2,10 @@
 //! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8, and extra bytes of every kind in LAS 1.4
 //! format 7 and LAZ 1.2 format 1: uint8, int16, float64, a scaled int32, a scaled int16
 //! array; pye57 for a two-scan E57 with colours and intensity, and through pye57's
-//! libE57Format bindings one with every per-point field the `e57` crate reads, invalid flags,
-//! invalid records and a scaled-integer time stamp; Open3D for PLY, PCD in its three encodings and PTS; NumPy for a CloudCompare
-//! CSV; tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
+//! libE57Format bindings one with every per-point field the `e57` crate reads, invalid
+//! flags, invalid records and a scaled-integer time stamp; Open3D for PLY, an OBJ with
+//! vertex colours, PCD in its three encodings and PTS; NumPy for a CloudCompare CSV;
+//! tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
 //! tool's name, in its type, with the values that tool reads back, and the output PLY's
 //! vertices carry them, read back per vertex, in memory, out of core (spilled) and streamed.
 //! `--attributes` picks and orders them, refuses unknown names before any work (exit 2), and
@@ -29,7 +30,7 @@ fn fixtures() -> Option<&'static Path> {
     .map(|d| d.path())
 }
 
-const ALL: [&str; 13] = [
+const ALL: [&str; 14] = [
     "attrs_v2_f3.las",
     "attrs_v4_f6.las",
     "attrs_v4_f8.laz",
@@ -38,6 +39,7 @@ const ALL: [&str; 13] = [
     "attrs.e57",
     "fields.e57",
     "o3d.ply",
+    "o3d.obj",
     "o3d_ascii.pcd",
     "o3d_binary.pcd",
     "o3d_compressed.pcd",
@@ -222,6 +224,7 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
         "fields.e57",
         "o3d_binary.pcd",
         "o3d.ply",
+        "o3d.obj",
         "cc_attrs.csv",
     ] {
         let input = dir.join(name);
@@ -339,8 +342,12 @@ fn obj_vertices(path: &Path) -> Vec<Vec<f64>> {
 fn io_attributes_obj_keeps_colours_and_off_says_what_it_drops() {
     let Some(dir) = fixtures() else { return };
     let out = tempfile::tempdir().unwrap();
-    // uchar colours (Open3D's PLY) over 255, ushort ones (LAS) over 65535
-    for (name, full) in [("o3d.ply", 255.0), ("attrs_v2_f3.las", 65535.0)] {
+    // uchar colours (Open3D's PLY) over 255, ushort ones (LAS) over 65535, an OBJ's as read
+    for (name, full) in [
+        ("o3d.ply", 255.0),
+        ("attrs_v2_f3.las", 65535.0),
+        ("o3d.obj", 1.0),
+    ] {
         let input = dir.join(name);
         let t = truth(&input);
         let obj = out.path().join("m.obj");

@@ -393,6 +393,45 @@ def write_open3d(out):
     save(path, rows[:, :3], attrs)
 
 
+def write_obj(out, seed):
+    """An OBJ mesh with vertex colours (`v x y z r g b`) written by Open3D. Open3D
+    writes six significant digits and reads them back as floats; the truth is the text parsed
+    by Python's float (checked against what Open3D reads back)."""
+    rng = np.random.default_rng(seed)
+    mesh = o3d.geometry.TriangleMesh()
+    mesh.vertices = o3d.utility.Vector3dVector(sheet(24, seed, origin=(3.0, 4.0)))
+    mesh.vertex_colors = o3d.utility.Vector3dVector(rng.random((24 * 24, 3)))
+    # the grid's triangles (Open3D reads no OBJ without faces; circmesh meshes the vertices)
+    i, j = np.meshgrid(np.arange(23), np.arange(23), indexing="ij")
+    a = (i * 24 + j).ravel()
+    tris = np.vstack(
+        [np.column_stack([a, a + 24, a + 1]), np.column_stack([a + 1, a + 24, a + 25])]
+    )
+    mesh.triangles = o3d.utility.Vector3iVector(tris)
+    path = out / "o3d.obj"
+    assert o3d.io.write_triangle_mesh(str(path), mesh, write_vertex_normals=False)
+    rows = np.array(
+        [
+            [float(v) for v in ln.split()[1:]]
+            for ln in path.read_text().splitlines()
+            if ln.startswith("v ")
+        ]
+    )
+    # Open3D reads the vertices in another order (matched here by the nearest position) and
+    # parses them into floats with tinyobjloader's own parser (within 1e-6 here)
+    back = o3d.io.read_triangle_mesh(str(path))
+    xyz, rgb = np.asarray(back.vertices), np.asarray(back.vertex_colors)
+    assert len(xyz) == len(rows)
+    for row in rows:
+        k = np.argmin(np.linalg.norm(xyz - row[:3], axis=1))
+        assert np.abs(xyz[k] - row[:3]).max() < 1e-4, row
+        assert np.abs(rgb[k] - row[3:]).max() < 1e-6, (row, rgb[k])
+    attrs = [
+        (c, "double", rows[:, 3 + k]) for k, c in enumerate(("red", "green", "blue"))
+    ]
+    save(path, rows[:, :3], attrs)
+
+
 def write_csv(out, seed):
     """CloudCompare-style `//X,Y,Z,R,G,B,Intensity` written by NumPy."""
     rng = np.random.default_rng(seed)
@@ -423,6 +462,7 @@ def main(out):
     write_e57(out / "attrs.e57", sheet(24, 7), 8)
     write_e57_fields(out / "fields.e57", sheet(24, 15), 16)
     write_open3d(out)
+    write_obj(out, 17)
     write_csv(out, 9)
 
 
