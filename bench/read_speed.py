@@ -12,7 +12,7 @@ LAZ; pye57: E57; NumPy: CSV with a CloudCompare `//X,Y,Z` header; gzip: PLY.gz),
 Coordinate sums are compared so neither side can skip work. Prints a Markdown table with the
 load average; ratios are circmesh points/s over the peer's.
 
-    python3 bench/read_speed.py --points 1000000 [--work /tmp/read-speed] [--keep]
+    python3 bench/read_speed.py --points 1000000 [--formats e57,las] [--work /tmp/read-speed] [--keep]
 """
 
 import argparse
@@ -52,7 +52,12 @@ def best(f, tries=3):
     return out, t_best
 
 
-def write_all(p, work):
+FORMATS = ["ply", "xyz", "pts", "pcd-binary", "pcd-ascii", "pcd-compressed", "las", "laz", "e57", "csv",
+           "ply.gz"]
+
+
+def write_all(p, work, only):
+    """The cloud in each format of `only` (ply.gz needs the PLY, which is then written too)."""
     import laspy
     import open3d as o3d
     import pye57
@@ -60,15 +65,21 @@ def write_all(p, work):
     files = {}
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
     for name, kw in [("ply", {}), ("xyz", {}), ("pts", {})]:
+        if name not in only and not (name == "ply" and "ply.gz" in only):
+            continue
         path = work / f"cloud.{name}"
         assert o3d.io.write_point_cloud(str(path), pcd, **kw)
         files[name] = path
     for name, kw in [("pcd-binary", {}), ("pcd-ascii", {"write_ascii": True}),
                      ("pcd-compressed", {"compressed": True})]:
+        if name not in only:
+            continue
         path = work / f"{name}.pcd"
         assert o3d.io.write_point_cloud(str(path), pcd, **kw)
         files[name] = path
     for name in ["las", "laz"]:
+        if name not in only:
+            continue
         header = laspy.LasHeader(point_format=3, version="1.4")
         header.offsets = p.min(axis=0)
         header.scales = [0.001, 0.001, 0.001]
@@ -77,18 +88,21 @@ def write_all(p, work):
         path = work / f"cloud.{name}"
         las.write(str(path))
         files[name] = path
-    path = work / "cloud.e57"
-    with pye57.E57(str(path), mode="w") as e:
-        e.write_scan_raw({"cartesianX": p[:, 0], "cartesianY": p[:, 1], "cartesianZ": p[:, 2]})
-    files["e57"] = path
-    path = work / "cloud.csv"
-    np.savetxt(path, p, fmt="%.3f", delimiter=",", header="X,Y,Z", comments="//")
-    files["csv"] = path
-    path = work / "cloud.ply.gz"
-    with open(files["ply"], "rb") as src, gzip.open(path, "wb", compresslevel=6) as dst:
-        shutil.copyfileobj(src, dst)
-    files["ply.gz"] = path
-    return files
+    if "e57" in only:
+        path = work / "cloud.e57"
+        with pye57.E57(str(path), mode="w") as e:
+            e.write_scan_raw({"cartesianX": p[:, 0], "cartesianY": p[:, 1], "cartesianZ": p[:, 2]})
+        files["e57"] = path
+    if "csv" in only:
+        path = work / "cloud.csv"
+        np.savetxt(path, p, fmt="%.3f", delimiter=",", header="X,Y,Z", comments="//")
+        files["csv"] = path
+    if "ply.gz" in only:
+        path = work / "cloud.ply.gz"
+        with open(files["ply"], "rb") as src, gzip.open(path, "wb", compresslevel=6) as dst:
+            shutil.copyfileobj(src, dst)
+        files["ply.gz"] = path
+    return {k: v for k, v in files.items() if k in only}
 
 
 def peer_read(kind, path):
@@ -124,14 +138,20 @@ def main():
     ap.add_argument("--points", type=int, default=1_000_000)
     ap.add_argument("--work", default=None, help="folder for the files (default: a temporary one)")
     ap.add_argument("--keep", action="store_true", help="keep the files")
+    ap.add_argument("--formats", default=",".join(FORMATS),
+                    help=f"formats to time, separated by commas (default: all of {','.join(FORMATS)})")
     a = ap.parse_args()
+    only = a.formats.split(",")
+    unknown = [f for f in only if f not in FORMATS]
+    if unknown:
+        ap.error(f"unknown format(s) {', '.join(unknown)}; known: {', '.join(FORMATS)}")
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="circmesh-read-speed-"))
     work.mkdir(parents=True, exist_ok=True)
     subprocess.run(["cargo", "build", "--release", "--quiet", "--example", "read_speed"], cwd=ROOT, check=True)
     exe = ROOT / "target/release/examples/read_speed"
     try:
         p = cloud(a.points)
-        files = write_all(p, work)
+        files = write_all(p, work, only)
         rows = []
         for kind, path in files.items():
             load = os.getloadavg()[0]

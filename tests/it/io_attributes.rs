@@ -397,3 +397,44 @@ fn io_attributes_obj_keeps_colours_and_off_says_what_it_drops() {
     ]);
     assert_eq!(run.status.code(), Some(2));
 }
+
+#[test]
+fn io_attributes_broken_extra_bytes_descriptor_is_one_line_and_none_still_meshes() {
+    let Some(dir) = fixtures() else { return };
+    let out = tempfile::tempdir().unwrap();
+    // laspy's file with the data type of its first descriptor ("quality", two bytes before
+    // the name) set to 99, which no LAS version defines
+    let mut bytes = std::fs::read(dir.join("extra_v4_f7.las")).unwrap();
+    let name = bytes
+        .windows(8)
+        .position(|w| w == b"quality\0")
+        .expect("the descriptor's name");
+    bytes[name - 2] = 99;
+    let input = out.path().join("broken.las");
+    std::fs::write(&input, &bytes).unwrap();
+    let target = out.path().join("never.ply");
+    let run = mesh_cpu(&input, &target, &[]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("broken.las")
+            && err.contains("Extra Bytes VLR: 'quality' has unknown data type 99"),
+        "{err}"
+    );
+    assert!(!target.exists());
+    // the positions need no descriptor
+    let t = truth(&dir.join("extra_v4_f7.las"));
+    let ply = out.path().join("none.ply");
+    let run = mesh_cpu(&input, &ply, &["--attributes", "none"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_positions(
+        "--attributes none",
+        &read_points_with_attributes(&ply).unwrap().0.points,
+        &t,
+    );
+}
