@@ -1,7 +1,11 @@
 //! Per-point attributes from files written by independent tools (laspy + lazrs for LAS 1.2
-//! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8; pye57 for a two-scan E57 with colours and
-//! intensity; Open3D for PLY, PCD in its three encodings and PTS; NumPy for a CloudCompare
-//! CSV; tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
+//! format 3, LAS 1.4 format 6 and LAZ 1.4 format 8, and extra bytes of every kind in LAS 1.4
+//! format 7 and LAZ 1.2 format 1: uint8, int16, float64, a scaled int32, a scaled int16
+//! array; pye57 for a two-scan E57 with colours and intensity, and through pye57's
+//! libE57Format bindings one with every per-point field the `e57` crate reads, invalid
+//! flags, invalid records and a scaled-integer time stamp; Open3D for PLY, an OBJ with
+//! vertex colours, PCD in its three encodings and PTS; NumPy for a CloudCompare CSV;
+//! tests/python/attribute_fixtures.py): circmesh reads each attribute under the writing
 //! tool's name, in its type, with the values that tool reads back, and the output PLY's
 //! vertices carry them, read back per vertex, in memory, out of core (spilled) and streamed.
 //! `--attributes` picks and orders them, refuses unknown names before any work (exit 2), and
@@ -26,12 +30,16 @@ fn fixtures() -> Option<&'static Path> {
     .map(|d| d.path())
 }
 
-const ALL: [&str; 10] = [
+const ALL: [&str; 14] = [
     "attrs_v2_f3.las",
     "attrs_v4_f6.las",
     "attrs_v4_f8.laz",
+    "extra_v4_f7.las",
+    "extra_v2_f1.laz",
     "attrs.e57",
+    "fields.e57",
     "o3d.ply",
+    "o3d.obj",
     "o3d_ascii.pcd",
     "o3d_binary.pcd",
     "o3d_compressed.pcd",
@@ -211,9 +219,12 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
     let spilled = ["--tile-points", "150", "--spill-above", "0"];
     for name in [
         "attrs_v4_f8.laz",
+        "extra_v2_f1.laz",
         "attrs.e57",
+        "fields.e57",
         "o3d_binary.pcd",
         "o3d.ply",
+        "o3d.obj",
         "cc_attrs.csv",
     ] {
         let input = dir.join(name);
@@ -236,12 +247,15 @@ fn io_attributes_reach_the_output_vertices_out_of_core() {
         &every(&t),
     );
     // streamed tiles: positions only, the final output carries the attributes
-    let input = dir.join("attrs_v2_f3.las");
-    let t = truth(&input);
-    let stream = out.path().join("tiles");
-    let s = stream.to_str().unwrap();
-    let flags = ["--tile-points", "150", "--spill-above", "0", "--stream", s];
-    mesh_and_check(&input, &out.path().join("s.ply"), &flags, &every(&t));
+    for name in ["attrs_v2_f3.las", "extra_v4_f7.las"] {
+        let input = dir.join(name);
+        let t = truth(&input);
+        let stream = out.path().join(format!("tiles-{name}"));
+        let s = stream.to_str().unwrap();
+        let flags = ["--tile-points", "150", "--spill-above", "0", "--stream", s];
+        mesh_and_check(&input, &out.path().join("s.ply"), &flags, &every(&t));
+    }
+    let stream = out.path().join("tiles-attrs_v2_f3.las");
     let tile = std::fs::read_dir(&stream)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -328,8 +342,12 @@ fn obj_vertices(path: &Path) -> Vec<Vec<f64>> {
 fn io_attributes_obj_keeps_colours_and_off_says_what_it_drops() {
     let Some(dir) = fixtures() else { return };
     let out = tempfile::tempdir().unwrap();
-    // uchar colours (Open3D's PLY) over 255, ushort ones (LAS) over 65535
-    for (name, full) in [("o3d.ply", 255.0), ("attrs_v2_f3.las", 65535.0)] {
+    // uchar colours (Open3D's PLY) over 255, ushort ones (LAS) over 65535, an OBJ's as read
+    for (name, full) in [
+        ("o3d.ply", 255.0),
+        ("attrs_v2_f3.las", 65535.0),
+        ("o3d.obj", 1.0),
+    ] {
         let input = dir.join(name);
         let t = truth(&input);
         let obj = out.path().join("m.obj");
@@ -378,4 +396,45 @@ fn io_attributes_obj_keeps_colours_and_off_says_what_it_drops() {
         "alpha",
     ]);
     assert_eq!(run.status.code(), Some(2));
+}
+
+#[test]
+fn io_attributes_broken_extra_bytes_descriptor_is_one_line_and_none_still_meshes() {
+    let Some(dir) = fixtures() else { return };
+    let out = tempfile::tempdir().unwrap();
+    // laspy's file with the data type of its first descriptor ("quality", two bytes before
+    // the name) set to 99, which no LAS version defines
+    let mut bytes = std::fs::read(dir.join("extra_v4_f7.las")).unwrap();
+    let name = bytes
+        .windows(8)
+        .position(|w| w == b"quality\0")
+        .expect("the descriptor's name");
+    bytes[name - 2] = 99;
+    let input = out.path().join("broken.las");
+    std::fs::write(&input, &bytes).unwrap();
+    let target = out.path().join("never.ply");
+    let run = mesh_cpu(&input, &target, &[]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("broken.las")
+            && err.contains("Extra Bytes VLR: 'quality' has unknown data type 99"),
+        "{err}"
+    );
+    assert!(!target.exists());
+    // the positions need no descriptor
+    let t = truth(&dir.join("extra_v4_f7.las"));
+    let ply = out.path().join("none.ply");
+    let run = mesh_cpu(&input, &ply, &["--attributes", "none"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_positions(
+        "--attributes none",
+        &read_points_with_attributes(&ply).unwrap().0.points,
+        &t,
+    );
 }
