@@ -137,11 +137,16 @@ pub fn route(input: &Path, opts: &RunOptions) -> Result<Route, MeshError> {
     let over_budget = match topts.max_memory {
         Some(budget) => {
             let n = crate::io::stream_points(input, &mut |_| {})?;
-            let fits = budget::fits_in_memory(n, budget);
+            // read whole, the cloud comes with every attribute of the input when any is kept
+            let attribute_bytes = match topts.output_attributes.wants_any() {
+                true => 8 * crate::io::attribute_fields(input)?.len() as u64,
+                false => 0,
+            };
+            let fits = budget::fits_in_memory(n, attribute_bytes, budget);
             if !fits && opts.decomposition == Decomposition::Whole {
                 return Err(MeshError::OverBudget {
                     points: n,
-                    needed: budget::BASE_BYTES + n * budget::IN_MEMORY_BYTES_PER_POINT,
+                    needed: budget::in_memory_bytes(n, attribute_bytes),
                     budget,
                 });
             }

@@ -2,7 +2,9 @@
 //! (bench/tiling_bench.py, bench/RESULTS.md): meshing in memory takes ~600 bytes per point; a
 //! tiled run ~4 KB per point of tile size (the tile's KNN index, patches, candidates, and the
 //! tiles waiting for their neighbours) plus ~120 bytes per point of a cloud held in memory
-//! (none once spilled to files), plus a fixed ~130 MB (binary, model, detection batch buffers, thread stacks).
+//! (none once spilled to files), plus 8 bytes per point and input attribute when a cloud is
+//! read whole with its attributes (the out-of-core route re-reads them when it writes), plus
+//! a fixed ~130 MB (binary, model, detection batch buffers, thread stacks).
 
 /// Bytes per point of an in-memory (untiled) run.
 pub const IN_MEMORY_BYTES_PER_POINT: u64 = 600;
@@ -44,9 +46,15 @@ fn mb(b: u64) -> String {
     format!("{:.0} MB", b as f64 / (1u64 << 20) as f64)
 }
 
-/// Whether an untiled run of `n` points fits in `budget`.
-pub fn fits_in_memory(n: u64, budget: u64) -> bool {
-    BASE_BYTES + n.saturating_mul(IN_MEMORY_BYTES_PER_POINT) <= budget
+/// Bytes an untiled run of `n` points takes, with `attribute_bytes` per point of attribute
+/// values read with the cloud (the reader holds every attribute of the input as a double).
+pub fn in_memory_bytes(n: u64, attribute_bytes: u64) -> u64 {
+    BASE_BYTES + n.saturating_mul(IN_MEMORY_BYTES_PER_POINT + attribute_bytes)
+}
+
+/// Whether an untiled run of `n` points (see [`in_memory_bytes`]) fits in `budget`.
+pub fn fits_in_memory(n: u64, attribute_bytes: u64, budget: u64) -> bool {
+    in_memory_bytes(n, attribute_bytes) <= budget
 }
 
 /// How a tiled run of `n` points keeps within `budget`: the tile size (at most `requested`)
@@ -95,6 +103,15 @@ mod tests {
         for bad in ["", "G", "-1G", "12X", "0", "nanM"] {
             assert!(parse_size(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn attributes_read_with_the_cloud_count_against_the_budget() {
+        let n = 1_000_000;
+        let budget = in_memory_bytes(n, 0) + n * 8;
+        assert!(fits_in_memory(n, 0, budget));
+        assert!(fits_in_memory(n, 8, budget));
+        assert!(!fits_in_memory(n, 16, budget), "two attributes do not fit");
     }
 
     #[test]

@@ -55,6 +55,29 @@ fn route_follows_the_decomposition_and_the_header() {
 }
 
 #[test]
+fn attributes_read_with_the_cloud_count_against_the_budget() {
+    // kitten.ply: 5,210 points with colours and normals; a budget that holds the points
+    // read whole but not their attributes too
+    let input = kitten();
+    let fields = circmesh::io::attribute_fields(&input).unwrap().len() as u64;
+    assert!(fields >= 3, "{fields} attributes");
+    let n = 5_210;
+    let budget = circmesh::tiling::budget::in_memory_bytes(n, 4 * fields);
+    let mut opts = options(Decomposition::Auto);
+    opts.tiles.max_memory = Some(budget);
+    opts.tiles.output_attributes = circmesh::io::AttributeSelection::None;
+    assert!(matches!(
+        route(&input, &opts).unwrap(),
+        Route::InMemory { .. }
+    ));
+    opts.tiles.output_attributes = circmesh::io::AttributeSelection::All;
+    assert_eq!(route(&input, &opts).unwrap(), Route::OutOfCore);
+    opts.decomposition = Decomposition::Whole;
+    let e = route(&input, &opts).unwrap_err().to_string();
+    assert!(e.contains("budget"), "{e}");
+}
+
+#[test]
 fn whole_over_the_budget_is_refused_before_any_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.ply");
