@@ -20,11 +20,13 @@
 use super::geom::{point, triangle_quality};
 use super::soup::TriangleSoup;
 use super::Candidate;
+use crate::mesh::topo::FxMap;
 use glam::DVec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
 use std::num::NonZeroUsize;
+use std::sync::Mutex;
 
 /// Options of [`propose`].
 #[derive(Debug, Clone, PartialEq)]
@@ -50,11 +52,16 @@ impl Default for ProposalOptions {
     }
 }
 
+/// The filtered local triangles of each seed triangulated so far.
+type LocalTriangles = FxMap<u32, Vec<Candidate>>;
+
 /// A k-d tree over the distinct finite vertices (of several exactly equal points only the
 /// first is indexed, so later copies stay unused, as in the selection).
 pub struct PointIndex {
     tree: Option<ImmutableKdTree<f64, 3>>,
     item_to_vertex: Vec<u32>,
+    /// Local triangles already computed per seed, per set of options (see [`propose`]).
+    cache: Mutex<Vec<(ProposalOptions, LocalTriangles)>>,
 }
 
 impl PointIndex {
@@ -75,6 +82,7 @@ impl PointIndex {
         PointIndex {
             tree,
             item_to_vertex: order,
+            cache: Mutex::new(Vec::new()),
         }
     }
 
@@ -142,24 +150,25 @@ pub(crate) fn local_spacing(nb: &[(f64, u32)]) -> f64 {
     nb[k].0.sqrt() * (std::f64::consts::PI / k as f64).sqrt()
 }
 
-/// The proposals of one seed, appended to `out` as candidates predicted by the seed.
-fn propose_at(
+/// The triangles at one seed of its local triangulation that pass the filters, as candidates
+/// predicted by the seed, in the triangulation's order. They depend on the points and the
+/// options only, not on which vertices are open: later rounds reuse them.
+fn local_triangles(
     vertices: &[[f64; 3]],
     index: &PointIndex,
-    open: &[bool],
     seed: u32,
     opts: &ProposalOptions,
-    out: &mut Vec<Candidate>,
-) {
+) -> Vec<Candidate> {
+    let mut out = Vec::new();
     let mut nb = Vec::with_capacity(opts.k + 1);
     index.nearest(vertices, vertices[seed as usize], opts.k + 1, &mut nb);
     let p0 = point(vertices, seed);
     if nb.len() < 4 || nb[0].1 != seed {
-        return;
+        return out;
     }
     let s = local_spacing(&nb);
     if !(s > 0.0 && s.is_finite()) {
-        return;
+        return out;
     }
     let pts: Vec<[f64; 3]> = nb.iter().map(|&(_, v)| vertices[v as usize]).collect();
     let nrm = DVec3::from_array(crate::knn::frame::plane_normal(&pts));
@@ -185,18 +194,12 @@ fn propose_at(
         })
         .collect();
     let Ok(dt) = DelaunayTriangulation::<Planar>::bulk_load(planar) else {
-        return;
+        return out;
     };
     let cos_tilt = opts.max_tilt_deg.to_radians().cos();
     for f in dt.inner_faces() {
         let [a, b, c] = f.vertices().map(|h| h.data().v);
         if a != seed && b != seed && c != seed {
-            continue;
-        }
-        if ![a, b, c]
-            .iter()
-            .all(|&v| open.get(v as usize).copied().unwrap_or(false))
-        {
             continue;
         }
         let [pa, pb, pc] = [a, b, c].map(|v| point(vertices, v));
@@ -225,11 +228,14 @@ fn propose_at(
             confidence: q as f32,
         });
     }
+    out
 }
 
 /// Proposals around `seeds` (each must be open); only triangles whose three vertices are open
 /// (`open[v]`) are proposed. Votes = seeds whose local triangulation holds the triangle,
-/// confidence = radius ratio.
+/// confidence = radius ratio. Each seed's local triangulation is computed once per index and
+/// options and kept in the index for later rounds (the completion stages propose around the
+/// same open vertices round after round), so an index serves one `vertices` only.
 pub fn propose(
     vertices: &[[f64; 3]],
     index: &PointIndex,
@@ -237,18 +243,103 @@ pub fn propose(
     seeds: &[u32],
     opts: &ProposalOptions,
 ) -> TriangleSoup {
-    let cands: Vec<Candidate> = seeds
+    // the lock is never held across the parallel part (a stolen task could wait on it)
+    let lock = || index.cache.lock().unwrap_or_else(|e| e.into_inner());
+    let mut missing: Vec<u32> = {
+        let cache = lock();
+        let known = cache.iter().find(|(o, _)| o == opts).map(|(_, k)| k);
+        seeds
+            .iter()
+            .copied()
+            .filter(|&v| (v as usize) < vertices.len())
+            .filter(|v| known.is_none_or(|k| !k.contains_key(v)))
+            .collect()
+    };
+    missing.sort_unstable();
+    missing.dedup();
+    let computed: Vec<(u32, Vec<Candidate>)> = missing
         .par_iter()
         .with_min_len(64)
-        .fold(Vec::new, |mut acc, &v| {
-            if (v as usize) < vertices.len() && index.contains(v) {
-                propose_at(vertices, index, open, v, opts, &mut acc);
-            }
-            acc
+        .map(|&v| {
+            let local = match index.contains(v) {
+                true => local_triangles(vertices, index, v, opts),
+                false => Vec::new(),
+            };
+            (v, local)
         })
-        .reduce(Vec::new, |mut a, mut b| {
-            a.append(&mut b);
-            a
-        });
+        .collect();
+    let mut cache = lock();
+    let slot = match cache.iter().position(|(o, _)| o == opts) {
+        Some(i) => i,
+        None => {
+            cache.push((opts.clone(), FxMap::default()));
+            cache.len() - 1
+        }
+    };
+    let known = &mut cache[slot].1;
+    known.extend(computed);
+    let is_open = |v: &u32| open.get(*v as usize).copied().unwrap_or(false);
+    let cands: Vec<Candidate> = seeds
+        .iter()
+        .filter_map(|v| known.get(v))
+        .flatten()
+        .filter(|c| c.tri.iter().all(is_open))
+        .copied()
+        .collect();
     TriangleSoup::from_candidates(&cands)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A jittered 30 x 30 grid on a gently curved sheet.
+    fn sheet() -> Vec<[f64; 3]> {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut jitter = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        (0..900)
+            .map(|i| {
+                let (x, y) = (
+                    (i % 30) as f64 + 0.4 * jitter(),
+                    (i / 30) as f64 + 0.4 * jitter(),
+                );
+                [x, y, 0.02 * (x * x + y * y).sqrt()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn later_rounds_reuse_local_triangulations_with_the_same_proposals() {
+        let v = sheet();
+        let opts = ProposalOptions::default();
+        let seeds_of = |open: &[bool]| -> Vec<u32> {
+            (0..v.len() as u32).filter(|&i| open[i as usize]).collect()
+        };
+        let all = vec![true; v.len()];
+        // the second round: a band of the sheet closed meanwhile
+        let fewer: Vec<bool> = (0..v.len()).map(|i| i % 30 < 12 || i % 30 > 17).collect();
+        let cached = PointIndex::new(&v);
+        let first = propose(&v, &cached, &all, &seeds_of(&all), &opts);
+        let second = propose(&v, &cached, &fewer, &seeds_of(&fewer), &opts);
+        let fresh = propose(&v, &PointIndex::new(&v), &fewer, &seeds_of(&fewer), &opts);
+        assert!(second.len() > 100 && second.len() < first.len());
+        assert_eq!(second.triangles, fresh.triangles);
+        // other options are triangulated anew, not served from the first options' entries
+        let wide = ProposalOptions {
+            max_radius: 4.0,
+            ..opts.clone()
+        };
+        let w_cached = propose(&v, &cached, &fewer, &seeds_of(&fewer), &wide);
+        let w_fresh = propose(&v, &PointIndex::new(&v), &fewer, &seeds_of(&fewer), &wide);
+        assert_eq!(w_cached.triangles, w_fresh.triangles);
+        assert!(w_cached.len() >= second.len());
+        // no proposal uses a closed vertex
+        let closed = |t: &crate::mesh::SoupTriangle| t.key.iter().any(|&x| !fewer[x as usize]);
+        assert!(!second.triangles.iter().any(closed));
+    }
 }
