@@ -14,7 +14,10 @@ import pytest
 from conftest import torus, write_xyz
 
 CHILD = r"""
-import sys, time, numpy as np, circmesh
+import signal, sys, time, numpy as np, circmesh
+# a test run started in the background (`cmd &`) inherits SIGINT ignored, and Python then
+# installs no handler: the child installs Python's own, as an interactive session has it
+signal.signal(signal.SIGINT, signal.default_int_handler)
 what, arg, out = sys.argv[1], sys.argv[2], sys.argv[3]
 pts = np.load(arg) if what == "mesh" else None
 print("started", flush=True)
