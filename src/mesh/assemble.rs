@@ -108,6 +108,17 @@ impl FaceSources {
         *n += 1;
     }
 
+    /// Takes back one face of source `tag` (a face removed after it was counted).
+    pub fn uncount(&mut self, tag: u8) {
+        let n = match tag {
+            CONFIDENT => &mut self.confident,
+            SECOND_CHANCE => &mut self.second_chance,
+            GEOMETRIC => &mut self.geometric,
+            _ => &mut self.hole_filling,
+        };
+        *n = n.saturating_sub(1);
+    }
+
     /// Adds the counts of `o`.
     pub fn add(&mut self, o: &FaceSources) {
         self.confident += o.confident;

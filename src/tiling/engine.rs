@@ -20,6 +20,7 @@ use super::hooks::{Hooks, TileResult, TileState};
 use super::options::EngineOptions;
 use super::plan::{gather, Halos, Relations, TilePlan};
 use super::route::Routing;
+use super::seam::SeamStats;
 use super::source::TileSource;
 use crate::knn::{KnnIndex, PatchParams};
 use crate::mesh::topo::FxMap;
@@ -60,6 +61,8 @@ pub struct TilingStats {
     pub winding_conflicts: usize,
     /// Tiles whose finalisation was reused from an earlier run (`--resume`).
     pub resumed_tiles: usize,
+    /// The final seam pass over the loops that run through several tiles (`seam`).
+    pub seam: SeamStats,
 }
 
 impl TilingStats {
@@ -79,14 +82,15 @@ impl TilingStats {
 }
 
 /// Runs tiled meshing over `source`, reporting to `hooks` (and reusing the saved work they
-/// offer). Returns the counters and the final flip of every winding fragment.
+/// offer). Returns the counters and the winding fragments (their final flips come after the
+/// seam pass, `seam`, which adds fragments of its own).
 pub fn run(
     plan: &TilePlan,
     source: &mut dyn TileSource,
     eo: &EngineOptions,
     times: &mut StageTimes,
     hooks: &mut dyn Hooks,
-) -> Result<(TilingStats, Vec<bool>), MeshError> {
+) -> Result<(TilingStats, Fragments), MeshError> {
     let params = PatchParams::from_config(&eo.detector.model().config);
     let t = Instant::now();
     let saved = hooks.saved_halos().and_then(|h| Halos::saved(plan, h));
@@ -111,7 +115,7 @@ pub fn run(
         }
     }
     sweep.stats.winding_conflicts = sweep.frags.conflicts;
-    Ok((sweep.stats, sweep.frags.final_flips()))
+    Ok((sweep.stats, sweep.frags))
 }
 
 fn hook_err(what: &str, tile: usize, e: std::io::Error) -> MeshError {

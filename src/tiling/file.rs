@@ -14,16 +14,17 @@ use super::ingest;
 use super::memory::mesh_tiled_claimed;
 use super::options::{EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
 use super::plan::check_tiles_fit;
-use super::run_hooks::RunHooks;
+use super::faces_file::FacesFile;
+use super::run_hooks::{finish_stream, RunHooks};
+use super::seam::{finish_sweep, SeamEdits};
 use super::spill::SpillWriter;
 use super::stream_dir::StreamDir;
 use super::summary::TiledSummary;
 use crate::detect::Detector;
 use crate::io::{self, MeshLayout, OutputError};
-use crate::mesh::check_faces_streamed;
+use crate::mesh::{check_faces_streamed, MeshReport};
 use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
-use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 use std::time::Instant;
 
@@ -102,47 +103,37 @@ pub fn mesh_file_tiled(
     let usable_max = kept.usable_max;
     let exact_in_f32 = scan.exact_in_f32;
     // faces to a temporary file next to the output
-    let out_dir = match output.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
     let out_err = |err| {
         MeshError::Output(OutputError::Io {
             path: output.to_path_buf(),
             err,
         })
     };
-    let (faces_tmp, _faces_guard) = crate::cleanup::track(|| {
-        tempfile::Builder::new()
-            .prefix(".circmesh-faces-")
-            .tempfile_in(out_dir)
-    })
-    .map_err(out_err)?;
-    let mut faces_w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
-    let mut n_faces = 0u64;
+    let mut finals = FacesFile::next_to(output).map_err(out_err)?;
     let eo = EngineOptions::new(detector, opts, progress);
     let key = run_key(digest, detector, opts, topts);
-    let (stats, flips, usable) = {
-        // 16 bytes per face: 3 indices, then the winding fragment
-        let mut sink = |r: &TileResult| -> std::io::Result<()> {
-            for (f, fr) in r.faces.iter().zip(r.frags) {
-                for &v in f {
-                    faces_w.write_all(&v.to_le_bytes())?;
-                }
-                faces_w.write_all(&fr.to_le_bytes())?;
-            }
-            n_faces += r.faces.len() as u64;
-            Ok(())
-        };
+    let (mut stats, frags, usable, streamer) = {
+        let mut sink = |r: &TileResult| finals.push(r);
         let mut hooks = RunHooks::new(topts, claim, &plan, key, progress, usable_max as u64)?;
         hooks.sink = Some(&mut sink);
-        let (stats, flips) = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
-        hooks.finish(topts, &flips)?;
-        (stats, flips, hooks.usable)
+        let (stats, frags) = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
+        let usable = hooks.usable;
+        (stats, frags, usable, hooks.end())
     };
+    let mut boundary = std::mem::take(&mut finals.boundary);
+    let (edits, flips) = finish_sweep(
+        &plan,
+        &mut source,
+        &mut finals,
+        &mut boundary,
+        frags,
+        &eo,
+        &mut stats,
+        &mut times,
+    )?;
+    drop(boundary);
+    finish_stream(streamer, &flips, &edits)?;
     drop(source);
-    faces_w.flush().map_err(out_err)?;
-    drop(faces_w);
     // the output: header, vertices (pass 3 over the input), faces (from the temporary file)
     let t = Instant::now();
     write_streamed(
@@ -150,18 +141,12 @@ pub fn mesh_file_tiled(
         (output, format, &chosen),
         digest,
         exact_in_f32,
-        faces_tmp.path(),
-        n_faces,
-        &flips,
+        (&mut finals, &edits, &flips),
     )?;
     times.add("write", t.elapsed().as_secs_f64());
     // mesh checks over the faces (4 bytes per index; the points are not needed)
     let t = Instant::now();
-    let report = check_faces_streamed(n as usize, n_faces as usize, CHECK_FACES_PER_PASS, |sink| {
-        let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces_tmp.path())?);
-        (0..n_faces).try_for_each(|_| read_face(&mut r, &flips).map(&mut *sink))
-    })
-    .map_err(out_err)?;
+    let report = check_output_faces(n as usize, (&mut finals, &edits, &flips)).map_err(out_err)?;
     times.add("check", t.elapsed().as_secs_f64());
     Ok(TiledSummary::new(
         (n as usize, usable),
@@ -173,31 +158,34 @@ pub fn mesh_file_tiled(
     ))
 }
 
-/// One record of the faces file, wound by its fragment's final flip.
-pub(crate) fn read_face(r: &mut impl Read, flips: &[bool]) -> std::io::Result<[u32; 3]> {
-    let mut rec = [0u8; 16];
-    r.read_exact(&mut rec)?;
-    let w: [u32; 4] =
-        std::array::from_fn(|k| u32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().expect("4")));
-    Ok(if flips.get(w[3] as usize).copied().unwrap_or(false) {
-        [w[0], w[2], w[1]]
-    } else {
-        [w[0], w[1], w[2]]
+/// The final faces, the seam pass's edits and the final flips: what the output is made of.
+pub(crate) type OutputFaces<'a> = (&'a mut FacesFile, &'a SeamEdits, &'a [bool]);
+
+/// The mesh checks over the output's faces, streamed (the points are not needed).
+pub(crate) fn check_output_faces(
+    n_points: usize,
+    (finals, edits, flips): OutputFaces,
+) -> std::io::Result<MeshReport> {
+    let n_faces = edits.faces_after(finals.len()) as usize;
+    check_faces_streamed(n_points, n_faces, CHECK_FACES_PER_PASS, |sink| {
+        finals.for_each_output(edits, flips, &mut |f| {
+            sink(f);
+            Ok(())
+        })
     })
 }
 
 /// Writes the final mesh through the one mesh writer (atomic, format by extension): vertices
-/// streamed from a pass over `input`, faces from the faces file, wound by their fragment's flip.
-/// Memory stays bounded: neither is held whole.
+/// streamed from a pass over `input`, faces from the faces file with the seam pass's edits,
+/// wound by their fragment's flip. Memory stays bounded: neither is held whole.
 pub(crate) fn write_streamed(
     input: &Path,
     (output, format, chosen): (&Path, io::MeshFormat, &io::OutputAttributes),
     digest: &PointDigest,
     exact_in_f32: bool,
-    faces: &Path,
-    n_faces: u64,
-    flips: &[bool],
+    (finals, edits, flips): OutputFaces,
 ) -> Result<(), MeshError> {
+    let n_faces = edits.faces_after(finals.len());
     let layout = MeshLayout::output(format, digest.points(), n_faces, !exact_in_f32)
         .with_attributes(chosen.fields.clone());
     let mut input_result = Ok(0);
@@ -244,8 +232,7 @@ pub(crate) fn write_streamed(
             // the vertices written are not the points meshed: keep nothing
             return Err(std::io::Error::other("input changed while meshing"));
         }
-        let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(faces)?);
-        (0..n_faces).try_for_each(|_| enc.face(read_face(&mut r, flips)?, None))
+        finals.for_each_output(edits, flips, &mut |f| enc.face(f, None))
     });
     input_result?;
     check_unchanged(input, digest, &again)?;

@@ -386,7 +386,7 @@ fn complete_owned(
 }
 
 /// The vertices of `t` in ascending order (the key of a triangle whatever its winding).
-fn sorted(mut t: [u32; 3]) -> [u32; 3] {
+pub(crate) fn sorted(mut t: [u32; 3]) -> [u32; 3] {
     t.sort_unstable();
     t
 }
@@ -395,7 +395,7 @@ fn sorted(mut t: [u32; 3]) -> [u32; 3] {
 /// `after`, the faces it returns: erosion removes some and appends what it meshes again at
 /// the end, so the survivors come first, in their order. A given triangle that erosion took
 /// out and meshed again counts as new (its winding follows its new neighbours).
-fn survivors(given: &[[u32; 3]], after: &[[u32; 3]]) -> (Vec<bool>, usize) {
+pub(crate) fn survivors(given: &[[u32; 3]], after: &[[u32; 3]]) -> (Vec<bool>, usize) {
     let mut alive = vec![false; given.len()];
     let (mut i, mut j) = (0, 0);
     while i < after.len() {

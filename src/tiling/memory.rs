@@ -7,7 +7,9 @@ use super::hooks::TileResult;
 use super::identity;
 use super::options::{target_cells, EngineOptions, TileOptions};
 use super::plan::{check_tiles_fit, TilePlan};
-use super::run_hooks::RunHooks;
+use super::faces_file::{wound, MemoryFaces};
+use super::run_hooks::{finish_stream, RunHooks};
+use super::seam::finish_sweep;
 use super::source::MemorySource;
 use super::stream_dir::StreamDir;
 use super::summary::TiledSummary;
@@ -50,18 +52,16 @@ pub(crate) fn mesh_tiled_claimed(
     check_tiles_fit(&plan, topts)?;
     times.add("plan", t.elapsed().as_secs_f64());
     let eo = EngineOptions::new(detector, opts, progress);
-    let mut faces: Vec<[u32; 3]> = Vec::new();
-    let mut face_frags: Vec<u32> = Vec::new();
+    let mut finals = MemoryFaces::default();
     let key = identity::run_key(
         &identity::PointDigest::of(&cloud.points),
         detector,
         opts,
         topts,
     );
-    let (stats, flips) = {
+    let (mut stats, frags, streamer) = {
         let mut sink = |r: &TileResult| -> std::io::Result<()> {
-            faces.extend_from_slice(r.faces);
-            face_frags.extend_from_slice(r.frags);
+            finals.push(r);
             Ok(())
         };
         let mut hooks = RunHooks::new(
@@ -73,16 +73,29 @@ pub(crate) fn mesh_tiled_claimed(
             validated.usable_count as u64,
         )?;
         hooks.sink = Some(&mut sink);
-        let out = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
-        hooks.finish(topts, &out.1)?;
-        out
+        let (stats, frags) = engine::run(&plan, &mut source, &eo, &mut times, &mut hooks)?;
+        (stats, frags, hooks.end())
     };
-    for (f, &fr) in faces.iter_mut().zip(&face_frags) {
-        if flips[fr as usize] {
-            f.swap(1, 2);
-        }
-    }
-    drop(face_frags);
+    let mut boundary = std::mem::take(&mut finals.boundary);
+    let (edits, flips) = finish_sweep(
+        &plan,
+        &mut source,
+        &mut finals,
+        &mut boundary,
+        frags,
+        &eo,
+        &mut stats,
+        &mut times,
+    )?;
+    finish_stream(streamer, &flips, &edits)?;
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(edits.faces_after(finals.faces.len() as u64) as usize);
+    edits
+        .scan(&mut finals, &mut |t, fr, _| {
+            faces.push(wound(t, fr, &flips));
+            Ok(())
+        })
+        .map_err(|e| MeshError::Tiling(format!("final faces: {e}")))?;
+    drop(finals);
     let report = times.time("check", || check_faces(cloud.points.len(), &faces));
     let summary = TiledSummary::new(
         (cloud.points.len(), validated.usable_count),

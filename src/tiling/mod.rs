@@ -21,6 +21,7 @@
 pub mod budget;
 pub mod checkpoint;
 pub mod engine;
+mod faces_file;
 pub mod file;
 mod finalise;
 mod fixed;
@@ -33,6 +34,8 @@ pub mod memory;
 pub mod options;
 pub mod plan;
 mod route;
+pub mod seam;
+mod seam_boundary;
 pub mod run_dir;
 mod run_hooks;
 pub mod schedule;
@@ -45,6 +48,7 @@ pub mod stream_dir;
 pub mod summary;
 pub mod tile_file;
 mod tile_soup;
+mod write_records;
 
 pub use engine::TilingStats;
 pub use file::mesh_file_tiled;

@@ -5,6 +5,7 @@ use super::checkpoint::{DetectedTile, FinalRecord};
 use super::hooks::{Hooks, TileResult, TileState};
 use super::options::TileOptions;
 use super::plan::TilePlan;
+use super::seam::SeamEdits;
 use super::stream::TileStreamer;
 use super::stream_dir::StreamDir;
 use crate::pipeline::MeshError;
@@ -65,14 +66,26 @@ impl<'a> RunHooks<'a> {
         })
     }
 
-    /// Ends the bar and the stream (fragment flips applied to the tiles, manifest done).
-    pub(crate) fn finish(&mut self, topts: &TileOptions, flips: &[bool]) -> Result<(), MeshError> {
+    /// Ends the bar; returns the stream writer, finished by [`finish_stream`] once the seam
+    /// pass is done.
+    pub(crate) fn end(self) -> Option<TileStreamer> {
         self.bar.finish_and_clear();
-        if let (Some(s), Some(d)) = (self.streamer.as_mut(), &topts.stream_dir) {
-            s.finish(flips).map_err(|e| stream_err(d, e))?;
-        }
-        Ok(())
+        self.streamer
     }
+}
+
+/// Ends the stream: the seam pass's edits and the final windings applied to the tiles, the
+/// manifest done.
+pub(crate) fn finish_stream(
+    streamer: Option<TileStreamer>,
+    flips: &[bool],
+    edits: &SeamEdits,
+) -> Result<(), MeshError> {
+    if let Some(mut s) = streamer {
+        let d = s.dir().to_path_buf();
+        s.finish(flips, edits).map_err(|e| stream_err(&d, e))?;
+    }
+    Ok(())
 }
 
 impl Hooks for RunHooks<'_> {

@@ -20,26 +20,25 @@
 
 use super::checkpoint::{DetectedTile, FinalRecord};
 use super::engine;
-use super::file::{read_face, write_streamed};
-use super::fragments::Fragments;
 use super::grid::{CellBox, Grid};
 use super::hooks::{Hooks, TileResult, TileState};
-use super::identity::{check_unchanged_summary, run_key_of, PointDigest};
+use super::identity::{check_unchanged_summary, run_key_of};
 use super::ingest;
-use super::options::{EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
+use super::options::{EngineOptions, TileOptions};
 use super::plan::Halos;
 use super::run_dir::{RunDir, RunPlan};
 use super::schedule::Schedule;
+use super::write_records::write_final_records;
 use super::source::{HaloPoints, TileSource};
 use super::spill::{SpillSource, SpillWriter};
 use crate::detect::Detector;
 use crate::io::{self, MeshFormat, OutputError};
 use crate::knn::PatchParams;
-use crate::mesh::{check_faces_streamed, MeshReport};
+use crate::mesh::MeshReport;
 use crate::pipeline::{MeshError, MeshOptions};
 use crate::progress::{Progress, StageTimes};
 use std::collections::HashMap;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -304,75 +303,9 @@ impl Steps<'_> {
         let t = Instant::now();
         self.check_output(input, output)?;
         let (rp, s) = self.loaded(None)?;
-        let out_err = |err| {
-            MeshError::Output(OutputError::Io {
-                path: output.to_path_buf(),
-                err,
-            })
-        };
-        let out_dir = match output.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        let (faces_tmp, _faces_guard) = crate::cleanup::track(|| {
-            tempfile::Builder::new()
-                .prefix(".circmesh-faces-")
-                .tempfile_in(out_dir)
-        })
-        .map_err(out_err)?;
-        // the faces in finalisation order, 16 bytes each as `file` writes them
-        let mut frags = Fragments::default();
-        let mut n_faces = 0u64;
-        {
-            let mut w = BufWriter::with_capacity(1 << 20, faces_tmp.as_file());
-            for tile in 0..s.tiles() {
-                let Some(rec) = self.dir.final_record(tile)? else {
-                    return Err(self
-                        .dir
-                        .err(format!("tile {tile} is not final (finalise it first)")));
-                };
-                frags.replay(&rec.ops);
-                frags.take_log();
-                for (f, fr) in rec.faces.iter().zip(&rec.frags) {
-                    f.iter()
-                        .chain([fr])
-                        .try_for_each(|v| w.write_all(&v.to_le_bytes()))
-                        .map_err(out_err)?;
-                }
-                n_faces += rec.faces.len() as u64;
-            }
-            w.flush().map_err(out_err)?;
-        }
-        let flips = frags.final_flips();
-        // the writer compares its pass with a digest of the points planned
-        let mut digest = PointDigest::default();
-        io::stream_points(input, &mut |chunk| digest.update(chunk))?;
-        check_unchanged_summary(input, (&rp.digest, rp.points), &digest)?;
-        // the attributes chosen as `mesh_file_tiled` chooses them (same options, same bytes)
-        let format = io::MeshFormat::for_output(output, self.tiles.output_ascii)
-            .unwrap_or(io::MeshFormat::Ply);
-        let selection = &self.tiles.output_attributes;
-        let fields = match selection.wants_any() {
-            true => io::attribute_fields(input)?,
-            false => Vec::new(),
-        };
-        let chosen = io::OutputAttributes::choose(input, &fields, selection, format)?;
-        write_streamed(
-            input,
-            (output, format, &chosen),
-            &digest,
-            rp.exact_in_f32,
-            faces_tmp.path(),
-            n_faces,
-            &flips,
-        )?;
-        let n = rp.points as usize;
-        let report = check_faces_streamed(n, n_faces as usize, CHECK_FACES_PER_PASS, |sink| {
-            let f = std::fs::File::open(faces_tmp.path())?;
-            let mut r = std::io::BufReader::with_capacity(1 << 20, f);
-            (0..n_faces).try_for_each(|_| read_face(&mut r, &flips).map(&mut *sink))
-        })
-        .map_err(out_err)?;
+        let eo = self.engine_options();
+        let io_paths = (input, output);
+        let report = write_final_records(&self.dir, &rp, s.tiles(), io_paths, &eo, self.tiles)?;
         Ok(WriteOutcome {
             points: rp.points,
             tiles: s.tiles(),

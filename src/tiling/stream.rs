@@ -8,7 +8,9 @@ use super::grid::{CellBox, Grid};
 use super::hooks::{TileResult, TileState};
 use super::plan::TilePlan;
 use super::stream_dir::StreamDir;
-use super::tile_file::{read_tile_ply, write_tile_ply};
+use super::faces_file::wound;
+use super::seam::{AddedFace, SeamEdits};
+use super::tile_file::{write_tile_ply, TileData};
 use crate::io::atomic::write_atomically;
 use std::collections::HashSet;
 use std::io::{self, Write};
@@ -30,6 +32,11 @@ pub struct TileEntry {
     pub faces: usize,
     /// The tile's PLY, relative to the manifest (once final).
     pub file: Option<String>,
+    /// The file was rewritten when the run ended (final windings or the seam pass changed it).
+    pub rewritten: bool,
+    /// Faces of the tile the seam pass removed, and faces it added to the tile.
+    pub seam_removed: usize,
+    pub seam_added: usize,
 }
 
 /// The manifest written next to the tiles.
@@ -108,6 +115,9 @@ impl TileStreamer {
                     vertices: 0,
                     faces: 0,
                     file: None,
+                    rewritten: false,
+                    seam_removed: 0,
+                    seam_added: 0,
                 }
             })
             .collect();
@@ -299,22 +309,34 @@ impl TileStreamer {
         self.write_manifest()
     }
 
-    /// Applies the run's final fragment flips to the tiles and marks the run finished.
-    pub fn finish(&mut self, flips: &[bool]) -> io::Result<()> {
-        for e in &self.manifest.tiles {
-            let Some(name) = &e.file else { continue };
-            let path = self.dir.join(name);
-            let mut t = read_tile_ply(&path)?;
-            let mut changed = false;
-            for (f, &fr) in t.faces.iter_mut().zip(&t.frags) {
-                if flips.get(fr as usize).copied().unwrap_or(false) {
-                    f.swap(1, 2);
-                    changed = true;
-                }
+    /// Applies the seam pass's edits and the run's final fragment flips to the tiles and marks
+    /// the run finished. Each tile is rebuilt from its saved record (not from its file, which a
+    /// run killed in here may already have rewritten), so finishing again gives the same files.
+    pub fn finish(&mut self, flips: &[bool], edits: &SeamEdits) -> io::Result<()> {
+        let mut added: Vec<Vec<AddedFace>> = vec![Vec::new(); self.manifest.tiles.len()];
+        for a in edits.added() {
+            if let Some(list) = added.get_mut(a.tile as usize) {
+                list.push(a);
             }
-            if changed {
-                write_tile_ply(&path, &t.as_result())?;
+        }
+        for id in 0..self.manifest.tiles.len() {
+            if self.manifest.tiles[id].file.is_none() {
+                continue;
             }
+            let path = self.fin_path(id);
+            let rec = FinalRecord::decode(&std::fs::read(&path)?)
+                .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+            let t = finished_tile(id, &rec, &added[id], flips, edits);
+            let e = &mut self.manifest.tiles[id];
+            e.seam_removed = rec.faces.len() + added[id].len() - t.faces.len();
+            e.seam_added = added[id].len();
+            e.rewritten = t.faces != rec.faces || t.frags != rec.frags;
+            if e.rewritten {
+                write_tile_ply(&self.dir.join(tile_name(id)), &t.as_result())?;
+            }
+            self.manifest.total_faces = self.manifest.total_faces + t.faces.len() - e.faces;
+            e.faces = t.faces.len();
+            e.vertices = t.vertices.len();
         }
         self.manifest.done = true;
         self.write_manifest()?;
@@ -351,6 +373,45 @@ impl TileStreamer {
         let json = serde_json::to_vec_pretty(&written).map_err(io::Error::other)?;
         write_atomically(&self.dir.join("manifest.json"), |w| w.write_all(&json))
     }
+}
+
+/// A tile as the run leaves it: its record's faces without those the seam pass removed, then
+/// those it added to the tile, each wound by its fragment's final flip; the vertices of these.
+fn finished_tile(
+    id: usize,
+    rec: &FinalRecord,
+    added: &[AddedFace],
+    flips: &[bool],
+    edits: &SeamEdits,
+) -> TileData {
+    let mut t = TileData {
+        tile: id,
+        ..Default::default()
+    };
+    let mut coords: Vec<(u32, [f64; 3])> = rec.vertices.clone();
+    for ((f, &fr), &tag) in rec.faces.iter().zip(&rec.frags).zip(&rec.tags) {
+        if !edits.is_removed(f) {
+            t.faces.push(wound(*f, fr, flips));
+            t.frags.push(fr);
+            t.tags.push(tag);
+        }
+    }
+    for a in added {
+        t.faces.push(wound(a.face, a.frag, flips));
+        t.frags.push(a.frag);
+        t.tags.push(a.tag);
+        coords.extend(a.face.iter().copied().zip(a.coords));
+    }
+    coords.sort_unstable_by_key(|c| c.0);
+    coords.dedup_by_key(|c| c.0);
+    let mut used: Vec<u32> = t.faces.iter().flatten().copied().collect();
+    used.sort_unstable();
+    used.dedup();
+    t.vertices = coords
+        .into_iter()
+        .filter(|c| used.binary_search(&c.0).is_ok())
+        .collect();
+    t
 }
 
 /// The manifest of an earlier run in `dir`, when there is one that parses.

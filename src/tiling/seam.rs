@@ -1,0 +1,440 @@
+//! The final seam pass, after the sweep: the in-memory finishing stages (geometric proposals,
+//! crack cuts with erosion, hole filling, the long crack fill) run once more around the
+//! boundary loops that run through several tiles. No tile saw such a loop whole, so none could
+//! measure it, cut it, erode it or fill it; here each is seen whole with the points around it.
+//!
+//! * **Where** (`seam_boundary`): the loops come from the tiles' once-used edges; a batch is the
+//!   core cells around some of them. Its points are read back tile by tile (only the tiles
+//!   whose cells it meets, one cell more than the core so that the faces at the core have
+//!   their coordinates), its faces are the final faces with a vertex in the core (one pass
+//!   over the final faces, [`FinalFaces`], with the earlier batches' edits applied).
+//! * **Rules**: a core vertex has all its faces here; only triangles of core vertices are
+//!   added, only faces of core vertices are removed (erosion), only loops of core vertices
+//!   are measured and filled, as a tile works within its settled vertices. Windings are each
+//!   face's fragment root's (`fragments`) and the roots are the orientation groups; added
+//!   faces start fragments tied to their neighbours', removed faces take their volume out,
+//!   so the final flips stay outward and consistent.
+//! * **Result** ([`SeamEdits`]): the faces removed (by their sorted key) and the faces added,
+//!   each with its fragment, source and owner tile (the tile of its smallest vertex index).
+//!   Every route applies the same edits to its output and to the stream's tile files.
+//!
+//! Memory: the once-used edges of all tiles, then one batch at a time (about
+//! `SEAM_BATCH_TILES` times the largest tile's points, or one whole component when a single
+//! loop's band is larger) and the edits.
+
+use super::finalise::{sorted, survivors};
+use super::engine::TilingStats;
+use super::fragments::{orient_added, Fragments};
+use super::options::EngineOptions;
+use super::plan::{gather, TilePlan};
+use super::seam_boundary::{grow_cells, SeamBatch, SeamBoundary};
+use super::source::TileSource;
+use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope};
+use crate::mesh::complete::{GEOMETRIC, HOLE_FILLING};
+use crate::mesh::cracks::fill_crack_holes;
+use crate::mesh::proposals::PointIndex;
+use crate::mesh::topo::{fx_map_with_capacity, FxMap};
+use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, ManifoldOptions};
+use crate::pipeline::MeshError;
+use crate::progress::StageTimes;
+use std::collections::BTreeMap;
+use std::io;
+
+/// The final faces of a sweep, in tile order.
+pub trait FinalFaces {
+    /// Calls `f` with every face (stored winding), its winding fragment and its source.
+    fn scan(&mut self, f: &mut dyn FnMut([u32; 3], u32, u8) -> io::Result<()>) -> io::Result<()>;
+}
+
+/// A face the pass added.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AddedFace {
+    /// Global indices, stored winding of `frag`.
+    pub face: [u32; 3],
+    pub frag: u32,
+    pub tag: u8,
+    /// The tile whose file holds it (the tile of its smallest vertex index).
+    pub tile: u32,
+    /// Coordinates of `face`'s vertices.
+    pub coords: [[f64; 3]; 3],
+}
+
+/// What the pass changed (see the module docs).
+#[derive(Debug, Clone, Default)]
+pub struct SeamEdits {
+    /// Sorted keys of the sweep's faces the pass removed.
+    removed: std::collections::BTreeSet<[u32; 3]>,
+    /// Faces added, by sorted key, in the order they were added.
+    added: BTreeMap<[u32; 3], (u64, AddedFace)>,
+    next: u64,
+}
+
+impl SeamEdits {
+    /// Whether the sweep's face `f` (any winding) was removed.
+    pub fn is_removed(&self, f: &[u32; 3]) -> bool {
+        !self.removed.is_empty() && self.removed.contains(&sorted(*f))
+    }
+
+    pub fn removed(&self) -> usize {
+        self.removed.len()
+    }
+
+    /// The added faces in the order they were added.
+    pub fn added(&self) -> Vec<AddedFace> {
+        let mut a: Vec<(u64, AddedFace)> = self.added.values().copied().collect();
+        a.sort_unstable_by_key(|x| x.0);
+        a.into_iter().map(|x| x.1).collect()
+    }
+
+    /// Faces of the mesh after the pass when the sweep left `n`.
+    pub fn faces_after(&self, n: u64) -> u64 {
+        n - self.removed.len() as u64 + self.added.len() as u64
+    }
+
+    /// The faces after the edits: the sweep's that stay (in their order), then the added ones.
+    pub fn scan(
+        &self,
+        base: &mut dyn FinalFaces,
+        f: &mut dyn FnMut([u32; 3], u32, u8) -> io::Result<()>,
+    ) -> io::Result<()> {
+        base.scan(&mut |t, fr, tag| match self.is_removed(&t) {
+            true => Ok(()),
+            false => f(t, fr, tag),
+        })?;
+        self.added()
+            .iter()
+            .try_for_each(|a| f(a.face, a.frag, a.tag))
+    }
+
+    fn remove(&mut self, face: [u32; 3]) {
+        let k = sorted(face);
+        if self.added.remove(&k).is_none() {
+            self.removed.insert(k);
+        }
+    }
+
+    fn add(&mut self, a: AddedFace) {
+        self.added.insert(sorted(a.face), (self.next, a));
+        self.next += 1;
+    }
+}
+
+/// Counters of the pass.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SeamStats {
+    /// Boundary components whose vertices lie in two tiles or more.
+    pub components: usize,
+    pub batches: usize,
+    /// Most points and faces one batch held.
+    pub max_batch_points: usize,
+    pub max_batch_faces: usize,
+    /// Faces removed and added (net, after all batches).
+    pub removed: usize,
+    pub added: usize,
+    /// The completion stages' counters, summed over the batches.
+    pub complete: CompleteStats,
+    /// Loops closed by hole filling (small ones and cracks).
+    pub filled: usize,
+}
+
+/// Runs the pass over the final faces of a sweep (see the module docs). `boundary` holds every
+/// tile's once-used edges, `frags` the sweep's fragments (added faces get new ones);
+/// `sources` is updated. Deterministic on the final faces and the points.
+pub(crate) fn seam_pass(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+    faces: &mut dyn FinalFaces,
+    boundary: &mut SeamBoundary,
+    frags: &mut Fragments,
+    eo: &EngineOptions,
+    sources: &mut FaceSources,
+) -> Result<(SeamEdits, SeamStats), MeshError> {
+    let mut edits = SeamEdits::default();
+    let mut stats = SeamStats::default();
+    let c = &eo.assemble.complete;
+    if !c.proposals && !c.close_cracks {
+        return Ok((edits, stats));
+    }
+    let batches = boundary.batches(plan);
+    stats.components = batches.iter().map(|b| b.components).sum();
+    stats.batches = batches.len();
+    for b in &batches {
+        if eo.cancelled() {
+            return Err(MeshError::Cancelled);
+        }
+        let mut ctx = Batch {
+            plan,
+            eo,
+            edits: &mut edits,
+            frags,
+            stats: &mut stats,
+            sources,
+        };
+        ctx.run(source, faces, b)?;
+    }
+    frags.take_log();
+    stats.removed = edits.removed();
+    stats.added = edits.added.len();
+    Ok((edits, stats))
+}
+
+/// After the sweep: the seam pass (its counters into `stats`, its time into the `assemble`
+/// stage), then the final flip of every fragment. Returns the edits and the flips.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish_sweep(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+    faces: &mut dyn FinalFaces,
+    boundary: &mut SeamBoundary,
+    mut frags: Fragments,
+    eo: &EngineOptions,
+    stats: &mut TilingStats,
+    times: &mut StageTimes,
+) -> Result<(SeamEdits, Vec<bool>), MeshError> {
+    let t = std::time::Instant::now();
+    let (edits, seam) = seam_pass(plan, source, faces, boundary, &mut frags, eo, &mut stats.sources)?;
+    stats.faces = edits.faces_after(stats.faces as u64) as usize;
+    stats.winding_conflicts = frags.conflicts;
+    stats.seam = seam;
+    times.add("assemble", t.elapsed().as_secs_f64());
+    Ok((edits, frags.final_flips()))
+}
+
+fn read_err(e: io::Error) -> MeshError {
+    MeshError::Tiling(format!("reading the final faces: {e}"))
+}
+
+struct Batch<'a, 'b> {
+    plan: &'a TilePlan,
+    eo: &'a EngineOptions<'b>,
+    edits: &'a mut SeamEdits,
+    frags: &'a mut Fragments,
+    stats: &'a mut SeamStats,
+    sources: &'a mut FaceSources,
+}
+
+/// A batch's vertices: the points of its cells and one ring more, then the other vertices of
+/// its faces (coordinates unknown: NaN, never core).
+struct Vertices {
+    /// Global index of each local vertex (the points first, ascending).
+    global: Vec<u32>,
+    coords: Vec<[f64; 3]>,
+    core: Vec<bool>,
+    n_points: usize,
+    extra: FxMap<u32, u32>,
+}
+
+impl Vertices {
+    fn local(&self, g: u32) -> Option<u32> {
+        match self.global[..self.n_points].binary_search(&g) {
+            Ok(i) => Some(i as u32),
+            Err(_) => self.extra.get(&g).copied(),
+        }
+    }
+
+    fn is_core(&self, g: u32) -> bool {
+        self.global[..self.n_points]
+            .binary_search(&g)
+            .is_ok_and(|i| self.core[i])
+    }
+
+    fn local_or_add(&mut self, g: u32) -> u32 {
+        if let Some(l) = self.local(g) {
+            return l;
+        }
+        let l = self.global.len() as u32;
+        self.global.push(g);
+        self.coords.push([f64::NAN; 3]);
+        self.core.push(false);
+        self.extra.insert(g, l);
+        l
+    }
+}
+
+impl Batch<'_, '_> {
+    /// The points of the batch's cells grown by one, read from the tiles that hold them.
+    fn points(&self, source: &mut dyn TileSource, b: &SeamBatch) -> Result<Vertices, MeshError> {
+        let grid = &self.plan.grid;
+        let known = grow_cells(grid, &b.cells, 1);
+        let mut tiles: Vec<u32> = known
+            .iter()
+            .map(|&c| self.plan.cell_tile[c as usize])
+            .filter(|&t| t != u32::MAX)
+            .collect();
+        tiles.sort_unstable();
+        tiles.dedup();
+        let mut pts: Vec<(u32, [f64; 3], bool)> = Vec::new();
+        for &t in &tiles {
+            let hp = gather(source, grid, &self.plan.tiles[t as usize].cells)?;
+            for i in 0..hp.len() {
+                let p = hp.pts[i];
+                if !hp.usable[i] || !p.iter().all(|c| c.is_finite()) {
+                    continue;
+                }
+                let c = grid.cell_index(&p) as u32;
+                if known.binary_search(&c).is_ok() {
+                    pts.push((hp.idx[i], p, b.cells.binary_search(&c).is_ok()));
+                }
+            }
+        }
+        pts.sort_unstable_by_key(|p| p.0);
+        pts.dedup_by_key(|p| p.0);
+        Ok(Vertices {
+            global: pts.iter().map(|p| p.0).collect(),
+            coords: pts.iter().map(|p| p.1).collect(),
+            core: pts.iter().map(|p| p.2).collect(),
+            n_points: pts.len(),
+            extra: fx_map_with_capacity(64),
+        })
+    }
+
+    fn run(
+        &mut self,
+        source: &mut dyn TileSource,
+        faces: &mut dyn FinalFaces,
+        b: &SeamBatch,
+    ) -> Result<(), MeshError> {
+        let mut vs = self.points(source, b)?;
+        // the faces at core vertices, as the sweep and the earlier batches left them
+        let (mut stored, mut gfrag, mut gtag) = (Vec::new(), Vec::new(), Vec::new());
+        self.edits
+            .scan(faces, &mut |t, fr, tag| {
+                if t.iter().any(|&g| vs.is_core(g)) {
+                    stored.push(t);
+                    gfrag.push(fr);
+                    gtag.push(tag);
+                }
+                Ok(())
+            })
+            .map_err(read_err)?;
+        let st = &mut *self.stats;
+        st.max_batch_points = st.max_batch_points.max(vs.n_points);
+        st.max_batch_faces = st.max_batch_faces.max(stored.len());
+        // in their fragment root's winding, the roots as orientation groups
+        let mut given: Vec<[u32; 3]> = Vec::with_capacity(stored.len());
+        let mut groups: Vec<u32> = Vec::with_capacity(stored.len());
+        for (t, &fr) in stored.iter().zip(&gfrag) {
+            let mut l = t.map(|g| vs.local_or_add(g));
+            let (root, flipped) = self.frags.find(fr);
+            if flipped {
+                l.swap(1, 2);
+            }
+            given.push(l);
+            groups.push(root);
+        }
+        let (coords, core) = (&vs.coords, &vs.core);
+        let keep: Vec<bool> = given
+            .iter()
+            .map(|t| t.iter().any(|&l| !core[l as usize]))
+            .collect();
+        let accept = |t: [u32; 3]| t.iter().all(|&l| core.get(l as usize) == Some(&true));
+        let scope = Scope {
+            accept: Some(&accept),
+            groups: Some(&groups),
+            keep: Some(&keep),
+            measured: Some(core),
+        };
+        let a = &self.eo.assemble;
+        let c = &a.complete;
+        let mopts = ManifoldOptions {
+            min_dihedral_deg: a.min_dihedral_deg,
+            min_quality: a.min_quality,
+            repair_pinches: a.repair_pinches,
+            ..Default::default()
+        };
+        let index = PointIndex::new(coords);
+        let mut work = given.clone();
+        let mut cs = CompleteStats::default();
+        if c.proposals {
+            geometric(coords, &mut work, &index, a.max_hole, c, &mopts, &mut cs, scope);
+        }
+        if c.close_cracks {
+            let mut tags = vec![0u8; work.len()];
+            cut_cracks(
+                coords, &mut work, &mut tags, &index, a.max_hole, c, &mopts, &mut cs, scope,
+            );
+        }
+        let (alive, n_kept) = survivors(&given, &work);
+        let n_staged = work.len();
+        let hopts = HoleOptions {
+            max_hole: a.max_hole,
+            min_dihedral_deg: a.min_dihedral_deg,
+            ..Default::default()
+        };
+        let all_core = |lp: &[u32]| lp.iter().all(|&l| core[l as usize]);
+        let h = fill_holes_where(coords, &mut work, &hopts, all_core);
+        let mut filled = h.filled + h.partially_filled;
+        if c.close_cracks {
+            let ch = fill_crack_holes(
+                coords,
+                &mut work,
+                &index,
+                &hopts,
+                &c.crack,
+                Some(core),
+                all_core,
+            );
+            filled += ch.filled + ch.partially_filled;
+        }
+        self.stats.complete.add(&cs);
+        self.stats.filled += filled;
+        // the kept faces in their windings, the new ones wound against them
+        let mut out: Vec<[u32; 3]> = (0..given.len())
+            .filter(|&f| alive[f])
+            .map(|f| given[f])
+            .collect();
+        let n_out = out.len();
+        out.extend_from_slice(&work[n_kept..]);
+        orient_added(&mut out, n_out);
+        self.record(&vs, &stored, &gfrag, &gtag, &alive, &out[n_out..], n_staged - n_kept);
+        Ok(())
+    }
+
+    /// Records the batch's removals and additions in the edits, the fragments and the sources.
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        vs: &Vertices,
+        stored: &[[u32; 3]],
+        gfrag: &[u32],
+        gtag: &[u8],
+        alive: &[bool],
+        new: &[[u32; 3]],
+        n_geometric: usize,
+    ) {
+        let p = |g: u32| vs.coords[vs.local(g).unwrap_or(0) as usize];
+        let mut join_faces: Vec<[u32; 3]> = Vec::with_capacity(stored.len() + new.len());
+        let mut join_frags: Vec<u32> = Vec::with_capacity(stored.len() + new.len());
+        for f in 0..stored.len() {
+            if alive[f] {
+                join_faces.push(stored[f]);
+                join_frags.push(gfrag[f]);
+                continue;
+            }
+            let t = stored[f];
+            self.edits.remove(t);
+            self.sources.uncount(gtag[f]);
+            // its volume leaves its fragment (the outward flips follow the faces that stay)
+            self.frags.add_volume(gfrag[f], [p(t[0]), p(t[2]), p(t[1])]);
+        }
+        for (i, l) in new.iter().enumerate() {
+            let t = l.map(|l| vs.global[l as usize]);
+            let tag = if i < n_geometric { GEOMETRIC } else { HOLE_FILLING };
+            let nf = self.frags.add();
+            self.frags.add_volume(nf, t.map(p));
+            let smallest = t.iter().copied().min().unwrap_or(0);
+            self.edits.add(AddedFace {
+                face: t,
+                frag: nf,
+                tag,
+                tile: self.plan.tile_of(&p(smallest)),
+                coords: t.map(p),
+            });
+            self.sources.count(tag);
+            join_faces.push(t);
+            join_frags.push(nf);
+        }
+        // the new faces' fragments are tied to their neighbours' by the edges they share
+        self.frags.join_shared_edges(&join_faces, &join_frags);
+    }
+}

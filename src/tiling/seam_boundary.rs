@@ -1,0 +1,258 @@
+//! Where the final seam pass (`seam`) works: the boundary of the whole tiled mesh, found
+//! without holding the mesh, and the cells around its loops that run through several tiles.
+//!
+//! Each tile's *once-used* edges (one face of that tile) are kept as the tile is finalised: an
+//! edge of the whole mesh is a boundary edge exactly when one tile alone lists it (an edge used
+//! once in two tiles is a seam the two share; no edge has three faces). Memory is one entry per
+//! seam or boundary edge, not per face. The boundary edges are joined into components (loops);
+//! a component whose vertices lie in two tiles or more is one no tile saw whole. Its vertices'
+//! cells, grown by [`SEAM_GROW_CELLS`], are the *core* cells of the pass around it; components
+//! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points.
+
+use super::plan::TilePlan;
+use crate::mesh::topo::ekey;
+
+/// Cells around a loop vertex that the pass may change (a cell is a few spacings wide: the
+/// two sides of a crack and the points inside it lie within this band).
+pub const SEAM_GROW_CELLS: u32 = 2;
+/// A batch holds about as many points as this many of the largest tiles (one component larger
+/// than that is a batch of its own).
+pub const SEAM_BATCH_TILES: usize = 2;
+
+/// The once-used edges of every final tile (see the module docs).
+#[derive(Debug, Default)]
+pub struct SeamBoundary {
+    /// `(edge key, tile)` of each edge used by one face of its tile.
+    edges: Vec<(u64, u32)>,
+    /// `(global index, coordinates)` of those edges' vertices (sorted by [`Self::close`]).
+    coords: Vec<(u32, [f64; 3])>,
+}
+
+/// One batch of the pass: its core cells (linear indices, ascending) and how many
+/// cross-tile boundary components they cover.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SeamBatch {
+    pub cells: Vec<u32>,
+    pub components: usize,
+}
+
+impl SeamBoundary {
+    /// Adds the once-used edges of a final tile's faces; `vertices` (ascending by index) holds
+    /// the coordinates of every vertex of `faces`.
+    pub fn add_tile(&mut self, tile: usize, faces: &[[u32; 3]], vertices: &[(u32, [f64; 3])]) {
+        let mut keys: Vec<u64> = faces
+            .iter()
+            .flat_map(|t| (0..3).map(move |i| ekey(t[i], t[(i + 1) % 3])))
+            .collect();
+        keys.sort_unstable();
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i + 1;
+            while j < keys.len() && keys[j] == keys[i] {
+                j += 1;
+            }
+            if j - i == 1 {
+                self.edges.push((keys[i], tile as u32));
+                for v in [(keys[i] >> 32) as u32, keys[i] as u32] {
+                    if let Ok(k) = vertices.binary_search_by_key(&v, |c| c.0) {
+                        self.coords.push(vertices[k]);
+                    }
+                }
+            }
+            i = j;
+        }
+    }
+
+    /// The boundary edges of the whole mesh (keys, ascending).
+    pub fn boundary_edges(&mut self) -> Vec<u64> {
+        self.edges.sort_unstable();
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < self.edges.len() {
+            let mut j = i + 1;
+            while j < self.edges.len() && self.edges[j].0 == self.edges[i].0 {
+                j += 1;
+            }
+            if j - i == 1 {
+                out.push(self.edges[i].0);
+            }
+            i = j;
+        }
+        out
+    }
+
+    fn close(&mut self) {
+        self.coords.sort_unstable_by_key(|c| c.0);
+        self.coords.dedup_by_key(|c| c.0);
+    }
+
+    /// The batches of the pass (see the module docs), in a fixed order: components by their
+    /// smallest vertex.
+    pub fn batches(&mut self, plan: &TilePlan) -> Vec<SeamBatch> {
+        let boundary = self.boundary_edges();
+        self.close();
+        let coord = |v: u32| -> Option<[f64; 3]> {
+            self.coords
+                .binary_search_by_key(&v, |c| c.0)
+                .ok()
+                .map(|k| self.coords[k].1)
+                .filter(|p| p.iter().all(|c| c.is_finite()))
+        };
+        // components of the boundary graph over its vertices
+        let mut verts: Vec<u32> = boundary
+            .iter()
+            .flat_map(|&k| [(k >> 32) as u32, k as u32])
+            .collect();
+        verts.sort_unstable();
+        verts.dedup();
+        let at = |v: u32| verts.binary_search(&v).unwrap_or(0) as u32;
+        let mut uf = crate::mesh::topo::UnionFind::new(verts.len());
+        for &k in &boundary {
+            uf.union(at((k >> 32) as u32), at(k as u32));
+        }
+        let mut members: Vec<(u32, u32)> = (0..verts.len())
+            .map(|i| (uf.find(i as u32), verts[i]))
+            .collect();
+        members.sort_unstable();
+        let mut comps: Vec<Vec<u32>> = Vec::new();
+        let mut i = 0;
+        while i < members.len() {
+            let mut j = i;
+            let mut comp = Vec::new();
+            while j < members.len() && members[j].0 == members[i].0 {
+                comp.push(members[j].1);
+                j += 1;
+            }
+            comps.push(comp);
+            i = j;
+        }
+        // components ordered by their smallest vertex (each is sorted)
+        comps.sort_unstable_by_key(|c| c[0]);
+        let grid = &plan.grid;
+        let density: Vec<f64> = plan
+            .tiles
+            .iter()
+            .map(|t| t.points as f64 / t.cells.cells().max(1) as f64)
+            .collect();
+        let cell_points = |c: u32| -> f64 {
+            match plan.cell_tile[c as usize] {
+                u32::MAX => 0.0,
+                t => density[t as usize],
+            }
+        };
+        let cap = SEAM_BATCH_TILES as f64 * plan.tiles.iter().map(|t| t.points).max().unwrap_or(0) as f64;
+        let mut batches: Vec<SeamBatch> = Vec::new();
+        let mut current = SeamBatch::default();
+        for comp in comps {
+            let mut tiles: Vec<u32> = comp
+                .iter()
+                .filter_map(|&v| coord(v))
+                .map(|p| plan.tile_of(&p))
+                .collect();
+            tiles.sort_unstable();
+            tiles.dedup();
+            if tiles.len() < 2 {
+                continue;
+            }
+            let mut cells: Vec<u32> = comp
+                .iter()
+                .filter_map(|&v| coord(v))
+                .map(|p| grid.cell_index(&p) as u32)
+                .collect();
+            cells.sort_unstable();
+            cells.dedup();
+            let cells = grow_cells(grid, &cells, SEAM_GROW_CELLS);
+            current.cells.extend_from_slice(&cells);
+            current.cells.sort_unstable();
+            current.cells.dedup();
+            current.components += 1;
+            let points: f64 = current.cells.iter().map(|&c| cell_points(c)).sum();
+            if points >= cap {
+                batches.push(std::mem::take(&mut current));
+            }
+        }
+        if current.components > 0 {
+            batches.push(current);
+        }
+        batches
+    }
+}
+
+/// The cells within `m` cells (in each axis) of `cells` (linear indices, ascending), ascending.
+pub fn grow_cells(grid: &super::grid::Grid, cells: &[u32], m: u32) -> Vec<u32> {
+    let d = grid.dims;
+    let mut out: Vec<u32> = Vec::with_capacity(cells.len() * 8);
+    for &c in cells {
+        let c = c as usize;
+        let (x, y, z) = (
+            (c % d[0] as usize) as u32,
+            ((c / d[0] as usize) % d[1] as usize) as u32,
+            (c / (d[0] as usize * d[1] as usize)) as u32,
+        );
+        let lo = |v: u32| v.saturating_sub(m);
+        let hi = |v: u32, k: usize| (v + m).min(d[k] - 1);
+        for zz in lo(z)..=hi(z, 2) {
+            for yy in lo(y)..=hi(y, 1) {
+                for xx in lo(x)..=hi(x, 0) {
+                    out.push(grid.index([xx, yy, zz]) as u32);
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::Bbox;
+    use crate::tiling::grid::Grid;
+
+    /// Two tiles of one strip of two triangles each side by side: the edge they share is no
+    /// boundary, the outer ones are, and the one loop runs through both tiles.
+    #[test]
+    fn seams_are_not_boundary_and_loops_span_tiles() {
+        let v: Vec<(u32, [f64; 3])> = vec![
+            (0, [0.0, 0.0, 0.0]),
+            (1, [1.0, 0.0, 0.0]),
+            (2, [0.0, 1.0, 0.0]),
+            (3, [1.0, 1.0, 0.0]),
+        ];
+        let mut b = SeamBoundary::default();
+        b.add_tile(0, &[[0, 1, 2]], &v);
+        b.add_tile(1, &[[1, 3, 2]], &v);
+        let edges = b.boundary_edges();
+        assert_eq!(edges.len(), 4, "the diagonal 1-2 is shared");
+        assert!(!edges.contains(&ekey(1, 2)));
+        let bbox = Bbox {
+            min: [0.0, 0.0, 0.0],
+            max: [1.0, 1.0, 0.0],
+        };
+        let grid = Grid::new(&bbox, 64);
+        let counts = vec![1u32; grid.n_cells()];
+        let plan = TilePlan::new(grid, &counts, grid_half(&counts));
+        assert!(plan.tiles.len() >= 2);
+        let spans = plan.tile_of(&v[0].1) != plan.tile_of(&v[3].1);
+        let batches = b.batches(&plan);
+        assert_eq!(batches.len(), spans as usize, "{batches:?}");
+    }
+
+    fn grid_half(counts: &[u32]) -> usize {
+        counts.len() / 2
+    }
+
+    #[test]
+    fn grown_cells_stay_in_the_grid() {
+        let bbox = Bbox {
+            min: [0.0, 0.0, 0.0],
+            max: [10.0, 10.0, 10.0],
+        };
+        let grid = Grid::new(&bbox, 1000);
+        let grown = grow_cells(&grid, &[0], 1);
+        assert_eq!(grown.len(), 8);
+        let n = grid.n_cells() as u32;
+        assert!(grown.iter().all(|&c| c < n));
+    }
+}
