@@ -8,13 +8,13 @@
 
 use super::budget;
 use super::engine;
+use super::faces_file::FacesFile;
 use super::hooks::TileResult;
 use super::identity::{check_unchanged, run_key, PointDigest};
 use super::ingest;
 use super::memory::mesh_tiled_claimed;
 use super::options::{EngineOptions, TileOptions, CHECK_FACES_PER_PASS};
 use super::plan::check_tiles_fit;
-use super::faces_file::FacesFile;
 use super::run_hooks::{finish_stream, RunHooks};
 use super::seam::{finish_sweep, SeamEdits};
 use super::spill::SpillWriter;

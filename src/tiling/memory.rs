@@ -2,12 +2,12 @@
 //! [`MemorySource`], with the final faces collected in memory.
 
 use super::engine;
+use super::faces_file::{wound, MemoryFaces};
 use super::grid::Grid;
 use super::hooks::TileResult;
 use super::identity;
 use super::options::{target_cells, EngineOptions, TileOptions};
 use super::plan::{check_tiles_fit, TilePlan};
-use super::faces_file::{wound, MemoryFaces};
 use super::run_hooks::{finish_stream, RunHooks};
 use super::seam::finish_sweep;
 use super::source::MemorySource;
@@ -88,7 +88,8 @@ pub(crate) fn mesh_tiled_claimed(
         &mut times,
     )?;
     finish_stream(streamer, &flips, &edits)?;
-    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(edits.faces_after(finals.faces.len() as u64) as usize);
+    let mut faces: Vec<[u32; 3]> =
+        Vec::with_capacity(edits.faces_after(finals.faces.len() as u64) as usize);
     edits
         .scan(&mut finals, &mut |t, fr, _| {
             faces.push(wound(t, fr, &flips));

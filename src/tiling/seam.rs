@@ -22,8 +22,8 @@
 //! `SEAM_BATCH_TILES` times the largest tile's points, or one whole component when a single
 //! loop's band is larger) and the edits.
 
-use super::finalise::{sorted, survivors};
 use super::engine::TilingStats;
+use super::finalise::{sorted, survivors};
 use super::fragments::{orient_added, Fragments};
 use super::options::EngineOptions;
 use super::plan::{gather, TilePlan};
@@ -122,6 +122,8 @@ impl SeamEdits {
 /// Counters of the pass.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SeamStats {
+    /// Boundary edges of the mesh the sweep left (before the pass).
+    pub boundary_before: usize,
     /// Boundary components whose vertices lie in two tiles or more.
     pub components: usize,
     pub batches: usize,
@@ -155,7 +157,8 @@ pub(crate) fn seam_pass(
     if !c.proposals && !c.close_cracks {
         return Ok((edits, stats));
     }
-    let batches = boundary.batches(plan);
+    let (batches, n_boundary) = boundary.batches(plan);
+    stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();
     for b in &batches {
@@ -192,7 +195,15 @@ pub(crate) fn finish_sweep(
     times: &mut StageTimes,
 ) -> Result<(SeamEdits, Vec<bool>), MeshError> {
     let t = std::time::Instant::now();
-    let (edits, seam) = seam_pass(plan, source, faces, boundary, &mut frags, eo, &mut stats.sources)?;
+    let (edits, seam) = seam_pass(
+        plan,
+        source,
+        faces,
+        boundary,
+        &mut frags,
+        eo,
+        &mut stats.sources,
+    )?;
     stats.faces = edits.faces_after(stats.faces as u64) as usize;
     stats.winding_conflicts = frags.conflicts;
     stats.seam = seam;
@@ -346,7 +357,9 @@ impl Batch<'_, '_> {
         let mut work = given.clone();
         let mut cs = CompleteStats::default();
         if c.proposals {
-            geometric(coords, &mut work, &index, a.max_hole, c, &mopts, &mut cs, scope);
+            geometric(
+                coords, &mut work, &index, a.max_hole, c, &mopts, &mut cs, scope,
+            );
         }
         if c.close_cracks {
             let mut tags = vec![0u8; work.len()];
@@ -386,7 +399,15 @@ impl Batch<'_, '_> {
         let n_out = out.len();
         out.extend_from_slice(&work[n_kept..]);
         orient_added(&mut out, n_out);
-        self.record(&vs, &stored, &gfrag, &gtag, &alive, &out[n_out..], n_staged - n_kept);
+        self.record(
+            &vs,
+            &stored,
+            &gfrag,
+            &gtag,
+            &alive,
+            &out[n_out..],
+            n_staged - n_kept,
+        );
         Ok(())
     }
 
@@ -419,7 +440,11 @@ impl Batch<'_, '_> {
         }
         for (i, l) in new.iter().enumerate() {
             let t = l.map(|l| vs.global[l as usize]);
-            let tag = if i < n_geometric { GEOMETRIC } else { HOLE_FILLING };
+            let tag = if i < n_geometric {
+                GEOMETRIC
+            } else {
+                HOLE_FILLING
+            };
             let nf = self.frags.add();
             self.frags.add_volume(nf, t.map(p));
             let smallest = t.iter().copied().min().unwrap_or(0);

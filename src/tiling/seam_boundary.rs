@@ -87,8 +87,8 @@ impl SeamBoundary {
     }
 
     /// The batches of the pass (see the module docs), in a fixed order: components by their
-    /// smallest vertex.
-    pub fn batches(&mut self, plan: &TilePlan) -> Vec<SeamBatch> {
+    /// smallest vertex; and how many boundary edges the whole mesh has.
+    pub fn batches(&mut self, plan: &TilePlan) -> (Vec<SeamBatch>, usize) {
         let boundary = self.boundary_edges();
         self.close();
         let coord = |v: u32| -> Option<[f64; 3]> {
@@ -140,7 +140,8 @@ impl SeamBoundary {
                 t => density[t as usize],
             }
         };
-        let cap = SEAM_BATCH_TILES as f64 * plan.tiles.iter().map(|t| t.points).max().unwrap_or(0) as f64;
+        let cap =
+            SEAM_BATCH_TILES as f64 * plan.tiles.iter().map(|t| t.points).max().unwrap_or(0) as f64;
         let mut batches: Vec<SeamBatch> = Vec::new();
         let mut current = SeamBatch::default();
         for comp in comps {
@@ -174,7 +175,7 @@ impl SeamBoundary {
         if current.components > 0 {
             batches.push(current);
         }
-        batches
+        (batches, boundary.len())
     }
 }
 
@@ -235,7 +236,8 @@ mod tests {
         let plan = TilePlan::new(grid, &counts, grid_half(&counts));
         assert!(plan.tiles.len() >= 2);
         let spans = plan.tile_of(&v[0].1) != plan.tile_of(&v[3].1);
-        let batches = b.batches(&plan);
+        let (batches, n) = b.batches(&plan);
+        assert_eq!(n, 4);
         assert_eq!(batches.len(), spans as usize, "{batches:?}");
     }
 

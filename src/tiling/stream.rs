@@ -4,12 +4,12 @@
 //! consistently wound are rewritten, so the tiles merged equal the output.
 
 use super::checkpoint::{DetectedTile, FinalRecord};
+use super::faces_file::wound;
 use super::grid::{CellBox, Grid};
 use super::hooks::{TileResult, TileState};
 use super::plan::TilePlan;
-use super::stream_dir::StreamDir;
-use super::faces_file::wound;
 use super::seam::{AddedFace, SeamEdits};
+use super::stream_dir::StreamDir;
 use super::tile_file::{write_tile_ply, TileData};
 use crate::io::atomic::write_atomically;
 use std::collections::HashSet;

@@ -392,18 +392,25 @@ fn tiled_white_noise_sphere_is_finished() {
 }
 
 /// The target of issue 12 for seams: a tiled mesh has no more boundary edges than the
-/// in-memory mesh, +0.1 % of the edges. Not met yet: the extra boundary lies on crack loops
+/// in-memory mesh, +0.1 % of the edges. The extra boundary of the tiles lay on crack loops
 /// that run through several tiles, which no tile sees whole (see bench/results/cracks.md,
-/// "Where the tiled boundary lies"); run with `--ignored`.
+/// "Where the tiled boundary lies"); the seam pass after the sweep (`tiling::seam`) finishes
+/// them.
 #[test]
-#[ignore]
 fn tiled_white_noise_sphere_matches_in_memory() {
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let cloud = sphere_white_noise(4000, 21);
     let opts = v1_options(true);
     let (whole, _) = mesh_cloud(&cloud, &det, &opts, &Progress::hidden()).unwrap();
     let rw = assert_manifold("in memory", &whole);
-    let (rt, _) = tiled_sphere(&opts);
+    let (rt, ts) = tiled_sphere_of(&opts, 4000, 800);
+    let before = ts.tiling.seam.boundary_before;
+    eprintln!(
+        "white-noise sphere, {} tiles: boundary edges in memory {}, tiled {before} after the \
+         sweep, {} after the seam pass",
+        ts.tiling.tiles, rw.boundary_edges, rt.boundary_edges
+    );
+    assert!(rt.boundary_edges < before, "{:?}", ts.tiling.seam);
     let margin = (rw.edges / 1000).max(1);
     assert!(
         rt.boundary_edges <= rw.boundary_edges + margin,

@@ -249,6 +249,71 @@ fn check_stream(dir: &Path, mesh: &circmesh::mesh::Mesh) {
     assert_eq!(directed(&merged), directed(&mesh.faces));
 }
 
+/// A white-noise sphere, whose cracks run through several tiles: the seam pass after the
+/// sweep (`tiling::seam`) removes and adds faces along them, and its edits reach the output
+/// of the in-memory and the out-of-core route alike (same faces, same order) and the streamed
+/// tiles (merged, they are the output; the manifest names the tiles it changed).
+#[test]
+fn seam_pass_edits_reach_every_route_and_the_tiles() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("sphere.ply");
+    let mut r = rand_pcg::Pcg64::seed_from_u64(21);
+    let vertices = (0..4000)
+        .map(|_| {
+            let z: f64 = r.random_range(-1.0..1.0);
+            let phi: f64 = r.random_range(0.0..std::f64::consts::TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    let sphere = circmesh::mesh::Mesh {
+        vertices,
+        faces: vec![],
+    };
+    circmesh::io::write_mesh(&input, &sphere).unwrap();
+    let cloud = circmesh::io::read_points(&input).unwrap();
+    let det = CpuDetector::new(model());
+    let (opts, hidden) = (MeshOptions::default(), Progress::hidden());
+    let topts = TileOptions {
+        tile_points: 800,
+        stream_dir: Some(dir.path().join("tiles")),
+        ..Default::default()
+    };
+    let (mem, ts) = mesh_tiled(&cloud, &det, &opts, &topts, &hidden).unwrap();
+    let seam = &ts.tiling.seam;
+    assert!(seam.components > 0 && seam.added > 0, "{seam:?}");
+    let s = &ts.tiling.sources;
+    let total = s.confident + s.second_chance + s.geometric + s.hole_filling;
+    assert_eq!(total, mem.faces.len(), "{s:?}");
+    assert_eq!(ts.mesh.report.inconsistent_edges, 0);
+    assert_eq!(ts.mesh.report.non_manifold_vertices, 0);
+    check_stream(&dir.path().join("tiles"), &mem);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("tiles/manifest.json")).unwrap())
+            .unwrap();
+    let tiles = manifest["tiles"].as_array().unwrap();
+    let field = |k: &str| -> u64 { tiles.iter().map(|t| t[k].as_u64().unwrap()).sum() };
+    assert_eq!(field("seam_added") as usize, seam.added);
+    assert_eq!(field("seam_removed") as usize, seam.removed);
+    assert!(tiles
+        .iter()
+        .any(|t| t["rewritten"] == true && t["seam_added"].as_u64() > Some(0)));
+    // out of core: spilled tiles, the pass reading its points back from the spill files
+    let out = dir.path().join("out.ply");
+    let ftopts = TileOptions {
+        spill_above: 0,
+        spill_dir: Some(dir.path().to_path_buf()),
+        stream_dir: Some(dir.path().join("tiles2")),
+        ..topts
+    };
+    let fs = circmesh::mesh_file_tiled(&input, &out, &det, &opts, &ftopts, &hidden).unwrap();
+    assert_eq!(fs.tiling.seam, ts.tiling.seam);
+    let m = circmesh::io::read_mesh(&out).unwrap();
+    assert_eq!(m.faces, mem.faces);
+    check_stream(&dir.path().join("tiles2"), &m);
+}
+
 #[test]
 fn out_of_core_file_equals_in_memory_tiling() {
     let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply");

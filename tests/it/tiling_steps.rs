@@ -45,9 +45,12 @@ fn tile_options(tile_points: usize) -> TileOptions {
 
 /// A run of every step, detections in reverse order; returns the schedule.
 fn run_steps(s: &Steps, output: &Path) -> Schedule {
-    let input = kitten();
-    s.plan(&input, Some(output)).unwrap();
-    let (schedule, resumed) = s.spill(&input).unwrap();
+    run_steps_on(s, &kitten(), output)
+}
+
+fn run_steps_on(s: &Steps, input: &Path, output: &Path) -> Schedule {
+    s.plan(input, Some(output)).unwrap();
+    let (schedule, resumed) = s.spill(input).unwrap();
     assert!(!resumed);
     for t in (0..schedule.tiles()).rev() {
         assert!(!s.detect(t).unwrap().resumed);
@@ -55,7 +58,7 @@ fn run_steps(s: &Steps, output: &Path) -> Schedule {
     for t in 0..schedule.tiles() {
         assert!(!s.finalise(t).unwrap().resumed);
     }
-    s.write(&input, output).unwrap();
+    s.write(input, output).unwrap();
     schedule
 }
 
@@ -116,6 +119,77 @@ fn steps_in_any_order_write_the_cli_bytes() {
     let again = dir.path().join("again.ply");
     steps.write(&input, &again).unwrap();
     assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&out).unwrap());
+}
+
+/// A white-noise sphere, whose cracks run through several tiles: the write step runs the seam
+/// pass after the sweep (`tiling::seam`) as the CLI does, so it still writes the CLI's bytes.
+#[test]
+fn the_write_step_runs_the_seam_pass_as_the_cli_does() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("sphere.ply");
+    let mut r = rand_pcg::Pcg64::seed_from_u64(5);
+    let vertices = (0..3000)
+        .map(|_| {
+            let z: f64 = r.random_range(-1.0..1.0);
+            let phi: f64 = r.random_range(0.0..std::f64::consts::TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    let sphere = circmesh::mesh::Mesh {
+        vertices,
+        faces: vec![],
+    };
+    circmesh::io::write_mesh(&input, &sphere).unwrap();
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let (opts, topts, hidden) = (
+        MeshOptions::default(),
+        tile_options(400),
+        Progress::hidden(),
+    );
+    let steps = Steps {
+        dir: RunDir::new(&dir.path().join("run")),
+        detector: &det,
+        mesh: &opts,
+        tiles: &topts,
+        progress: &hidden,
+        pause_before_publish: None,
+    };
+    let out = dir.path().join("steps.ply");
+    run_steps_on(&steps, &input, &out);
+    let cli = dir.path().join("cli.ply");
+    let st = dir.path().join("tiles");
+    let run = Command::new(env!("CARGO_BIN_EXE_circmesh"))
+        .args(["mesh", input.to_str().unwrap(), "-o", cli.to_str().unwrap()])
+        .args([
+            "--backend",
+            "cpu",
+            "--tile-points",
+            "400",
+            "-q",
+            "--spill-above",
+            "0",
+        ])
+        .args(["--stream", st.to_str().unwrap()])
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&cli).unwrap());
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(st.join("manifest.json")).unwrap()).unwrap();
+    let added: u64 = manifest["tiles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["seam_added"].as_u64().unwrap())
+        .sum();
+    assert!(added > 0, "the seam pass added no face");
 }
 
 #[test]
