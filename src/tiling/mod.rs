@@ -8,13 +8,15 @@
 //! (pending triangles per owner tile), `fixed` (final faces kept for later tiles) and
 //! `finalise` (one tile's selection around fixed faces, completion, hole filling, carried
 //! triangles) with `tile_soup` (its own triangles and competitors),
-//! `fragments` (windings across tiles). Where points come from: `source`, `spill`; where
-//! results go: `hooks`, `run_hooks`, `stream` with `tile_file`, `checkpoint` and `stream_dir`
-//! (`--stream DIR`, `--resume`). Entries: `memory` ([`mesh_tiled`]) and `file`
+//! `fragments` (windings across tiles); after the sweep, `seam` with `seam_boundary` (the
+//! final seam pass over the loops that run through several tiles). Where points come from:
+//! `source`, `spill`; where results go: `hooks`, `run_hooks`, `stream` with `tile_file`,
+//! `checkpoint` and `stream_dir` (`--stream DIR`, `--resume`), `faces_file` (the final faces
+//! of an out-of-core run). Entries: `memory` ([`mesh_tiled`]) and `file`
 //! ([`mesh_file_tiled`]), whose passes over the input are `ingest`'s; `budget` is the cost
 //! model of `--max-memory`. The same work as separate steps over one run directory, for
-//! distributed runs: `steps` ([`Steps`]) with `run_dir` (its files) and `schedule` (each
-//! step's exact dependencies).
+//! distributed runs: `steps` ([`Steps`]) with `run_dir` (its files), `schedule` (each step's
+//! exact dependencies) and `write_records` (the write step's output).
 //!
 //! This file only declares and re-exports: submodules import from each other, never from here.
 

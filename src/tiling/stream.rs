@@ -35,8 +35,8 @@ pub struct TileEntry {
     /// The file was rewritten when the run ended (final windings or the seam pass changed it).
     pub rewritten: bool,
     /// Faces of the tile the seam pass removed, and faces it added to the tile.
-    pub seam_removed: usize,
-    pub seam_added: usize,
+    pub seam_pass_removed: usize,
+    pub seam_pass_added: usize,
 }
 
 /// The manifest written next to the tiles.
@@ -116,8 +116,8 @@ impl TileStreamer {
                     faces: 0,
                     file: None,
                     rewritten: false,
-                    seam_removed: 0,
-                    seam_added: 0,
+                    seam_pass_removed: 0,
+                    seam_pass_added: 0,
                 }
             })
             .collect();
@@ -319,17 +319,17 @@ impl TileStreamer {
                 list.push(a);
             }
         }
-        for id in 0..self.manifest.tiles.len() {
+        for (id, added) in added.iter().enumerate() {
             if self.manifest.tiles[id].file.is_none() {
                 continue;
             }
             let path = self.fin_path(id);
             let rec = FinalRecord::decode(&std::fs::read(&path)?)
                 .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-            let t = finished_tile(id, &rec, &added[id], flips, edits);
+            let t = finished_tile(id, &rec, added, flips, edits);
             let e = &mut self.manifest.tiles[id];
-            e.seam_removed = rec.faces.len() + added[id].len() - t.faces.len();
-            e.seam_added = added[id].len();
+            e.seam_pass_removed = rec.faces.len() + added.len() - t.faces.len();
+            e.seam_pass_added = added.len();
             e.rewritten = t.faces != rec.faces || t.frags != rec.frags;
             if e.rewritten {
                 write_tile_ply(&self.dir.join(tile_name(id)), &t.as_result())?;

@@ -294,11 +294,11 @@ fn seam_pass_edits_reach_every_route_and_the_tiles() {
             .unwrap();
     let tiles = manifest["tiles"].as_array().unwrap();
     let field = |k: &str| -> u64 { tiles.iter().map(|t| t[k].as_u64().unwrap()).sum() };
-    assert_eq!(field("seam_added") as usize, seam.added);
-    assert_eq!(field("seam_removed") as usize, seam.removed);
+    assert_eq!(field("seam_pass_added") as usize, seam.added);
+    assert_eq!(field("seam_pass_removed") as usize, seam.removed);
     assert!(tiles
         .iter()
-        .any(|t| t["rewritten"] == true && t["seam_added"].as_u64() > Some(0)));
+        .any(|t| t["rewritten"] == true && t["seam_pass_added"].as_u64() > Some(0)));
     // out of core: spilled tiles, the pass reading its points back from the spill files
     let out = dir.path().join("out.ply");
     let ftopts = TileOptions {

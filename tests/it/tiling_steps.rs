@@ -187,7 +187,7 @@ fn the_write_step_runs_the_seam_pass_as_the_cli_does() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|t| t["seam_added"].as_u64().unwrap())
+        .map(|t| t["seam_pass_added"].as_u64().unwrap())
         .sum();
     assert!(added > 0, "the seam pass added no face");
 }
