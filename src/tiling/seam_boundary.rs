@@ -211,38 +211,52 @@ mod tests {
     use crate::cloud::Bbox;
     use crate::tiling::grid::Grid;
 
-    /// Two tiles of one strip of two triangles each side by side: the edge they share is no
-    /// boundary, the outer ones are, and the one loop runs through both tiles.
+    /// Two tiles side by side, a square of two triangles across them: the diagonal they share
+    /// is no boundary, the four sides are, and the one loop runs through both tiles; a square
+    /// inside one tile gives no batch.
     #[test]
     fn seams_are_not_boundary_and_loops_span_tiles() {
+        let bbox = Bbox {
+            min: [0.0, 0.0, 0.0],
+            max: [8.0, 8.0, 8.0],
+        };
+        let grid = Grid::new(&bbox, 512);
+        let d = grid.dims;
+        let half = |lo: u32, hi: u32| crate::tiling::grid::TileBox {
+            cells: crate::tiling::grid::CellBox {
+                lo: [lo, 0, 0],
+                hi: [hi, d[1], d[2]],
+            },
+            points: 100,
+        };
+        let plan = TilePlan::of_tiles(grid, vec![half(0, d[0] / 2), half(d[0] / 2, d[0])]);
+        let (x0, x1) = (0.5, 7.5);
         let v: Vec<(u32, [f64; 3])> = vec![
-            (0, [0.0, 0.0, 0.0]),
-            (1, [1.0, 0.0, 0.0]),
-            (2, [0.0, 1.0, 0.0]),
-            (3, [1.0, 1.0, 0.0]),
+            (0, [x0, 1.0, 1.0]),
+            (1, [x1, 1.0, 1.0]),
+            (2, [x0, 2.0, 1.0]),
+            (3, [x1, 2.0, 1.0]),
         ];
+        assert_ne!(plan.tile_of(&v[0].1), plan.tile_of(&v[1].1));
         let mut b = SeamBoundary::default();
         b.add_tile(0, &[[0, 1, 2]], &v);
         b.add_tile(1, &[[1, 3, 2]], &v);
-        let edges = b.boundary_edges();
-        assert_eq!(edges.len(), 4, "the diagonal 1-2 is shared");
-        assert!(!edges.contains(&ekey(1, 2)));
-        let bbox = Bbox {
-            min: [0.0, 0.0, 0.0],
-            max: [1.0, 1.0, 0.0],
-        };
-        let grid = Grid::new(&bbox, 64);
-        let counts = vec![1u32; grid.n_cells()];
-        let plan = TilePlan::new(grid, &counts, grid_half(&counts));
-        assert!(plan.tiles.len() >= 2);
-        let spans = plan.tile_of(&v[0].1) != plan.tile_of(&v[3].1);
+        assert!(!b.boundary_edges().contains(&ekey(1, 2)));
         let (batches, n) = b.batches(&plan);
         assert_eq!(n, 4);
-        assert_eq!(batches.len(), spans as usize, "{batches:?}");
-    }
-
-    fn grid_half(counts: &[u32]) -> usize {
-        counts.len() / 2
+        assert_eq!(batches.len(), 1, "{batches:?}");
+        assert_eq!(batches[0].components, 1);
+        let cell = plan.grid.cell_index(&v[0].1) as u32;
+        assert!(batches[0].cells.binary_search(&cell).is_ok());
+        // the same square inside the first tile
+        let w: Vec<(u32, [f64; 3])> = v
+            .iter()
+            .map(|&(i, p)| (i, [p[0].min(1.5), p[1], p[2]]))
+            .collect();
+        let mut b = SeamBoundary::default();
+        b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
+        let (batches, n) = b.batches(&plan);
+        assert_eq!((batches.len(), n), (0, 4));
     }
 
     #[test]
