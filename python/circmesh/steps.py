@@ -64,8 +64,9 @@ def finalise(run_dir: StrPath, tile: int, **options: Any) -> dict[str, Any]:
 
 
 def write(input: StrPath, output: StrPath, run_dir: StrPath, **options: Any) -> dict[str, Any]:
-    """Writes `output` (format by extension, atomically) from every tile's final record and
-    a pass over `input`: the bytes `circmesh mesh --tile-points N` writes. Returns points,
+    """Writes `output` (format by extension, atomically) from every tile's final record, the
+    spill files (the seam pass reads back the points around the loops that run through
+    several tiles) and a pass over `input`: the bytes `circmesh mesh --tile-points N` writes. Returns points,
     tiles, triangles, the mesh checks (boundary_edges, non_manifold_edges,
     non_manifold_vertices, inconsistent_edges, components) and seconds."""
     return _native.tile_write(os.fspath(input), os.fspath(output), os.fspath(run_dir), **options)
