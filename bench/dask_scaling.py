@@ -15,7 +15,7 @@ cloud. `--no-cli` skips the CLI run (the 20M one takes long): the outputs of 1 a
 are then compared with each other. Run with a Python that has circmesh (release build),
 dask and distributed, e.g.
 
-    CIRCMESH_PY_PROFILE=release scripts/python-tests
+    CIRCMESH_PY_PROFILE=release scripts/python-tests   # (a later plain run reinstalls dev)
     ~/.cache/circmesh-py-venv/bin/python bench/dask_scaling.py --points 2000000
     ~/.cache/circmesh-py-venv/bin/python bench/dask_scaling.py --cloud scene --points 20000000 --no-cli
 """
