@@ -38,14 +38,7 @@ pub fn mesh_file_tiled(
     progress: &Progress,
 ) -> Result<TiledSummary, MeshError> {
     let mut times = StageTimes::default();
-    let format =
-        io::MeshFormat::for_output(output, topts.output_ascii).unwrap_or(io::MeshFormat::Ply);
-    let selection = &topts.output_attributes;
-    let fields = match selection.wants_any() {
-        true => io::attribute_fields(input)?,
-        false => Vec::new(),
-    };
-    let chosen = io::OutputAttributes::choose(input, &fields, selection, format)?;
+    let (format, fields, chosen) = chosen_attributes(input, output, topts)?;
     let claim = StreamDir::claim_for_run(topts.stream_dir.as_deref(), Some(input), Some(output))?;
     // pass 1a: count, bounding box, non-finite points
     let t = Instant::now();
@@ -173,6 +166,31 @@ pub(crate) fn check_output_faces(
             Ok(())
         })
     })
+}
+
+/// The output's format and the input attributes it carries, chosen by `topts` (the
+/// run-directory write step chooses them the same way, so both give the same bytes).
+pub(super) fn chosen_attributes(
+    input: &Path,
+    output: &Path,
+    topts: &TileOptions,
+) -> Result<
+    (
+        io::MeshFormat,
+        Vec<io::AttributeField>,
+        io::OutputAttributes,
+    ),
+    MeshError,
+> {
+    let format =
+        io::MeshFormat::for_output(output, topts.output_ascii).unwrap_or(io::MeshFormat::Ply);
+    let selection = &topts.output_attributes;
+    let fields = match selection.wants_any() {
+        true => io::attribute_fields(input)?,
+        false => Vec::new(),
+    };
+    let chosen = io::OutputAttributes::choose(input, &fields, selection, format)?;
+    Ok((format, fields, chosen))
 }
 
 /// Writes the final mesh through the one mesh writer (atomic, format by extension): vertices

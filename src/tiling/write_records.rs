@@ -5,7 +5,7 @@
 
 use super::engine::TilingStats;
 use super::faces_file::FacesFile;
-use super::file::{check_output_faces, write_streamed};
+use super::file::{check_output_faces, chosen_attributes, write_streamed};
 use super::fragments::Fragments;
 use super::hooks::TileResult;
 use super::identity::{check_unchanged_summary, PointDigest};
@@ -73,14 +73,7 @@ pub(crate) fn write_final_records(
     io::stream_points(input, &mut |chunk| digest.update(chunk))?;
     check_unchanged_summary(input, (&rp.digest, rp.points), &digest)?;
     // the attributes chosen as `mesh_file_tiled` chooses them (same options, same bytes)
-    let format =
-        io::MeshFormat::for_output(output, topts.output_ascii).unwrap_or(io::MeshFormat::Ply);
-    let selection = &topts.output_attributes;
-    let fields = match selection.wants_any() {
-        true => io::attribute_fields(input)?,
-        false => Vec::new(),
-    };
-    let chosen = io::OutputAttributes::choose(input, &fields, selection, format)?;
+    let (format, _, chosen) = chosen_attributes(input, output, topts)?;
     write_streamed(
         input,
         (output, format, &chosen),
