@@ -221,7 +221,7 @@ fn main() {
     );
     let pts = torus(n);
     let threshold = model.threshold();
-    let fit_tol = model.config.decode.fit_tol;
+    let rule = circmesh::detect::decode::DecodeRule::from(&model.config.decode);
     let grid = model.anchors;
 
     let t0 = Instant::now();
@@ -267,7 +267,7 @@ fn main() {
     }
 
     let t2 = Instant::now();
-    let cands = circmesh::detect::decode::decode_detections(&patches, &d, &grid, fit_tol);
+    let cands = circmesh::detect::decode::decode_detections(&patches, &d, &grid, &rule);
     let t_dec = t2.elapsed().as_secs_f64();
 
     println!(

@@ -38,7 +38,7 @@ pub fn model_summary(model: &model::Model) -> String {
          K = {}, eta0 = {}, positional levels L = {}, S = {} centres per cell\n\
          anchor cells: {} (rho {} x theta {} x phi {})\n\
          widths: point {:?}, star beta {}, global {:?}; {} parameters\n\
-         default threshold {}, decode fit tolerance {}",
+         default threshold {}, decoding: {} candidate rows, centre tolerance {}, empty margin {}",
         c.architecture,
         c.format_version,
         model.opset,
@@ -55,6 +55,8 @@ pub fn model_summary(model: &model::Model) -> String {
         c.widths.global,
         params,
         c.threshold,
-        c.decode.fit_tol
+        c.decode.candidates,
+        c.decode.centre_tol,
+        c.decode.empty_margin
     )
 }

@@ -1,4 +1,4 @@
-//! Circumcenter to triangle decoding (docs/model-contract.md, "Decoding a circumcentre into a
+//! Circumcentre to triangle decoding (docs/model-contract.md, "Decoding a circumcentre into a
 //! triangle"); CPU twin of `shaders/decode.wgsl`. All maths in f64.
 
 use rayon::prelude::*;
@@ -6,57 +6,173 @@ use rayon::prelude::*;
 use super::Detections;
 use crate::knn::Patches;
 use crate::mesh::Candidate;
-use crate::model::AnchorGrid;
+use crate::model::{AnchorGrid, DecodeConfig};
 
 /// Sine threshold of the degeneracy test, squared: `|u x v|^2 <= 1e-12 |u|^2 |v|^2`.
 pub const DEGENERATE_SIN2: f64 = 1e-12;
+/// Pairs whose circumcentre distances `d` (relative to `r`) differ by at most this are tied;
+/// the first in rank order wins.
+pub const TIE_TOL: f64 = 1e-5;
+/// Largest number of candidate rows the contract allows (`decode.candidates`); bounds the
+/// per-centre arrays here and in the shader.
+pub const MAX_CANDIDATES: usize = 8;
 
 /// Why a circumcentre did not decode into a triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reject {
     /// `r == 0` (or not finite).
     ZeroRadius,
-    /// The second-best row fits worse than `fit_tol`.
+    /// No pair of candidate rows has an empty circumsphere whose centre lies within
+    /// `centre_tol` of `c`.
     BadFit,
-    /// The triangle `(p, x_u, x_v)` is degenerate at `p`.
+    /// Every pair of candidate rows is degenerate at `p`.
     Degenerate,
     /// `u` and `v` are the same point.
     SamePoint,
 }
 
-/// The two rows `(u, v)` whose distance to `c` best matches `|c|`: `e_k = ||x_k - c| - r| / r`,
-/// smallest first, ties to the smaller row index. Rejects as the contract says (the same-point
-/// test needs indices and is done by [`decode_patch`]).
-pub fn decode_rows(rows: &[[f64; 3]], c: [f64; 3], fit_tol: f64) -> Result<(usize, usize), Reject> {
-    let r = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-    if !(r > 0.0 && r.is_finite()) {
-        return Err(Reject::ZeroRadius);
-    }
-    let (mut e1, mut u) = (f64::INFINITY, usize::MAX);
-    let (mut e2, mut v) = (f64::INFINITY, usize::MAX);
-    for (k, x) in rows.iter().enumerate() {
-        let d = [x[0] - c[0], x[1] - c[1], x[2] - c[2]];
-        let e = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - r).abs() / r;
-        if e < e1 {
-            (e2, v) = (e1, u);
-            (e1, u) = (e, k);
-        } else if e < e2 {
-            (e2, v) = (e, k);
+/// The decoding rule's parameters, checked (`ModelConfig::validate` bounds them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecodeRule {
+    /// Rows ranked by the sphere fit `e_k` that may form the triangle.
+    pub candidates: usize,
+    /// Largest `|cc - c| / |c|` accepted.
+    pub centre_tol: f64,
+    /// A row inside `(1 - empty_margin)` times the circumradius makes a pair non-empty.
+    pub empty_margin: f64,
+}
+
+impl From<&DecodeConfig> for DecodeRule {
+    fn from(d: &DecodeConfig) -> Self {
+        DecodeRule {
+            candidates: d.candidates,
+            centre_tol: d.centre_tol,
+            empty_margin: d.empty_margin,
         }
     }
-    if v == usize::MAX || e2.is_nan() || e2 > fit_tol {
-        return Err(Reject::BadFit);
-    }
-    let (a, b) = (rows[u], rows[v]);
-    let cr = [
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
-    ];
-    let n2 = |x: [f64; 3]| x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-    if n2(cr) <= DEGENERATE_SIN2 * n2(a) * n2(b) {
+    ]
+}
+
+/// Circumcentre of the triangle `(0, a, b)` in its plane, or `None` when it is degenerate at
+/// the origin (`|a x b|^2 <= DEGENERATE_SIN2 |a|^2 |b|^2`).
+pub fn circumcentre_at_origin(a: [f64; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let n = cross(a, b);
+    let (la, lb, ln) = (dot(a, a), dot(b, b), dot(n, n));
+    if ln <= DEGENERATE_SIN2 * la * lb {
+        return None;
+    }
+    let (t1, t2) = (cross(n, a), cross(b, n));
+    Some(std::array::from_fn(|i| {
+        (lb * t1[i] + la * t2[i]) / (2.0 * ln)
+    }))
+}
+
+/// The `m` rows with the smallest sphere-fit error `e_k = ||x_k - c| - r| / r`, smallest
+/// first, ties to the smaller row index.
+fn ranked_rows(
+    rows: &[[f64; 3]],
+    c: [f64; 3],
+    r: f64,
+    m: usize,
+) -> ([usize; MAX_CANDIDATES], usize) {
+    let mut best = [(f64::INFINITY, usize::MAX); MAX_CANDIDATES];
+    let mut n = 0;
+    for (k, &x) in rows.iter().enumerate() {
+        let e = (dot(sub(x, c), sub(x, c)).sqrt() - r).abs() / r;
+        let e = if e.is_nan() { f64::INFINITY } else { e };
+        if n == m {
+            if !(e < best[m - 1].0) {
+                continue;
+            }
+        } else {
+            n += 1;
+        }
+        let mut at = n - 1;
+        while at > 0 && e < best[at - 1].0 {
+            best[at] = best[at - 1];
+            at -= 1;
+        }
+        best[at] = (e, k);
+    }
+    (std::array::from_fn(|i| best[i].1), n)
+}
+
+/// Whether no row other than `u`, `v` lies strictly inside the sphere around `cc` of
+/// `(1 - margin)` times its radius `|cc|` (the sphere passes through p at the origin).
+fn circumsphere_is_empty(rows: &[[f64; 3]], cc: [f64; 3], margin: f64, u: usize, v: usize) -> bool {
+    let inner = dot(cc, cc).sqrt() * (1.0 - margin);
+    let inner2 = inner * inner;
+    rows.iter()
+        .enumerate()
+        .all(|(k, &x)| k == u || k == v || !(dot(sub(x, cc), sub(x, cc)) < inner2))
+}
+
+/// The two rows `(u, v)` that the centre `c` decodes to: among the `candidates` rows with the
+/// best sphere fit, the pair whose triangle `(p, x_u, x_v)` has an empty circumsphere and the
+/// circumcentre nearest to `c` (pairs within [`TIE_TOL`] of the nearest: the first in rank
+/// order). Rejects as the contract
+/// says (the same-point test needs indices and is done by [`decode_patch`]).
+pub fn decode_rows(
+    rows: &[[f64; 3]],
+    c: [f64; 3],
+    rule: &DecodeRule,
+) -> Result<(usize, usize), Reject> {
+    let r = dot(c, c).sqrt();
+    if !(r > 0.0 && r.is_finite()) {
+        return Err(Reject::ZeroRadius);
+    }
+    let m = rule.candidates.clamp(2, MAX_CANDIDATES);
+    let (ranked, n) = ranked_rows(rows, c, r, m);
+    // Pairs within the tolerance, in rank order.
+    let mut pairs: Vec<(f64, usize, usize, [f64; 3])> = Vec::with_capacity(m * (m - 1) / 2);
+    let mut all_degenerate = true;
+    for i in 0..n {
+        for j in i + 1..n {
+            let (u, v) = (ranked[i], ranked[j]);
+            let Some(cc) = circumcentre_at_origin(rows[u], rows[v]) else {
+                continue;
+            };
+            all_degenerate = false;
+            let d = dot(sub(cc, c), sub(cc, c)).sqrt() / r;
+            if d <= rule.centre_tol {
+                pairs.push((d, u, v, cc));
+            }
+        }
+    }
+    if n >= 2 && all_degenerate {
         return Err(Reject::Degenerate);
     }
+    let empty = |&&(_, u, v, cc): &&(f64, usize, usize, [f64; 3])| {
+        circumsphere_is_empty(rows, cc, rule.empty_margin, u, v)
+    };
+    // The nearest empty pair's distance (the emptiness test, K rows each, runs in order of
+    // distance only until one passes) ...
+    let mut by_distance: Vec<_> = pairs.iter().collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let nearest = by_distance.into_iter().find(empty).ok_or(Reject::BadFit)?.0;
+    // ... then the first pair in rank order within TIE_TOL of it: cocircular rows (regular
+    // grids, CAD faces) give several pairs with the same circumcentre, and rounding alone
+    // must not choose among them.
+    let &(_, u, v, _) = pairs
+        .iter()
+        .filter(|p| p.0 <= nearest + TIE_TOL)
+        .find(empty)
+        .expect("the nearest empty pair is within the tie tolerance of itself");
     Ok((u, v))
 }
 
@@ -66,9 +182,9 @@ pub fn decode_patch(
     patches: &Patches,
     p: usize,
     c: [f64; 3],
-    fit_tol: f64,
+    rule: &DecodeRule,
 ) -> Result<[u32; 3], Reject> {
-    let (u, v) = decode_rows(patches.rows(p), c, fit_tol)?;
+    let (u, v) = decode_rows(patches.rows(p), c, rule)?;
     let nb = patches.neighbours(p);
     if nb[u] == nb[v] {
         return Err(Reject::SamePoint);
@@ -81,7 +197,7 @@ pub fn decode_detections(
     patches: &Patches,
     det: &Detections,
     grid: &AnchorGrid,
-    fit_tol: f64,
+    rule: &DecodeRule,
 ) -> Vec<Candidate> {
     let s = det.s;
     det.selected
@@ -92,7 +208,7 @@ pub fn decode_detections(
             (0..s).filter_map(move |j| {
                 let o = &det.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
                 let c = grid.decode(sel.cell as usize, [o[0], o[1], o[2]]);
-                decode_patch(patches, sel.patch as usize, c, fit_tol)
+                decode_patch(patches, sel.patch as usize, c, rule)
                     .ok()
                     .map(|tri| Candidate {
                         tri,

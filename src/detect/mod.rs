@@ -113,7 +113,7 @@ pub trait Detector: Send + Sync {
             patches,
             &det,
             &model.anchors,
-            model.config.decode.fit_tol,
+            &decode::DecodeRule::from(&model.config.decode),
         ))
     }
 }

@@ -53,9 +53,41 @@ pub struct Widths {
     pub global: Vec<usize>,
 }
 
+/// Parameters of the empty-circumsphere decoding (docs/model-contract.md, "Decoding").
+/// Files written before that rule carry only `fit_tol`; the others take their defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DecodeConfig {
+    /// Tolerance of the nearest-sphere rule of format 2's first files; kept so that they load,
+    /// not used by the decoding any more.
+    #[serde(default = "default_fit_tol")]
     pub fit_tol: f64,
+    /// Rows, ranked by their sphere fit, that may form the triangle (2..=8).
+    #[serde(default = "default_candidates")]
+    pub candidates: usize,
+    /// Largest distance of the triangle's circumcentre from the predicted centre, relative to
+    /// the predicted radius.
+    #[serde(default = "default_centre_tol")]
+    pub centre_tol: f64,
+    /// A row closer to the circumcentre than `(1 - empty_margin)` times the circumradius
+    /// makes the circumsphere non-empty.
+    #[serde(default = "default_empty_margin")]
+    pub empty_margin: f64,
+}
+
+fn default_fit_tol() -> f64 {
+    0.2
+}
+
+fn default_candidates() -> usize {
+    6
+}
+
+fn default_centre_tol() -> f64 {
+    0.8
+}
+
+fn default_empty_margin() -> f64 {
+    0.02
 }
 
 impl ModelConfig {
@@ -165,8 +197,21 @@ impl ModelConfig {
         if !(self.threshold > 0.0 && self.threshold < 1.0) {
             return Err(format!("threshold = {} not in (0, 1)", self.threshold));
         }
-        if !(self.decode.fit_tol.is_finite() && self.decode.fit_tol >= 0.0) {
-            return Err(format!("decode.fit_tol = {} invalid", self.decode.fit_tol));
+        let d = &self.decode;
+        if !(d.fit_tol.is_finite() && d.fit_tol >= 0.0) {
+            return Err(format!("decode.fit_tol = {} invalid", d.fit_tol));
+        }
+        if !(2..=crate::detect::decode::MAX_CANDIDATES).contains(&d.candidates) {
+            return Err(format!("decode.candidates = {} not in 2..=8", d.candidates));
+        }
+        if !(d.centre_tol.is_finite() && d.centre_tol >= 0.0) {
+            return Err(format!("decode.centre_tol = {} invalid", d.centre_tol));
+        }
+        if !(d.empty_margin.is_finite() && (0.0..1.0).contains(&d.empty_margin)) {
+            return Err(format!(
+                "decode.empty_margin = {} not in [0, 1)",
+                d.empty_margin
+            ));
         }
         Ok(())
     }

@@ -1,6 +1,6 @@
 //! Decoding circumcentres into triangles on synthetic patches.
 
-use circmesh::detect::decode::{decode_patch, decode_rows, Reject};
+use circmesh::detect::decode::{decode_patch, decode_rows, DecodeRule, Reject};
 use circmesh::knn::Patches;
 use circmesh::model::AnchorGrid;
 use std::f64::consts::PI;
@@ -33,20 +33,72 @@ fn synthetic(k: usize) -> Vec<[f64; 3]> {
     rows
 }
 
-#[test]
-fn known_triangle_decodes_to_itself() {
-    let rows = synthetic(50);
-    for (u, v) in [(0, 1), (3, 8), (8, 3), (2, 17)] {
-        let c = circumcentre(rows[u], rows[v]);
-        let (gu, gv) = decode_rows(&rows, c, 0.2).unwrap();
-        // Both rows lie exactly on the circumsphere; any other point that does too would make
-        // the choice ambiguous, which this spiral avoids.
-        let mut got = [gu, gv];
-        got.sort();
-        let mut want = [u, v];
-        want.sort();
-        assert_eq!(got, want, "({u},{v})");
+/// The rule used by the shipped models (the contract's defaults).
+fn rule() -> DecodeRule {
+    DecodeRule {
+        candidates: 6,
+        centre_tol: 0.8,
+        empty_margin: 0.02,
     }
+}
+
+/// Pairs `(u, v)` whose triangle `(0, x_u, x_v)` has an empty circumsphere (no other row
+/// inside it), found by brute force: the triangles a Delaunay triangulation would have at p.
+fn empty_pairs(rows: &[[f64; 3]]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for u in 0..rows.len() {
+        for v in u + 1..rows.len() {
+            let c = circumcentre(rows[u], rows[v]);
+            let rc = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let inside = rows.iter().enumerate().any(|(k, x)| {
+                k != u && k != v && {
+                    let d: f64 = (0..3).map(|i| (x[i] - c[i]).powi(2)).sum();
+                    d.sqrt() < rc * 0.98
+                }
+            });
+            if rc.is_finite() && !inside {
+                out.push((u, v));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn empty_triangles_decode_to_themselves_from_near_centres() {
+    let rows = synthetic(50);
+    let pairs = empty_pairs(&rows);
+    assert!(pairs.len() >= 4, "the spiral has triangles at p: {pairs:?}");
+    for &(u, v) in &pairs {
+        let c = circumcentre(rows[u], rows[v]);
+        for scale in [1.0, 1.1, 0.9] {
+            let near = c.map(|x| x * scale);
+            let (gu, gv) = decode_rows(&rows, near, &rule()).unwrap();
+            let mut got = [gu, gv];
+            got.sort();
+            assert_eq!(got, [u, v], "({u},{v}) from the centre x {scale}");
+        }
+    }
+}
+
+#[test]
+fn a_pair_whose_circumsphere_holds_a_row_is_passed_over() {
+    // Rows 0 and 1 fit the sphere around c exactly, but row 2 lies well inside it: the
+    // triangle (p, x0, x1) is not the surface's, and the decoder must not return it.
+    let c = [0.01, 0.0, 0.0];
+    let rows = vec![
+        [0.02, 0.0, 0.0],
+        [0.01, 0.01, 0.0],
+        [0.011, 0.001, 0.0],
+        [0.03, 0.03, 0.0],
+    ];
+    let got = decode_rows(&rows, c, &rule());
+    assert_ne!(got, Ok((0, 1)));
+    // Without the inner row the same centre decodes to (0, 1).
+    assert_eq!(
+        decode_rows(&[rows[0], rows[1], rows[3]], c, &rule()),
+        Ok((0, 1))
+    );
 }
 
 #[test]
@@ -60,33 +112,36 @@ fn ties_go_to_the_smaller_row() {
         [0.03, 0.0, 0.0],
         [0.01, 0.0, 0.01],
     ];
-    let (u, v) = decode_rows(&rows, c, 0.2).unwrap();
+    let (u, v) = decode_rows(&rows, c, &rule()).unwrap();
     assert_eq!((u, v), (0, 1));
 }
 
 #[test]
 fn rejections() {
     let rows = synthetic(50);
-    assert_eq!(decode_rows(&rows, [0.0; 3], 0.2), Err(Reject::ZeroRadius));
-    // A small sphere through p that no neighbour comes near: no good fit.
     assert_eq!(
-        decode_rows(&rows, [0.0, 0.0, 0.003], 0.2),
+        decode_rows(&rows, [0.0; 3], &rule()),
+        Err(Reject::ZeroRadius)
+    );
+    // A small sphere through p that no triangle's circumcentre comes near: no good fit.
+    assert_eq!(
+        decode_rows(&rows, [0.0, 0.0, 0.003], &rule()),
         Err(Reject::BadFit)
     );
-    // A tight tolerance rejects a slightly perturbed centre that a loose one accepts.
-    let c = circumcentre(rows[3], rows[8]);
-    let c2 = [c[0] * 1.3, c[1] * 1.3, c[2] * 1.3];
-    assert!(decode_rows(&rows, c2, 0.2).is_ok());
-    assert_eq!(decode_rows(&rows, c2, 1e-4), Err(Reject::BadFit));
-    // Degenerate: the two best rows are collinear with p (loose tolerance so the fit passes).
-    let line = vec![
-        [0.01, 0.0, 0.0],
-        [0.02, 0.0, 0.0],
-        [0.0, 0.05, 0.0],
-        [0.0, -0.07, 0.03],
-    ];
+    // A tight tolerance rejects a perturbed centre that the default one accepts.
+    let (u, v) = empty_pairs(&rows)[0];
+    let c = circumcentre(rows[u], rows[v]);
+    let c2 = c.map(|x| x * 1.3);
+    assert!(decode_rows(&rows, c2, &rule()).is_ok());
+    let tight = DecodeRule {
+        centre_tol: 0.1,
+        ..rule()
+    };
+    assert_eq!(decode_rows(&rows, c2, &tight), Err(Reject::BadFit));
+    // Degenerate: every row is collinear with p.
+    let line: Vec<[f64; 3]> = (1..8).map(|i| [0.01 * i as f64, 0.0, 0.0]).collect();
     assert_eq!(
-        decode_rows(&line, [0.01, 0.0, 0.0], 2.0),
+        decode_rows(&line, [0.01, 0.0, 0.0], &rule()),
         Err(Reject::Degenerate)
     );
 }
@@ -104,16 +159,17 @@ fn decode_patch_maps_rows_to_point_indices() {
         d0: vec![1.0],
         skipped: vec![],
     };
-    let c = circumcentre(rows[3], rows[8]);
-    let tri = decode_patch(&patches, 0, c, 0.2).unwrap();
+    let (u, v) = empty_pairs(&rows)[1];
+    let c = circumcentre(rows[u], rows[v]);
+    let tri = decode_patch(&patches, 0, c, &rule()).unwrap();
     assert_eq!(tri[0], 7);
     let mut t = [tri[1], tri[2]];
     t.sort();
-    assert_eq!(t, [idx[3], idx[8]]);
+    assert_eq!(t, [idx[u], idx[v]]);
     // Same point twice is refused.
     let mut dup = patches.clone();
-    dup.idx[8] = dup.idx[3];
-    assert_eq!(decode_patch(&dup, 0, c, 0.2), Err(Reject::SamePoint));
+    dup.idx[v] = dup.idx[u];
+    assert_eq!(decode_patch(&dup, 0, c, &rule()), Err(Reject::SamePoint));
 }
 
 #[test]
@@ -127,12 +183,13 @@ fn anchor_roundtrip_of_a_circumcentre() {
         d_phi: PI / 6.0,
     };
     let rows = synthetic(50);
-    let c = circumcentre(rows[3], rows[8]);
+    let (u, v) = empty_pairs(&rows)[2];
+    let c = circumcentre(rows[u], rows[v]);
     let (t, g) = grid.locate(c).unwrap();
     assert!(g.iter().all(|v| v.abs() <= 0.5 + 1e-12));
     let c2 = grid.decode(t, [g[0] as f32, g[1] as f32, g[2] as f32]);
-    let (u, v) = decode_rows(&rows, c2, 0.2).unwrap();
-    let mut got = [u, v];
+    let (gu, gv) = decode_rows(&rows, c2, &rule()).unwrap();
+    let mut got = [gu, gv];
     got.sort();
-    assert_eq!(got, [3, 8]);
+    assert_eq!(got, [u, v]);
 }

@@ -69,10 +69,11 @@ fn parity(model_path: &Path, golden_path: &Path) -> (usize, usize, usize) {
     let k = doc["k"].as_u64().unwrap() as usize;
     assert_eq!(k, model.config.k);
     assert_eq!(doc["eta0"].as_f64().unwrap(), model.config.eta0);
-    assert_eq!(
-        doc["fit_tol"].as_f64().unwrap(),
-        model.config.decode.fit_tol
-    );
+    let rule = &doc["decode"];
+    let d = &model.config.decode;
+    assert_eq!(rule["candidates"].as_u64().unwrap() as usize, d.candidates);
+    assert_eq!(rule["centre_tol"].as_f64().unwrap(), d.centre_tol);
+    assert_eq!(rule["empty_margin"].as_f64().unwrap(), d.empty_margin);
     assert_eq!(
         doc["n_cells"].as_u64().unwrap() as usize,
         model.anchors.n_cells()

@@ -11,7 +11,7 @@
 use std::collections::HashMap;
 
 use crate::common::detect::{data, read_ply_xyz, repo};
-use circmesh::detect::decode::{decode_rows, Reject};
+use circmesh::detect::decode::{decode_rows, DecodeRule, Reject};
 use circmesh::detect::gpu::{status, GpuDetector, GpuOptions};
 use circmesh::detect::{cpu, logit_threshold, CpuDetector, Selected};
 use circmesh::knn::{KnnIndex, PatchParams, Patches};
@@ -203,14 +203,14 @@ fn stage_parity(
         .push(("offsets", cmp("offsets", &d.offsets, &off, rel)));
 
     // decode: the GPU's f32 decision equals the f64 CPU twin unless flagged uncertain.
-    let fit_tol = cfg.decode.fit_tol;
+    let rule = DecodeRule::from(&cfg.decode);
     assert_eq!(d.decode.len(), d.selected.len() * s);
     for (n, sel) in d.selected.iter().enumerate() {
         for j in 0..s {
             let (u, v, st) = d.decode[n * s + j];
             let o = &d.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
             let c = model.anchors.decode(sel.cell as usize, [o[0], o[1], o[2]]);
-            let want = decode_rows(patches.rows(sel.patch as usize), c, fit_tol);
+            let want = decode_rows(patches.rows(sel.patch as usize), c, &rule);
             let raw = match st & 15 {
                 status::ACCEPT => Ok((u as usize, v as usize)),
                 status::ZERO_RADIUS => Err(Reject::ZeroRadius),
@@ -245,7 +245,7 @@ fn stage_parity(
         &circmesh::detect::DetectOptions::new(threshold),
     )
     .unwrap();
-    let want = circmesh::detect::decode::decode_detections(patches, &det, &model.anchors, fit_tol);
+    let want = circmesh::detect::decode::decode_detections(patches, &det, &model.anchors, &rule);
     assert_eq!(
         got, want,
         "gpu candidates != CPU decode of the GPU detections"

@@ -15,6 +15,7 @@ import torch
 from onnx import TensorProto, helper, numpy_helper
 
 from .anchors import DEFAULT_GRID, AnchorGrid
+from .decode import DEFAULT_RULE
 from .model import ARCHITECTURE, CircNet, ModelConfig
 
 FORMAT_VERSION = 2
@@ -23,13 +24,15 @@ OPSET = 17
 
 
 def model_metadata(cfg: ModelConfig, grid: AnchorGrid = DEFAULT_GRID, threshold: float = 0.8,
-                   fit_tol: float = 0.2, eta0: float = 0.01, training: dict | None = None) -> dict:
+                   eta0: float = 0.01, training: dict | None = None) -> dict:
+    # fit_tol: the tolerance of the first decoding rule, kept so that older importers still load
+    # the file; the decoding reads the empty-circumsphere rule's fields (docs/model-contract.md).
     return {
         "format_version": FORMAT_VERSION, "architecture": ARCHITECTURE,
         "k": cfg.k, "eta0": eta0, "frame": FRAME, "pe_levels": cfg.pe_levels, "s": cfg.s,
         "anchors": grid.to_metadata(),
         "widths": cfg.widths(),
-        "threshold": threshold, "decode": {"fit_tol": fit_tol},
+        "threshold": threshold, "decode": {"fit_tol": 0.2, **DEFAULT_RULE},
         "training": training or {},
     }
 

@@ -18,7 +18,7 @@ import numpy as np
 import onnxruntime as ort
 
 from .anchors import AnchorGrid
-from .decode import decode_patches
+from .decode import decode_patches, decode_rule
 from .export import read_metadata
 from .geometry import normalise_shape
 from .meshio import load_cgal_mesh, read_ply_points, write_ply_points
@@ -50,14 +50,14 @@ def golden(model_path: str, out: str, cloud_path: str, n_patches: int = 64, thre
     meta = read_metadata(model_path)
     grid = AnchorGrid.from_metadata(meta["anchors"])
     thr = float(meta["threshold"] if threshold is None else threshold)
-    fit_tol = float(meta["decode"]["fit_tol"])
+    rule = decode_rule(meta)
     pts = make_cloud(Path(cloud_path), mesh)
     rng = np.random.default_rng(seed)
     query = np.sort(rng.choice(pts.shape[0], size=n_patches, replace=False))
     x, idx, scale, query = build_patches(pts, query, k=int(meta["k"]), eta0=float(meta["eta0"]))
     x32 = x.astype(np.float32)
     logits, offsets = run_model(model_path, x32)
-    tris, conf, rows, cells, ss = decode_patches(x, idx, query, logits, offsets, thr, fit_tol, grid)
+    tris, conf, rows, cells, ss = decode_patches(x, idx, query, logits, offsets, thr, rule, grid)
     thr_logit = float(np.log(thr / (1 - thr)))
     recs = []
     for r in range(n_patches):
@@ -81,7 +81,7 @@ def golden(model_path: str, out: str, cloud_path: str, n_patches: int = 64, thre
     doc = {
         "model": Path(model_path).name, "cloud": Path(cloud_path).name, "source_mesh": mesh,
         "n_points": int(pts.shape[0]), "k": int(meta["k"]), "eta0": float(meta["eta0"]),
-        "threshold": thr, "fit_tol": fit_tol, "n_cells": grid.n_cells, "s": int(meta["s"]),
+        "threshold": thr, "decode": rule, "n_cells": grid.n_cells, "s": int(meta["s"]),
         "notes": "neighbours/p: f64 read back from the f32 PLY; patch: f32 network input (x_k = (q_k - p) * "
                  "(eta0/d0) in f64 then cast); logits/offsets from onnxruntime (f32); triangles decoded in f64 "
                  "from the f64 patch rows, ordered by (patch, cell, s); selected_offsets[i] are the S x 3 "

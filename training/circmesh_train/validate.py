@@ -42,11 +42,11 @@ class ValSet:
         model.train()
         return np.concatenate(logits), np.concatenate(offsets)
 
-    def evaluate(self, model: torch.nn.Module, threshold: float = 0.8, fit_tol: float = 0.2,
+    def evaluate(self, model: torch.nn.Module, threshold: float = 0.8, rule: dict | None = None,
                  chunk: int = 500) -> dict:
-        return self.metrics(*self.predict(model, chunk), threshold, fit_tol)
+        return self.metrics(*self.predict(model, chunk), threshold, rule)
 
-    def metrics(self, logits, offsets, threshold=0.8, fit_tol=0.2) -> dict:
+    def metrics(self, logits, offsets, threshold=0.8, rule=None) -> dict:
         b = self.batch
         sel = logits > logit_threshold(threshold)
         pos = b["occ"] > 0.5
@@ -61,7 +61,7 @@ class ValSet:
             n = det["query"].shape[0]
             rows = slice(base, base + n)
             tris, _, prow, _, _ = decode_patches(det["x"], det["idx"], det["query"], logits[rows],
-                                                 offsets[rows], threshold, fit_tol, self.grid)
+                                                 offsets[rows], threshold, rule, self.grid)
             base += n
             gt_faces = {tuple(f) for f in np.sort(it.faces, axis=1).tolist()}
             dec_sorted = np.sort(tris, axis=1)

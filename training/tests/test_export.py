@@ -70,7 +70,7 @@ def test_onnx_structure_and_metadata(model):
     assert got["anchors"]["d_theta"] == DEFAULT_GRID.d_theta
     assert got["widths"] == {"point": [16, 16, 16], "star_beta": 8, "global": [64, 64]}
     assert got["k"] == 50 and got["eta0"] == 0.01 and got["pe_levels"] == 16 and got["s"] == 2
-    assert got["threshold"] == 0.8 and got["decode"]["fit_tol"] == 0.2
+    assert got["threshold"] == 0.8 and got["decode"] == {"fit_tol": 0.2, "candidates": 6, "centre_tol": 0.8, "empty_margin": 0.02}
 
 
 def test_forward_train_matches_forward(model, real_patches):

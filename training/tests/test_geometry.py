@@ -81,15 +81,32 @@ def test_knn_rejects_duplicates():
 
 
 def test_decode_synthetic_patch():
-    # p at the origin, neighbours on a plane; the centre of triangle (p, q3, q7) must decode to it
+    # p at the origin, neighbours on a plane; the centre of a triangle (p, q_u, q_v) whose
+    # circumsphere holds no other row (a Delaunay triangle at p) must decode to it; a triangle
+    # whose circumsphere holds rows must not.
     rng = np.random.default_rng(3)
     pts = np.concatenate([np.zeros((1, 3)), rng.uniform(-1, 1, (300, 2)) @ np.eye(2, 3)], 0)
     pts[:, 2] += 1e-3 * rng.normal(size=301)
     x, idx, _scale, q = build_patches(pts, np.array([0]), k=50)
-    u_true, v_true = 2, 5
+
+    def inside(u, v):
+        cc = circumcentres(np.zeros(3), x[0, u], x[0, v])
+        dist = np.linalg.norm(x[0] - cc, axis=1)
+        return int(np.sum((dist < 0.98 * np.linalg.norm(cc)) & (np.arange(50) != u) & (np.arange(50) != v)))
+
+    pairs = [(a, b) for a in range(12) for b in range(a + 1, 12)]
+    empty = [pr for pr in pairs if inside(*pr) == 0]
+    full = [pr for pr in pairs if inside(*pr) >= 3]
+    assert len(empty) >= 3 and full
+    for u_true, v_true in empty:
+        c = circumcentres(np.zeros(3), x[0, u_true], x[0, v_true])
+        u, v, ok = decode_centres(x, c[None])
+        assert ok[0] and {int(u[0]), int(v[0])} == {u_true, v_true}
+    for pr in full:
+        u, v, ok = decode_centres(x, circumcentres(np.zeros(3), x[0, pr[0]], x[0, pr[1]])[None])
+        assert not (ok[0] and {int(u[0]), int(v[0])} == set(pr))
+    u_true, v_true = empty[0]
     c = circumcentres(np.zeros(3), x[0, u_true], x[0, v_true])
-    u, v, ok = decode_centres(x, c[None])
-    assert ok[0] and {int(u[0]), int(v[0])} == {u_true, v_true}
     # through the cell/offset path with a one-hot logit
     g = AnchorGrid()
     t, off, inr = g.match(c[None])
@@ -109,5 +126,5 @@ def test_decode_synthetic_patch():
     line[0, :, 0] = 0.01 * np.arange(1, 51) * np.where(np.arange(50) % 2, 1, -1)
     _, _, ok = decode_centres(line, np.array([[0.02, 0.0, 0.0]]))
     assert not ok[0]
-    _, _, ok = decode_centres(x, np.array([[0.0, 0.0, 0.001]]))  # tiny sphere: e_v ~ 9 > fit_tol
+    _, _, ok = decode_centres(x, np.array([[0.0, 0.0, 0.001]]))  # tiny sphere: every pair's circumcentre is far from it
     assert not ok[0]

@@ -13,7 +13,7 @@ use super::buffers::ChunkBuffers;
 use super::device::{pod_vec, GpuError};
 use super::passes::{Staged, StagedOutputs};
 use super::{status, GpuDetector, RunState, StageDump};
-use crate::detect::decode::decode_patch;
+use crate::detect::decode::{decode_patch, DecodeRule};
 use crate::detect::{sigmoid, Selected};
 use crate::knn::Patches;
 use crate::mesh::Candidate;
@@ -258,7 +258,7 @@ impl ChunkOut {
     /// candidates in (patch, cell, slot) order and how many centres were redone.
     pub(super) fn candidates(&self, model: &Model, patches: &Patches) -> (Vec<Candidate>, usize) {
         let s = model.config.s;
-        let fit_tol = model.config.decode.fit_tol;
+        let rule = DecodeRule::from(&model.config.decode);
         let anchors = &model.anchors;
         let redone = self
             .decode
@@ -277,7 +277,7 @@ impl ChunkOut {
                     let tri = if decoded & status::UNCERTAIN != 0 {
                         let o = &self.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
                         let c = anchors.decode(sel.cell as usize, [o[0], o[1], o[2]]);
-                        decode_patch(patches, p, c, fit_tol).ok()
+                        decode_patch(patches, p, c, &rule).ok()
                     } else if decoded == status::ACCEPT {
                         let nb = patches.neighbours(p);
                         let (a, b) = (nb[u as usize], nb[v as usize]);

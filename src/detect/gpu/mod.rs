@@ -16,8 +16,9 @@
 //!
 //! Parity with the CPU backend: floats agree to f32 rounding; the selection is the same set
 //! except for logits within rounding of the threshold; decoding runs in f32 on the GPU and every
-//! centre whose f32 decision is within a margin of a tie, of `fit_tol` or of the degeneracy
-//! bound is redone on the host in f64 with the CPU twin (`decode::decode_patch`), so decoding a
+//! centre whose f32 decision is within a margin of a tie (the candidate rows' ranking, two
+//! pairs' centre distances), of `centre_tol`, of the emptiness bound or of a near-degenerate
+//! pair is redone on the host in f64 with the CPU twin (`decode::decode_patch`), so decoding a
 //! given set of offsets gives exactly the CPU twin's triangles.
 //!
 //! Errors: a lost device or a failed allocation comes back as a [`GpuError`] whose
@@ -82,7 +83,7 @@ pub struct GpuOptions {
     pub chunk_patches: usize,
     /// Collect per-stage GPU times with timestamp queries when the adapter supports them.
     pub timestamps: bool,
-    /// Margin on the decode error `e` below which an f32 decision is redone in f64.
+    /// Relative margin on the decode's comparisons below which an f32 decision is redone in f64.
     pub decode_margin: f32,
     /// Lowers the workgroups-per-dimension limit past which dispatches go 2D (0: the
     /// adapter's limit, normally 65,535); tests set it small to exercise the 2D path.
@@ -104,7 +105,7 @@ impl Default for GpuOptions {
         GpuOptions {
             chunk_patches: 0,
             timestamps: true,
-            decode_margin: 3e-5,
+            decode_margin: 1e-4,
             max_workgroups_per_dim: 0,
             shader_dir: None,
             fault_after_chunks: None,

@@ -235,7 +235,8 @@ kernel! {
 }
 
 kernel! {
-    /// `shaders/decode.wgsl`: circumcentre → triangle in f32, flagging near ties for the host.
+    /// `shaders/decode.wgsl`: circumcentre → triangle in f32 (empty circumsphere nearest the
+    /// centre), flagging near ties for the host.
     DECODE: shader "decode",
     params DecodeParams {
         /// Selected entries.
@@ -246,15 +247,18 @@ kernel! {
         k: u32,
         /// Cells T.
         t: u32,
-        fit_tol: f32,
-        /// Margin on the fit error below which the host redoes a decision in f64.
+        /// Largest `|cc - c| / r` accepted (`decode.centre_tol`).
+        centre_tol: f32,
+        /// Margin (relative) below which the host redoes a decision in f64.
         margin: f32,
         d_rho: f32,
         d_theta: f32,
         d_phi: f32,
+        /// Candidate rows ranked by the sphere fit (`decode.candidates`, at most 8).
+        candidates: u32,
+        /// `decode.empty_margin`.
+        empty_margin: f32,
         _p0: u32,
-        _p1: u32,
-        _p2: u32,
     }
     buffers DecodeBuffers {
         rows: Read,

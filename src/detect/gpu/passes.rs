@@ -420,11 +420,13 @@ impl GpuDetector {
             s: cfg.s as u32,
             k: cfg.k as u32,
             t: cfg.n_cells() as u32,
-            fit_tol: cfg.decode.fit_tol as f32,
+            centre_tol: cfg.decode.centre_tol as f32,
             margin: self.opts.decode_margin,
             d_rho: a.d_rho as f32,
             d_theta: a.d_theta as f32,
             d_phi: a.d_phi as f32,
+            candidates: cfg.decode.candidates as u32,
+            empty_margin: cfg.decode.empty_margin as f32,
             ..Default::default()
         };
         let buffers = DecodeBuffers {
