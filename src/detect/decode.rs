@@ -16,6 +16,9 @@ pub const TIE_TOL: f64 = 1e-5;
 /// Largest number of candidate rows the contract allows (`decode.candidates`); bounds the
 /// per-centre arrays here and in the shader.
 pub const MAX_CANDIDATES: usize = 8;
+const MAX_PAIRS: usize = MAX_CANDIDATES * (MAX_CANDIDATES - 1) / 2;
+/// Rows handled per block in the per-row loops (the contract's K = 50 is one block).
+const ROW_BLOCK: usize = 64;
 
 /// Why a circumcentre did not decode into a triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,7 +86,8 @@ pub fn circumcentre_at_origin(a: [f64; 3], b: [f64; 3]) -> Option<[f64; 3]> {
 }
 
 /// The `m` rows with the smallest sphere-fit error `e_k = ||x_k - c| - r| / r`, smallest
-/// first, ties to the smaller row index.
+/// first, ties to the smaller row index. Ranked by `||x_k - c| - r|`: dividing every row by the
+/// same `r` does not change the order.
 fn ranked_rows(
     rows: &[[f64; 3]],
     c: [f64; 3],
@@ -92,22 +96,28 @@ fn ranked_rows(
 ) -> ([usize; MAX_CANDIDATES], usize) {
     let mut best = [(f64::INFINITY, usize::MAX); MAX_CANDIDATES];
     let mut n = 0;
-    for (k, &x) in rows.iter().enumerate() {
-        let e = (dot(sub(x, c), sub(x, c)).sqrt() - r).abs() / r;
-        let e = if e.is_nan() { f64::INFINITY } else { e };
-        if n == m {
-            if !(e < best[m - 1].0) {
-                continue;
+    for (block, chunk) in rows.chunks(ROW_BLOCK).enumerate() {
+        // Distances first, in a loop the compiler vectorises; then the (cheap) ranking.
+        let mut e = [0.0f64; ROW_BLOCK];
+        for (ek, &x) in e.iter_mut().zip(chunk) {
+            *ek = (dot(sub(x, c), sub(x, c)).sqrt() - r).abs();
+        }
+        for (i, &ek) in e[..chunk.len()].iter().enumerate() {
+            let ek = if ek.is_nan() { f64::INFINITY } else { ek };
+            if n == m {
+                if ek >= best[m - 1].0 {
+                    continue;
+                }
+            } else {
+                n += 1;
             }
-        } else {
-            n += 1;
+            let mut at = n - 1;
+            while at > 0 && ek < best[at - 1].0 {
+                best[at] = best[at - 1];
+                at -= 1;
+            }
+            best[at] = (ek, block * ROW_BLOCK + i);
         }
-        let mut at = n - 1;
-        while at > 0 && e < best[at - 1].0 {
-            best[at] = best[at - 1];
-            at -= 1;
-        }
-        best[at] = (e, k);
     }
     (std::array::from_fn(|i| best[i].1), n)
 }
@@ -117,9 +127,16 @@ fn ranked_rows(
 fn circumsphere_is_empty(rows: &[[f64; 3]], cc: [f64; 3], margin: f64, u: usize, v: usize) -> bool {
     let inner = dot(cc, cc).sqrt() * (1.0 - margin);
     let inner2 = inner * inner;
-    rows.iter()
-        .enumerate()
-        .all(|(k, &x)| k == u || k == v || !(dot(sub(x, cc), sub(x, cc)) < inner2))
+    // Blocks without a branch per row (vectorised); the first block holding a row inside ends
+    // the test.
+    rows.chunks(ROW_BLOCK).enumerate().all(|(block, chunk)| {
+        let inside = chunk.iter().enumerate().fold(0u32, |acc, (i, &x)| {
+            let k = block * ROW_BLOCK + i;
+            let d2 = dot(sub(x, cc), sub(x, cc));
+            acc + u32::from(d2 < inner2 && k != u && k != v)
+        });
+        inside == 0
+    })
 }
 
 /// The two rows `(u, v)` that the centre `c` decodes to: among the `candidates` rows with the
@@ -138,8 +155,9 @@ pub fn decode_rows(
     }
     let m = rule.candidates.clamp(2, MAX_CANDIDATES);
     let (ranked, n) = ranked_rows(rows, c, r, m);
-    // Pairs within the tolerance, in rank order.
-    let mut pairs: Vec<(f64, usize, usize, [f64; 3])> = Vec::with_capacity(m * (m - 1) / 2);
+    // Pairs within the tolerance, in rank order (fixed arrays: this runs for every centre).
+    let mut pairs = [(0.0, 0, 0, [0.0; 3]); MAX_PAIRS];
+    let mut np = 0;
     let mut all_degenerate = true;
     for i in 0..n {
         for j in i + 1..n {
@@ -150,30 +168,37 @@ pub fn decode_rows(
             all_degenerate = false;
             let d = dot(sub(cc, c), sub(cc, c)).sqrt() / r;
             if d <= rule.centre_tol {
-                pairs.push((d, u, v, cc));
+                pairs[np] = (d, u, v, cc);
+                np += 1;
             }
         }
     }
     if n >= 2 && all_degenerate {
         return Err(Reject::Degenerate);
     }
-    let empty = |&&(_, u, v, cc): &&(f64, usize, usize, [f64; 3])| {
+    let pairs = &pairs[..np];
+    let empty = |q: usize| {
+        let (_, u, v, cc) = pairs[q];
         circumsphere_is_empty(rows, cc, rule.empty_margin, u, v)
     };
-    // The nearest empty pair's distance (the emptiness test, K rows each, runs in order of
-    // distance only until one passes) ...
-    let mut by_distance: Vec<_> = pairs.iter().collect();
-    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let nearest = by_distance.into_iter().find(empty).ok_or(Reject::BadFit)?.0;
+    // The nearest empty pair (the emptiness test, K rows each, runs in order of distance only
+    // until one passes) ...
+    let mut by_distance: [usize; MAX_PAIRS] = std::array::from_fn(|q| q);
+    let by_distance = &mut by_distance[..np];
+    by_distance.sort_unstable_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0).then(a.cmp(&b)));
+    let nearest = by_distance
+        .iter()
+        .copied()
+        .find(|&q| empty(q))
+        .ok_or(Reject::BadFit)?;
     // ... then the first pair in rank order within TIE_TOL of it: cocircular rows (regular
     // grids, CAD faces) give several pairs with the same circumcentre, and rounding alone
     // must not choose among them.
-    let &(_, u, v, _) = pairs
-        .iter()
-        .filter(|p| p.0 <= nearest + TIE_TOL)
-        .find(empty)
-        .expect("the nearest empty pair is within the tie tolerance of itself");
-    Ok((u, v))
+    let limit = pairs[nearest].0 + TIE_TOL;
+    let q = (0..np)
+        .find(|&q| q == nearest || (pairs[q].0 <= limit && empty(q)))
+        .expect("the nearest empty pair ends the search");
+    Ok((pairs[q].1, pairs[q].2))
 }
 
 /// Decodes circumcentre `c` (patch frame) of patch `p` into the triangle
