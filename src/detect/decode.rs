@@ -15,7 +15,7 @@ pub const DEGENERATE_SIN2: f64 = 1e-12;
 pub const TIE_TOL: f64 = 1e-5;
 /// Largest number of candidate rows the contract allows (`decode.candidates`); bounds the
 /// per-centre arrays here and in the shader.
-pub const MAX_CANDIDATES: usize = 8;
+pub const MAX_CANDIDATES: usize = crate::model::MAX_DECODE_CANDIDATES;
 const MAX_PAIRS: usize = MAX_CANDIDATES * (MAX_CANDIDATES - 1) / 2;
 /// Rows handled per block in the per-row loops (the contract's K = 50 is one block).
 const ROW_BLOCK: usize = 64;

@@ -12,6 +12,8 @@ pub const ARCHITECTURE: &str = "circnet-star-v1";
 pub const FRAME: &str = "pca-nn-v1";
 /// Largest neighbourhood accepted (the contract uses 50); bounds per-patch buffers.
 pub const MAX_K: usize = 1 << 16;
+/// Largest `decode.candidates` (bounds the decoder's per-centre arrays and the shader's).
+pub const MAX_DECODE_CANDIDATES: usize = 8;
 /// The cell ordering string of the contract.
 pub const CELL_ORDER: &str = "t = (i_rho * n_theta + i_theta) * n_phi + i_phi";
 
@@ -201,7 +203,7 @@ impl ModelConfig {
         if !(d.fit_tol.is_finite() && d.fit_tol >= 0.0) {
             return Err(format!("decode.fit_tol = {} invalid", d.fit_tol));
         }
-        if !(2..=crate::detect::decode::MAX_CANDIDATES).contains(&d.candidates) {
+        if !(2..=MAX_DECODE_CANDIDATES).contains(&d.candidates) {
             return Err(format!("decode.candidates = {} not in 2..=8", d.candidates));
         }
         if !(d.centre_tol.is_finite() && d.centre_tol >= 0.0) {

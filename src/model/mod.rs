@@ -12,6 +12,6 @@ pub mod synthetic;
 pub mod weights;
 
 pub use anchors::AnchorGrid;
-pub use config::{DecodeConfig, ModelConfig};
+pub use config::{DecodeConfig, ModelConfig, MAX_DECODE_CANDIDATES};
 pub use import::{Model, ModelError};
 pub use weights::{Dense, Weights};
