@@ -3,7 +3,7 @@
 Uses the newest row of each (kind, mesh, method); circmesh rows only from the shipped model
 (models/circmesh-v1.onnx, matched by SHA-256) unless none exist, in which case RESULTS.md says
 that a development model was used. Writes bench/RESULTS.md and bench/results/{quality,scaling,
-renders}.png from bench/results/rows.jsonl; appends bench/results/notes.md (hand-written analysis)
+renders}.png from bench/results/rows.jsonl; appends bench/results/notes.md (hand-written analysis), dask.md and assembly.md (other benchmarks' hand-written sections)
 when present.
 
     python bench/report.py        # same as python bench/run.py --report-only
@@ -471,9 +471,10 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
     for name in ("speed.md", "speed-notes.md", "detect-needed.md"):  # bench/speed.py and notes
         if (plots / name).exists():
             out += [(plots / name).read_text()]
-    notes = plots / "notes.md"
-    if notes.exists():
-        out += [notes.read_text()]
+    # hand-written sections of other benchmarks: the run's notes, then one file per benchmark
+    for name in ("notes.md", "dask.md", "assembly.md"):
+        if (plots / name).exists():
+            out += [(plots / name).read_text()]
     md_path.write_text("\n".join(out) + "\n")
     print(f"report: wrote {md_path} and plots under {plots}", file=sys.stderr)
 
