@@ -149,6 +149,18 @@ pub fn decode_rows(
     c: [f64; 3],
     rule: &DecodeRule,
 ) -> Result<(usize, usize), Reject> {
+    decode_rows_with(rows, c, rule, &mut PairCache::default())
+}
+
+/// [`decode_rows`] with the circumcentres and emptiness of row pairs taken from `cache` when
+/// an earlier centre of the same patch computed them (the same values: they depend on the rows
+/// only). A cache not started for a patch computes every pair afresh.
+fn decode_rows_with(
+    rows: &[[f64; 3]],
+    c: [f64; 3],
+    rule: &DecodeRule,
+    cache: &mut PairCache,
+) -> Result<(usize, usize), Reject> {
     let r = dot(c, c).sqrt();
     if !(r > 0.0 && r.is_finite()) {
         return Err(Reject::ZeroRadius);
@@ -162,7 +174,7 @@ pub fn decode_rows(
     for i in 0..n {
         for j in i + 1..n {
             let (u, v) = (ranked[i], ranked[j]);
-            let Some(cc) = circumcentre_at_origin(rows[u], rows[v]) else {
+            let Some(cc) = cache.circumcentre(rows, u, v) else {
                 continue;
             };
             all_degenerate = false;
@@ -177,9 +189,9 @@ pub fn decode_rows(
         return Err(Reject::Degenerate);
     }
     let pairs = &pairs[..np];
-    let empty = |q: usize| {
+    let mut empty = |q: usize| {
         let (_, u, v, cc) = pairs[q];
-        circumsphere_is_empty(rows, cc, rule.empty_margin, u, v)
+        cache.is_empty(rows, cc, rule.empty_margin, u, v)
     };
     // The nearest empty pair (the emptiness test, K rows each, runs in order of distance only
     // until one passes) ...
@@ -209,7 +221,24 @@ pub fn decode_patch(
     c: [f64; 3],
     rule: &DecodeRule,
 ) -> Result<[u32; 3], Reject> {
-    let (u, v) = decode_rows(patches.rows(p), c, rule)?;
+    let uv = decode_rows(patches.rows(p), c, rule)?;
+    triangle_of(patches, p, uv)
+}
+
+/// [`decode_patch`] through a cache that serves consecutive centres of one patch.
+fn decode_patch_with(
+    patches: &Patches,
+    p: usize,
+    c: [f64; 3],
+    rule: &DecodeRule,
+    cache: &mut PairCache,
+) -> Result<[u32; 3], Reject> {
+    cache.start(p, patches.k);
+    let uv = decode_rows_with(patches.rows(p), c, rule, cache)?;
+    triangle_of(patches, p, uv)
+}
+
+fn triangle_of(patches: &Patches, p: usize, (u, v): (usize, usize)) -> Result<[u32; 3], Reject> {
     let nb = patches.neighbours(p);
     if nb[u] == nb[v] {
         return Err(Reject::SamePoint);
@@ -218,6 +247,7 @@ pub fn decode_patch(
 }
 
 /// All triangles of a batch of detections, in detection order (patch, cell, offset slot).
+/// Entries of one patch are contiguous, so each worker's [`PairCache`] serves a patch's centres.
 pub fn decode_detections(
     patches: &Patches,
     det: &Detections,
@@ -229,17 +259,110 @@ pub fn decode_detections(
         .par_iter()
         .enumerate()
         .with_min_len(256)
-        .flat_map_iter(|(n, sel)| {
-            (0..s).filter_map(move |j| {
-                let o = &det.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
-                let c = grid.decode(sel.cell as usize, [o[0], o[1], o[2]]);
-                decode_patch(patches, sel.patch as usize, c, rule)
-                    .ok()
-                    .map(|tri| Candidate {
-                        tri,
-                        confidence: sel.confidence,
-                    })
-            })
+        .map_init(PairCache::default, |cache, (n, sel)| {
+            (0..s)
+                .filter_map(|j| {
+                    let o = &det.offsets[(n * s + j) * 3..(n * s + j) * 3 + 3];
+                    let c = grid.decode(sel.cell as usize, [o[0], o[1], o[2]]);
+                    decode_patch_with(patches, sel.patch as usize, c, rule, cache)
+                        .ok()
+                        .map(|tri| Candidate {
+                            tri,
+                            confidence: sel.confidence,
+                        })
+                })
+                .collect::<Vec<_>>()
         })
+        .flat_map_iter(|found| found)
         .collect()
+}
+
+/// Largest K whose pairs [`PairCache`] keeps (the contract's K is 50); larger patches compute
+/// every pair afresh.
+const CACHE_MAX_K: usize = 64;
+
+/// The circumcentres and emptiness of the row pairs `(u, v)` (ordered, as ranked) of one patch,
+/// computed at most once each; stamped per patch so that starting the next one costs nothing.
+#[derive(Default)]
+pub struct PairCache {
+    patch: Option<usize>,
+    k: usize,
+    stamp: u32,
+    /// Per pair `u * k + v`: the stamp of the patch it was computed for.
+    seen: Vec<u32>,
+    cc: Vec<Option<[f64; 3]>>,
+    /// For the stamp in `seen`: 3 nothing computed, 0 circumcentre only, 1 empty, 2 not empty.
+    empty: Vec<u8>,
+}
+
+impl PairCache {
+    /// Serve patch `p` (with `k` rows) from now on; a new patch invalidates every entry.
+    fn start(&mut self, p: usize, k: usize) {
+        if self.patch == Some(p) {
+            return;
+        }
+        self.patch = Some(p);
+        if k > CACHE_MAX_K {
+            self.k = 0;
+            return;
+        }
+        if self.k != k {
+            self.k = k;
+            self.seen = vec![0; k * k];
+            self.cc = vec![None; k * k];
+            self.empty = vec![0; k * k];
+            self.stamp = 0;
+        }
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.seen.fill(0);
+            self.stamp = 1;
+        }
+    }
+
+    fn slot(&mut self, u: usize, v: usize) -> Option<usize> {
+        if self.k == 0 || self.patch.is_none() {
+            return None;
+        }
+        let at = u * self.k + v;
+        if self.seen[at] != self.stamp {
+            self.seen[at] = self.stamp;
+            self.cc[at] = None;
+            self.empty[at] = 3; // circumcentre not computed yet
+        }
+        Some(at)
+    }
+
+    fn circumcentre(&mut self, rows: &[[f64; 3]], u: usize, v: usize) -> Option<[f64; 3]> {
+        let Some(at) = self.slot(u, v) else {
+            return circumcentre_at_origin(rows[u], rows[v]);
+        };
+        if self.empty[at] == 3 {
+            self.cc[at] = circumcentre_at_origin(rows[u], rows[v]);
+            self.empty[at] = 0;
+        }
+        self.cc[at]
+    }
+
+    fn is_empty(
+        &mut self,
+        rows: &[[f64; 3]],
+        cc: [f64; 3],
+        margin: f64,
+        u: usize,
+        v: usize,
+    ) -> bool {
+        // Only called after `circumcentre` for the same pair, so the slot is current.
+        let Some(at) = self.slot(u, v) else {
+            return circumsphere_is_empty(rows, cc, margin, u, v);
+        };
+        if self.empty[at] == 0 {
+            self.empty[at] = if circumsphere_is_empty(rows, cc, margin, u, v) {
+                1
+            } else {
+                2
+            };
+        }
+        self.empty[at] == 1
+    }
 }

@@ -1,6 +1,6 @@
 //! Decoding circumcentres into triangles on synthetic patches.
 
-use circmesh::detect::decode::{decode_patch, decode_rows, DecodeRule, Reject};
+use circmesh::detect::decode::{decode_detections, decode_patch, decode_rows, DecodeRule, Reject};
 use circmesh::knn::Patches;
 use circmesh::model::AnchorGrid;
 use std::f64::consts::PI;
@@ -192,4 +192,83 @@ fn anchor_roundtrip_of_a_circumcentre() {
     let mut got = [gu, gv];
     got.sort();
     assert_eq!(got, [u, v]);
+}
+
+#[test]
+fn a_batch_decodes_as_its_centres_do_one_by_one() {
+    // decode_detections reuses pair circumcentres and emptiness across a patch's centres; the
+    // triangles must be those of decoding each centre alone.
+    use circmesh::detect::{Detections, Selected};
+    let grid = AnchorGrid {
+        n_rho: 10,
+        n_theta: 12,
+        n_phi: 6,
+        d_rho: 0.02,
+        d_theta: PI / 6.0,
+        d_phi: PI / 6.0,
+    };
+    let k = 50;
+    let (mut rows, mut idx, mut centre) = (Vec::new(), Vec::new(), Vec::new());
+    for p in 0..4u32 {
+        let base = synthetic(k);
+        let twist = 0.3 * p as f64;
+        rows.extend(base.iter().map(|x| {
+            [
+                x[0] * twist.cos() - x[1] * twist.sin(),
+                x[0] * twist.sin() + x[1] * twist.cos(),
+                x[2] * (1.0 + p as f64),
+            ]
+        }));
+        idx.extend((0..k as u32).map(|i| 100 * p + i));
+        centre.push(10_000 + p);
+    }
+    let patches = Patches {
+        k,
+        centre,
+        idx,
+        rows_f32: rows.iter().flatten().map(|&v| v as f32).collect(),
+        rows_f64: rows,
+        d0: vec![1.0; 4],
+        skipped: vec![],
+    };
+    // Every cell of the inner rings of each patch, with offsets that wander over the cell.
+    let mut selected = Vec::new();
+    let mut offsets = Vec::new();
+    for patch in 0..4u32 {
+        for cell in 0..grid.n_cells() as u32 / 3 {
+            selected.push(Selected {
+                patch,
+                cell,
+                logit: 2.0,
+                confidence: 0.88,
+            });
+            for j in 0..2u32 {
+                let w = ((cell * 7 + j * 3 + patch) % 11) as f32 / 11.0 - 0.5;
+                offsets.extend([w, -w * 0.7, w * 0.4]);
+            }
+        }
+    }
+    let det = Detections {
+        s: 2,
+        selected,
+        offsets,
+        logits: None,
+    };
+    let batch = decode_detections(&patches, &det, &grid, &rule());
+    let mut alone = Vec::new();
+    for (n, sel) in det.selected.iter().enumerate() {
+        for j in 0..2 {
+            let c = grid.decode(sel.cell as usize, det.offset(n, j));
+            if let Ok(tri) = decode_patch(&patches, sel.patch as usize, c, &rule()) {
+                alone.push(tri);
+            }
+        }
+    }
+    let got: Vec<[u32; 3]> = batch.iter().map(|c| c.tri).collect();
+    assert!(
+        got.len() > 100,
+        "the batch decodes triangles ({})",
+        got.len()
+    );
+    assert_eq!(got, alone);
 }
