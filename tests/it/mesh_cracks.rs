@@ -298,6 +298,20 @@ fn open_cap_keeps_its_rim() {
     assert!(length >= rim_len * 0.9, "rim loop {length} of {rim_len}");
 }
 
+/// Faces of a mesh of a sphere about the origin wound against the majority: a consistently
+/// wound sphere faces one way (outwards or inwards) all over, bar folded flaps.
+fn misoriented(mesh: &Mesh) -> usize {
+    let outward = mesh
+        .faces
+        .iter()
+        .filter(|t| {
+            let [a, b, c] = t.map(|v| glam::DVec3::from(mesh.vertices[v as usize]));
+            (b - a).cross(c - a).dot(a + b + c) > 0.0
+        })
+        .count();
+    outward.min(mesh.faces.len() - outward)
+}
+
 fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
     let (rep, ts) = tiled_sphere_of(opts, 4000, 800);
     (rep, ts.tiling.tiles)
@@ -310,6 +324,16 @@ fn tiled_sphere_of(
     n: usize,
     tile_points: usize,
 ) -> (circmesh::mesh::MeshReport, circmesh::TiledSummary) {
+    let (_, rt, ts) = tiled_sphere_mesh(opts, n, tile_points);
+    (rt, ts)
+}
+
+/// [`tiled_sphere_of`] with the mesh.
+fn tiled_sphere_mesh(
+    opts: &MeshOptions,
+    n: usize,
+    tile_points: usize,
+) -> (Mesh, circmesh::mesh::MeshReport, circmesh::TiledSummary) {
     use circmesh::{mesh_tiled, TileOptions};
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let cloud = sphere_white_noise(n, 21);
@@ -346,7 +370,7 @@ fn tiled_sphere_of(
     let nk = keys.len();
     keys.dedup();
     assert_eq!(keys.len(), nk);
-    (rt, ts)
+    (tiled, rt, ts)
 }
 
 /// Tiles erode cracks as the in-memory assembly does: around the cracks a tile measures, its
@@ -403,7 +427,14 @@ fn tiled_white_noise_sphere_matches_in_memory() {
     let opts = v1_options(true);
     let (whole, _) = mesh_cloud(&cloud, &det, &opts, &Progress::hidden()).unwrap();
     let rw = assert_manifold("in memory", &whole);
-    let (rt, ts) = tiled_sphere_of(&opts, 4000, 800);
+    let (tiled, rt, ts) = tiled_sphere_mesh(&opts, 4000, 800);
+    // wound one way all over, as in memory, but for folded flaps
+    let (wrong, wrong_whole) = (misoriented(&tiled), misoriented(&whole));
+    assert!(
+        wrong <= wrong_whole + rt.faces / 100,
+        "{wrong} of {} faces wound the other way (in memory {wrong_whole})",
+        rt.faces
+    );
     let before = ts.tiling.seam.boundary_before;
     eprintln!(
         "white-noise sphere, {} tiles: boundary edges in memory {}, tiled {before} after the \
@@ -418,4 +449,41 @@ fn tiled_white_noise_sphere_matches_in_memory() {
         rt.boundary_edges,
         rw.boundary_edges
     );
+}
+
+/// Issue 12, seams, where the tiles twist the windings: the white-noise spheres of 8,000 points
+/// in 1,000-point tiles and of 12,000 in 2,400-point tiles. Today the sweep ties fragments
+/// through folded faces (openings of 20-50 degrees, which the 20-degree fold limit lets
+/// through), so whole regions of some tiles come out wound inwards (2,602 of 15,657 and 3,562
+/// of 23,549 faces), and the cracks between the two windings cannot be closed. See
+/// bench/results/cracks.md, "Windings of the sweep".
+#[test]
+#[ignore = "issue 12 item 4: the sweep winds regions inwards through folds (bench/results/cracks.md)"]
+fn tiled_white_noise_spheres_are_wound_one_way_and_match_in_memory() {
+    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let opts = v1_options(true);
+    for (n, tile_points) in [(8000, 1000), (12_000, 2400)] {
+        let cloud = sphere_white_noise(n, 21);
+        let (whole, _) = mesh_cloud(&cloud, &det, &opts, &Progress::hidden()).unwrap();
+        let rw = assert_manifold("in memory", &whole);
+        let (tiled, rt, ts) = tiled_sphere_mesh(&opts, n, tile_points);
+        let (wrong, wrong_whole) = (misoriented(&tiled), misoriented(&whole));
+        eprintln!(
+            "white-noise sphere {n}, {} tiles: boundary edges in memory {}, tiled {}; wound \
+             the other way: in memory {wrong_whole}, tiled {wrong}",
+            ts.tiling.tiles, rw.boundary_edges, rt.boundary_edges
+        );
+        assert!(
+            wrong <= wrong_whole + rt.faces / 100,
+            "{n}: {wrong} of {} faces wound the other way (in memory {wrong_whole})",
+            rt.faces
+        );
+        let margin = (rw.edges / 1000).max(1);
+        assert!(
+            rt.boundary_edges <= rw.boundary_edges + margin,
+            "{n}: tiled {} vs in memory {} (+{margin} allowed)",
+            rt.boundary_edges,
+            rw.boundary_edges
+        );
+    }
 }
