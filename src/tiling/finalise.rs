@@ -7,7 +7,8 @@
 //!    at the soup's vertices and at their neighbours (**stitching**: those are never removed
 //!    nor re-wound).
 //! 3. [`select`]: manifold selection around the fixed faces, windings free across fragments
-//!    (see `fragments`), each new face given its component's fragment.
+//!    (see `fragments`), each new face given its component's fragment; no fold sharper than
+//!    `TILE_MIN_DIHEDRAL_DEG` (a fold would tie windings the wrong way round).
 //! 4. [`complete_owned`]: the in-memory completion stages (`mesh::complete`: second chance,
 //!    geometric proposals, crack cuts and crack erosion) over the tile's neighbourhood, the
 //!    fixed faces and the competitors the selection accepted taken as they are (erosion
@@ -24,7 +25,7 @@
 use super::checkpoint::FinalRecord;
 use super::fixed::Fixed;
 use super::fragments::{orient_added, Fragments};
-use super::options::EngineOptions;
+use super::options::{EngineOptions, TILE_MIN_DIHEDRAL_DEG};
 use super::plan::TilePlan;
 use super::route::{carry_lost, Routing};
 use super::tile_soup::TileSoup;
@@ -205,7 +206,7 @@ fn select(
 ) -> Selection {
     let a = &eo.assemble;
     let mopts = ManifoldOptions {
-        min_dihedral_deg: a.min_dihedral_deg,
+        min_dihedral_deg: a.min_dihedral_deg.max(TILE_MIN_DIHEDRAL_DEG),
         min_quality: a.min_quality,
         repair_pinches: a.repair_pinches,
         ..Default::default()

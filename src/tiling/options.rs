@@ -17,6 +17,12 @@ pub const POINTS_PER_CELL: usize = 8;
 pub const MIN_GRID_CELLS: usize = 64;
 /// Most grid cells (the per-cell count and cell-to-tile arrays are 4 bytes per cell).
 pub const MAX_GRID_CELLS: usize = 1 << 22;
+/// Smallest opening angle (degrees) a tile's selection accepts between a new face and a face
+/// it shares an edge with (the in-memory default is 20). A face folded onto its neighbour
+/// ties their windings the wrong way round; in a tile such a tie turns whole labels inwards
+/// once they are joined to earlier fragments, and the cracks between the two windings can
+/// then never be closed (bench/results/cracks.md, "Windings of the sweep").
+pub const TILE_MIN_DIHEDRAL_DEG: f64 = 45.0;
 /// Rings of later tiles' pending triangles that compete in a tile's selection (1: those at
 /// the tile's soup vertices; 2: also those at the first ring's vertices).
 pub const COMPETITOR_RINGS: usize = 1;

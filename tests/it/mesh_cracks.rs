@@ -451,14 +451,14 @@ fn tiled_white_noise_sphere_matches_in_memory() {
     );
 }
 
-/// Issue 12, seams, where the tiles twist the windings: the white-noise spheres of 8,000 points
-/// in 1,000-point tiles and of 12,000 in 2,400-point tiles. Today the sweep ties fragments
-/// through folded faces (openings of 20-50 degrees, which the 20-degree fold limit lets
-/// through), so whole regions of some tiles come out wound inwards (2,602 of 15,657 and 3,562
-/// of 23,549 faces), and the cracks between the two windings cannot be closed. See
-/// bench/results/cracks.md, "Windings of the sweep".
+/// Issue 12, seams, where the tiles twisted the windings: the white-noise spheres of 8,000
+/// points in 1,000-point tiles and of 12,000 in 2,400-point tiles. With the in-memory fold
+/// limit (20 degrees) in the tiles' selection, faces folded onto their neighbours tied
+/// fragments the wrong way round: whole regions came out wound inwards (2,602 of 15,657 and
+/// 3,562 of 23,549 faces, in memory 33 and 51) and the cracks between the two windings could
+/// not be closed (663 boundary edges, in memory 489). See bench/results/cracks.md, "Windings
+/// of the sweep".
 #[test]
-#[ignore = "issue 12 item 4: the sweep winds regions inwards through folds (bench/results/cracks.md)"]
 fn tiled_white_noise_spheres_are_wound_one_way_and_match_in_memory() {
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let opts = v1_options(true);
