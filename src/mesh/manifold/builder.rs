@@ -46,6 +46,7 @@ fn third(f: [u32; 3], x: u32, y: u32) -> u32 {
     f[0] ^ f[1] ^ f[2] ^ x ^ y
 }
 
+#[derive(Clone)]
 pub(super) struct Builder<'a> {
     verts: &'a [[f64; 3]],
     pub(super) faces: Vec<[u32; 3]>,

@@ -30,6 +30,7 @@ mod fans;
 mod resolve;
 mod winding;
 
+use resolve::enforce_manifold_pinched;
 pub use resolve::{enforce_manifold, enforce_manifold_keep};
 
 use super::geom::{cos_limit_from_deg, point, triangle_quality};
@@ -251,6 +252,8 @@ fn select_core(
             stats.fixed_refused += 1;
         }
     }
+    // the rebuild below seeds the same fixed faces first: start it from this state
+    let seeded = (!fixed_of.is_empty()).then(|| b.clone());
     if let Some(g) = groups {
         b.join_groups(&fixed_of, g);
     }
@@ -267,7 +270,8 @@ fn select_core(
     if opts.repair_pinches {
         stats.pinch_faces = b.repair_pinches(opts.pinch_min_quality);
     }
-    let pinched = b.fans.iter().any(|s| s.is_pinched());
+    let pinched_at: Vec<bool> = b.fans.iter().map(|s| s.is_pinched()).collect();
+    let pinched = pinched_at.iter().any(|&p| p);
     let faces = std::mem::take(&mut b.faces);
     let rank = std::mem::take(&mut b.rank);
     let is_fixed = std::mem::take(&mut b.is_fixed);
@@ -276,15 +280,27 @@ fn select_core(
         let mut alive = vec![true; faces.len()];
         if pinched {
             stats.removed_nonmanifold =
-                enforce_manifold_keep(nv, &faces, &rank, &mut alive, &is_fixed);
+                enforce_manifold_pinched(nv, &faces, &rank, &mut alive, &is_fixed, pinched_at);
         }
         // rebuild from the surviving faces (fixed ones first: they come first in `faces`)
-        let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
-        b2.frozen = frozen;
-        b2.free_fixed = free_fixed;
         let mut used = vec![false; order.len()];
         let mut fixed_of2: Vec<u32> = Vec::with_capacity(fixed_of.len());
-        for (f, t) in faces.iter().enumerate() {
+        // fixed faces are never removed; when all of them stay, the rebuild's first steps
+        // give the seeded state again
+        let n_fixed = fixed_of.len();
+        let (mut b2, from) = match seeded {
+            Some(s) if alive[..n_fixed].iter().all(|&a| a) => {
+                fixed_of2.extend_from_slice(&fixed_of);
+                (s, n_fixed)
+            }
+            _ => {
+                let mut b2 = Builder::new(vertices, faces.len() + 16, cos_fold);
+                b2.frozen = frozen;
+                b2.free_fixed = free_fixed;
+                (b2, 0)
+            }
+        };
+        for (f, t) in faces.iter().enumerate().skip(from) {
             if alive[f]
                 && b2
                     .try_add_fixed(*t, rank[f], 3, Mode::Force, is_fixed[f])

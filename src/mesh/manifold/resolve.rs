@@ -29,31 +29,70 @@ pub fn enforce_manifold_keep(
     keep: &[bool],
 ) -> usize {
     let nf = faces.len().min(alive.len());
-    let kept = |f: usize| keep.get(f).copied().unwrap_or(false);
-    let rank_of = |f: usize| {
-        if kept(f) {
-            0
-        } else {
-            rank.get(f).copied().unwrap_or(u32::MAX) as u64 + 1
-        }
-    };
+    let mut removed = remove_bad_faces(n_vertices, faces, alive, nf);
+    removed += remove_crowded_edges(faces, rank, alive, keep, nf);
+    removed + resolve_fans(n_vertices, faces, rank, alive, keep, None)
+}
+
+/// [`enforce_manifold_keep`] on the faces of a selection, which has no edge with more than two
+/// faces: only the vertices marked in `pinched` (those with several fans) and the vertices of
+/// removed faces are examined, the others hold a single fan and need no work. Removes the same
+/// faces as [`enforce_manifold_keep`] (vertices are visited in the same order).
+pub(super) fn enforce_manifold_pinched(
+    n_vertices: usize,
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+    keep: &[bool],
+    pinched: Vec<bool>,
+) -> usize {
+    let nf = faces.len().min(alive.len());
+    let bad = faces.iter().take(nf).any(|t| bad_face(n_vertices, t));
+    if bad || pinched.len() != n_vertices {
+        return enforce_manifold_keep(n_vertices, faces, rank, alive, keep);
+    }
+    resolve_fans(n_vertices, faces, rank, alive, keep, Some(pinched))
+}
+
+fn bad_face(n_vertices: usize, t: &[u32; 3]) -> bool {
+    t.iter().any(|&v| v as usize >= n_vertices) || t[0] == t[1] || t[1] == t[2] || t[0] == t[2]
+}
+
+/// Sort rank of face `f`: kept faces first, then by `rank`.
+fn rank_of(rank: &[u32], keep: &[bool], f: usize) -> u64 {
+    if keep.get(f).copied().unwrap_or(false) {
+        0
+    } else {
+        rank.get(f).copied().unwrap_or(u32::MAX) as u64 + 1
+    }
+}
+
+/// Faces with out-of-range or repeated indices.
+fn remove_bad_faces(n_vertices: usize, faces: &[[u32; 3]], alive: &mut [bool], nf: usize) -> usize {
     let mut removed = 0usize;
     for (f, t) in faces.iter().enumerate().take(nf) {
-        let bad = t.iter().any(|&v| v as usize >= n_vertices)
-            || t[0] == t[1]
-            || t[1] == t[2]
-            || t[0] == t[2];
-        if alive[f] && bad {
+        if alive[f] && bad_face(n_vertices, t) {
             alive[f] = false;
             removed += 1;
         }
     }
-    // edges with more than two faces
+    removed
+}
+
+/// Edges with more than two faces keep their two best-ranked ones.
+fn remove_crowded_edges(
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+    keep: &[bool],
+    nf: usize,
+) -> usize {
+    let mut removed = 0usize;
     let mut er: Vec<(u64, u64, u32)> = Vec::with_capacity(nf * 3);
     for (f, t) in faces.iter().enumerate().take(nf) {
         if alive[f] {
             for i in 0..3 {
-                er.push((ekey(t[i], t[(i + 1) % 3]), rank_of(f), f as u32));
+                er.push((ekey(t[i], t[(i + 1) % 3]), rank_of(rank, keep, f), f as u32));
             }
         }
     }
@@ -72,7 +111,23 @@ pub fn enforce_manifold_keep(
         }
         i = j;
     }
-    drop(er);
+    removed
+}
+
+/// Every vertex with several fans keeps one (see [`enforce_manifold_keep`]), visiting the
+/// vertices in index order and revisiting those whose faces were removed. `maybe`: the
+/// vertices that may hold several fans (each vertex of a removed face joins them); `None`: all.
+fn resolve_fans(
+    n_vertices: usize,
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+    keep: &[bool],
+    mut maybe: Option<Vec<bool>>,
+) -> usize {
+    let nf = faces.len().min(alive.len());
+    let kept = |f: usize| keep.get(f).copied().unwrap_or(false);
+    let mut removed = 0usize;
     // vertex -> faces (CSR)
     let mut start = vec![0u32; n_vertices + 1];
     for (f, t) in faces.iter().enumerate().take(nf) {
@@ -104,6 +159,9 @@ pub fn enforce_manifold_keep(
     let mut score: Vec<(bool, usize, u64)> = Vec::new();
     while let Some(v) = work.pop() {
         queued[v as usize] = false;
+        if maybe.as_ref().is_some_and(|m| !m[v as usize]) {
+            continue;
+        }
         link.clear();
         lf.clear();
         for &f in &inc[start[v as usize] as usize..start[v as usize + 1] as usize] {
@@ -130,7 +188,7 @@ pub fn enforce_manifold_keep(
             let s = &mut score[c as usize];
             s.0 |= kept(lf[k] as usize);
             s.1 += 1;
-            s.2 = s.2.min(rank_of(lf[k] as usize));
+            s.2 = s.2.min(rank_of(rank, keep, lf[k] as usize));
         }
         let mut best = 0usize;
         for (c, s) in score.iter().enumerate() {
@@ -145,6 +203,9 @@ pub fn enforce_manifold_keep(
                 alive[f] = false;
                 removed += 1;
                 for &w in &faces[f] {
+                    if let Some(m) = maybe.as_mut() {
+                        m[w as usize] = true;
+                    }
                     if w != v && !queued[w as usize] {
                         queued[w as usize] = true;
                         work.push(w);
@@ -154,4 +215,78 @@ pub fn enforce_manifold_keep(
         }
     }
     removed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::builder::{Builder, Mode};
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Random selections with pinched vertices (lenient greedy adds on a jittered grid): the
+    /// repair that visits only the pinched vertices removes exactly the faces that the whole
+    /// repair removes, with and without kept faces.
+    #[test]
+    fn pinched_only_repair_matches_the_whole_repair() {
+        let (mut pinched_runs, mut removed_total) = (0, 0);
+        for seed in 0..40u64 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let n = 10;
+            let verts: Vec<[f64; 3]> = (0..n * n)
+                .map(|i| {
+                    let (x, y) = ((i % n) as f64, (i / n) as f64);
+                    [
+                        x + rng.random_range(-0.3..0.3),
+                        y + rng.random_range(-0.3..0.3),
+                        0.0,
+                    ]
+                })
+                .collect();
+            let mut b = Builder::new(&verts, 1024, None);
+            for _ in 0..600 {
+                let a = rng.random_range(0..n * n);
+                let near = |rng: &mut rand_pcg::Pcg64| {
+                    let (x, y) = ((a % n) as i64, (a / n) as i64);
+                    let nx = (x + rng.random_range(-2..=2)).clamp(0, n as i64 - 1);
+                    let ny = (y + rng.random_range(-2..=2)).clamp(0, n as i64 - 1);
+                    (ny * n as i64 + nx) as usize
+                };
+                let (p, q) = (near(&mut rng), near(&mut rng));
+                if a != p && p != q && a != q {
+                    let votes = rng.random_range(1..=3);
+                    let tri = [a as u32, p as u32, q as u32];
+                    let rank = b.faces.len() as u32;
+                    let _ = b.try_add(tri, rank, votes, Mode::Lenient);
+                }
+            }
+            let pinched: Vec<bool> = b.fans.iter().map(|f| f.is_pinched()).collect();
+            pinched_runs += pinched.iter().any(|&p| p) as usize;
+            for keep_every in [0usize, 7] {
+                let keep: Vec<bool> = (0..b.faces.len())
+                    .map(|f| keep_every > 0 && f % keep_every == 0)
+                    .collect();
+                let mut whole = vec![true; b.faces.len()];
+                let mut fast = whole.clone();
+                let r1 = enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep);
+                let r2 = enforce_manifold_pinched(
+                    n * n,
+                    &b.faces,
+                    &b.rank,
+                    &mut fast,
+                    &keep,
+                    pinched.clone(),
+                );
+                assert_eq!(
+                    (r1, &whole),
+                    (r2, &fast),
+                    "seed {seed}, keep every {keep_every}"
+                );
+                removed_total += r1;
+            }
+        }
+        assert!(
+            pinched_runs > 20 && removed_total > 50,
+            "{pinched_runs} {removed_total}"
+        );
+    }
 }

@@ -3,6 +3,7 @@
 
 /// Union-find over faces with orientation parity: a face's winding relative to its
 /// component's is its stored winding flipped iff its parity to the root is 1.
+#[derive(Clone)]
 pub(super) struct WindingForest {
     parent: Vec<u32>,
     parity: Vec<bool>,
