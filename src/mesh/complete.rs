@@ -11,9 +11,10 @@
 //! vertex-manifold, orientable, no folds) and never removes one, so each face has one source.
 
 use super::cracks::{long_loops, zipper_candidates, Boundary, CrackOptions};
-use super::extend::{extend_manifold, open_vertices, retain_open};
+use super::edges::FaceEdges;
+use super::extend::{extend_manifold_indexed, retain_open};
 use super::geom::point;
-use super::holes::boundary_loops;
+use super::holes::loops_from_boundary_edges;
 use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
 use super::soup::TriangleSoup;
@@ -53,10 +54,11 @@ impl Scope<'_> {
         &self,
         vertices: &[[f64; 3]],
         faces: &mut Vec<[u32; 3]>,
+        edges: &mut FaceEdges,
         extra: &TriangleSoup,
         mopts: &ManifoldOptions,
     ) -> ManifoldStats {
-        extend_manifold(vertices, faces, extra, mopts, self.groups)
+        extend_manifold_indexed(vertices, faces, edges, extra, mopts, self.groups)
     }
 }
 
@@ -162,12 +164,13 @@ pub fn second_chance(
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
-    let open = open_vertices(vertices.len(), faces);
+    let mut edges = FaceEdges::new(vertices.len(), faces);
+    let open = edges.open_vertices(faces);
     retain_open(&mut second, &open);
     scope.retain_accepted(&mut second);
     stats.second_offered = second.len();
     let before = faces.len();
-    let m = scope.extend(vertices, faces, &second, mopts);
+    let m = scope.extend(vertices, faces, &mut edges, &second, mopts);
     stats.count(&m);
     stats.second_faces = faces.len() - before;
 }
@@ -177,6 +180,7 @@ pub fn second_chance(
 fn proposal_round(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     index: &PointIndex,
     open: &[bool],
     seeds: &[u32],
@@ -195,7 +199,7 @@ fn proposal_round(
     }
     stats.geometric_offered += soup.len();
     let before = faces.len();
-    let m = scope.extend(vertices, faces, &soup, mopts);
+    let m = scope.extend(vertices, faces, edges, &soup, mopts);
     stats.count(&m);
     let added = faces.len() - before;
     stats.geometric_faces += added;
@@ -235,8 +239,9 @@ pub fn geometric(
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
+    let mut edges = FaceEdges::new(vertices.len(), faces);
     for _ in 0..opts.rounds {
-        let open = open_vertices(vertices.len(), faces);
+        let open = edges.open_vertices(faces);
         let seeds: Vec<u32> = (0..vertices.len() as u32)
             .filter(|&v| open[v as usize] && index.contains(v))
             .collect();
@@ -244,10 +249,12 @@ pub fn geometric(
             break;
         }
         stats.rounds += 1;
-        let rims = Boundary::new(vertices, boundary_loops(vertices.len(), faces), max_hole);
+        let loops = loops_from_boundary_edges(vertices.len(), edges.boundary_edges());
+        let rims = Boundary::new(vertices, loops, max_hole);
         let added = proposal_round(
             vertices,
             faces,
+            &mut edges,
             index,
             &open,
             &seeds,
@@ -279,9 +286,13 @@ pub fn cut_cracks(
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
+    let mut edges = FaceEdges::new(vertices.len(), faces);
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let cracks = cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
+        let e = &mut edges;
+        let cracks = cut_cracks_once(
+            vertices, faces, e, index, max_hole, opts, mopts, stats, scope,
+        );
         if round == 0 {
             (stats.long_loops, stats.crack_loops) = cracks;
         }
@@ -302,6 +313,7 @@ pub fn cut_cracks(
         if !erode_cracks(
             vertices,
             faces,
+            &mut edges,
             tags,
             index,
             max_hole,
@@ -316,26 +328,6 @@ pub fn cut_cracks(
     }
 }
 
-/// Edges with one face.
-fn boundary_edge_count(faces: &[[u32; 3]]) -> usize {
-    let mut e: Vec<u64> = faces
-        .iter()
-        .flat_map(|t| (0..3).map(move |i| super::topo::ekey(t[i], t[(i + 1) % 3])))
-        .collect();
-    e.sort_unstable();
-    let mut n = 0;
-    let mut i = 0;
-    while i < e.len() {
-        let mut j = i + 1;
-        while j < e.len() && e[j] == e[i] {
-            j += 1;
-        }
-        n += (j - i == 1) as usize;
-        i = j;
-    }
-    n
-}
-
 /// Where the two sides of a crack overlap (folds: nothing can be added between them), the
 /// faces around the crack are removed and the region is triangulated again from scratch by
 /// proposals and the zipper. Kept only when the crack's boundary shrinks; returns whether it
@@ -346,6 +338,7 @@ fn boundary_edge_count(faces: &[[u32; 3]]) -> usize {
 fn erode_cracks(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     tags: &mut Vec<u8>,
     index: &PointIndex,
     max_hole: usize,
@@ -359,9 +352,11 @@ fn erode_cracks(
     if scope.groups.is_some() != marks.is_some() {
         return false;
     }
+    let once = loops_from_boundary_edges(nv, edges.boundary_edges());
     let (boundary, _, loops) = long_loops(
         vertices,
         faces,
+        once,
         index,
         max_hole,
         &opts.crack,
@@ -378,8 +373,8 @@ fn erode_cracks(
     if !any {
         return false;
     }
-    let saved = (faces.clone(), tags.clone(), stats.clone());
-    let b0 = boundary_edge_count(faces);
+    let saved = (faces.clone(), tags.clone(), stats.clone(), edges.clone());
+    let b0 = edges.boundary_edge_count();
     let n_before = faces.len();
     let mut marks = marks;
     let kept: Vec<bool> = (0..faces.len())
@@ -412,6 +407,7 @@ fn erode_cracks(
         retain_by(&mut m.keep, &alive);
     }
     retain_alive(faces, tags, &alive);
+    edges.rebuild(faces);
     let scope = Scope {
         groups: marks.as_deref().map(|m| m.groups.as_slice()),
         keep: marks.as_deref().map(|m| m.keep.as_slice()),
@@ -420,7 +416,7 @@ fn erode_cracks(
     let removed = n_before - faces.len();
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
-    let open = open_vertices(nv, faces);
+    let open = edges.open_vertices(faces);
     for v in 0..nv as u32 {
         if on_crack[v as usize] {
             seeds.push(v);
@@ -432,11 +428,12 @@ fn erode_cracks(
     seeds.dedup();
     seeds.retain(|&v| index.contains(v) && open[v as usize]);
     for _ in 0..opts.rounds {
-        let open = open_vertices(nv, faces);
+        let open = edges.open_vertices(faces);
         seeds.retain(|&v| open[v as usize]);
         let added = proposal_round(
             vertices,
             faces,
+            edges,
             index,
             &open,
             &seeds,
@@ -450,13 +447,15 @@ fn erode_cracks(
             break;
         }
     }
-    cut_cracks_once(vertices, faces, index, max_hole, opts, mopts, stats, scope);
+    cut_cracks_once(
+        vertices, faces, edges, index, max_hole, opts, mopts, stats, scope,
+    );
     tags.resize(faces.len(), GEOMETRIC);
-    if boundary_edge_count(faces) < b0 {
+    if edges.boundary_edge_count() < b0 {
         stats.eroded_faces += removed;
         true
     } else {
-        (*faces, *tags, *stats) = saved;
+        (*faces, *tags, *stats, *edges) = saved;
         if let (Some(m), Some((g, k))) = (marks, saved_marks) {
             (m.groups, m.keep) = (g, k);
         }
@@ -476,6 +475,7 @@ struct Marks {
 fn cut_cracks_once(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     index: &PointIndex,
     max_hole: usize,
     opts: &CompleteOptions,
@@ -483,9 +483,11 @@ fn cut_cracks_once(
     stats: &mut CompleteStats,
     scope: Scope,
 ) -> (usize, usize) {
+    let once = loops_from_boundary_edges(vertices.len(), edges.boundary_edges());
     let (boundary, used, loops) = long_loops(
         vertices,
         faces,
+        once,
         index,
         max_hole,
         &opts.crack,
@@ -495,7 +497,7 @@ fn cut_cracks_once(
     if counts.1 == 0 {
         return counts;
     }
-    let open = open_vertices(vertices.len(), faces);
+    let open = edges.open_vertices(faces);
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
@@ -522,13 +524,13 @@ fn cut_cracks_once(
     scope.retain_accepted(&mut zip);
     stats.geometric_offered += zip.len();
     let n0 = faces.len();
-    let m = scope.extend(vertices, faces, &zip, mopts);
+    let m = scope.extend(vertices, faces, edges, &zip, mopts);
     stats.count(&m);
     stats.geometric_faces += faces.len() - n0;
-    let open = open_vertices(vertices.len(), faces);
+    let open = edges.open_vertices(faces);
     seeds.retain(|&v| open[v as usize]);
     proposal_round(
-        vertices, faces, index, &open, &seeds, &popts, mopts, stats, None, scope,
+        vertices, faces, edges, index, &open, &seeds, &popts, mopts, stats, None, scope,
     );
     stats.crack_cut_faces += stats.geometric_faces - before;
     counts

@@ -28,11 +28,13 @@ use super::topo::{fx_map_with_capacity, FxMap};
 use super::Candidate;
 use glam::DVec3;
 
-/// The boundary of a mesh, which vertices have a face, and the geometry of each loop longer
-/// than `max_hole` (by loop index); `measured` as in [`classify_loop`].
+/// The boundary of a mesh (`loops`: its boundary loops), which vertices have a face, and the
+/// geometry of each loop longer than `max_hole` (by loop index); `measured` as in
+/// [`classify_loop`].
 pub fn long_loops(
     vertices: &[[f64; 3]],
     faces: &[[u32; 3]],
+    loops: Vec<Vec<u32>>,
     index: &PointIndex,
     max_hole: usize,
     copts: &CrackOptions,
@@ -47,7 +49,7 @@ pub fn long_loops(
             }
         }
     }
-    let boundary = Boundary::new(vertices, boundary_loops(nv, faces), max_hole);
+    let boundary = Boundary::new(vertices, loops, max_hole);
     let long = (0..boundary.loops.len())
         .map(|l| {
             (
@@ -73,7 +75,16 @@ pub fn fill_crack_holes(
     measured: Option<&[bool]>,
     allow: impl Fn(&[u32]) -> bool,
 ) -> HoleStats {
-    let (boundary, _, long) = long_loops(vertices, faces, index, hopts.max_hole, copts, measured);
+    let loops = boundary_loops(vertices.len(), faces);
+    let (boundary, _, long) = long_loops(
+        vertices,
+        faces,
+        loops,
+        index,
+        hopts.max_hole,
+        copts,
+        measured,
+    );
     // each closable loop named by its smallest vertex (loops of a manifold mesh share none)
     let mut closable: Vec<u32> = long
         .into_iter()

@@ -10,9 +10,9 @@
 //! knows more of the mesh than `faces` (a tile, whose faces are tied to others through earlier
 //! tiles) passes orientation groups per face: faces of one group count as one component.
 
+use super::edges::FaceEdges;
 use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
 use super::soup::TriangleSoup;
-use super::topo::UnionFind;
 use rayon::prelude::*;
 
 /// `true` for every vertex that can still take a face: it has no face, or one of its edges has
@@ -74,10 +74,24 @@ pub fn extend_manifold(
     opts: &ManifoldOptions,
     groups: Option<&[u32]>,
 ) -> ManifoldStats {
+    let mut edges = FaceEdges::new(vertices.len(), faces);
+    extend_manifold_indexed(vertices, faces, &mut edges, extra, opts, groups)
+}
+
+/// [`extend_manifold`] with the edge index of `faces`, which it keeps up to date.
+pub(crate) fn extend_manifold_indexed(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
+    extra: &TriangleSoup,
+    opts: &ManifoldOptions,
+    groups: Option<&[u32]>,
+) -> ManifoldStats {
     let nv = vertices.len();
     if extra.is_empty() {
         return ManifoldStats::default();
     }
+    debug_assert_eq!(edges.len(), faces.len());
     let mut in_soup = vec![false; nv];
     for t in &extra.triangles {
         for &v in &t.key {
@@ -86,27 +100,12 @@ pub fn extend_manifold(
             }
         }
     }
-    // connected components of the whole mesh (vertex-connected = edge-connected on a
-    // vertex-manifold mesh)
     // orientation components: faces joined across their shared edges (on a vertex-manifold
     // mesh the same as vertex-connected; a tile's faces may meet at a pinch before its fans
     // are resolved, and a pinch ties no windings), and the faces of one group
     let nf = faces.len();
     let valid = |t: &[u32; 3]| t.iter().all(|&v| (v as usize) < nv);
-    let mut edges: Vec<(u64, u32)> = faces
-        .iter()
-        .enumerate()
-        .filter(|(_, t)| valid(t))
-        .flat_map(|(f, t)| (0..3).map(move |i| (super::topo::ekey(t[i], t[(i + 1) % 3]), f as u32)))
-        .collect();
-    edges.par_sort_unstable();
-    let mut uf = UnionFind::new(nf);
-    for w in edges.windows(2) {
-        if w[0].0 == w[1].0 {
-            uf.union(w[0].1, w[1].1);
-        }
-    }
-    drop(edges);
+    let mut uf = edges.components();
     if let Some(g) = groups {
         let mut first: super::topo::FxMap<u32, u32> = super::topo::fx_map_with_capacity(64);
         for (f, &id) in g.iter().enumerate().take(nf) {
@@ -152,6 +151,7 @@ pub fn extend_manifold(
             .filter(|f| f.fixed.is_none())
             .map(|f| f.tri),
     );
+    edges.append(faces);
     stats
 }
 

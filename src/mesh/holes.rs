@@ -82,14 +82,21 @@ pub fn boundary_loops(n_vertices: usize, faces: &[[u32; 3]]) -> Vec<Vec<u32>> {
 }
 
 fn loops_from_map(n_vertices: usize, em: &FxMap<u64, EInfo>) -> Vec<Vec<u32>> {
+    let once = em.iter().filter(|(_, e)| e.n == 1).map(|(&k, _)| k);
+    loops_from_boundary_edges(n_vertices, once)
+}
+
+/// [`boundary_loops`] from the edges with one face (edge keys, in any order).
+pub(crate) fn loops_from_boundary_edges(
+    n_vertices: usize,
+    once: impl Iterator<Item = u64>,
+) -> Vec<Vec<u32>> {
     let mut bedges: Vec<(u32, u32)> = Vec::new();
-    for (&k, e) in em.iter() {
-        if e.n == 1 {
-            let (a, b) = ((k >> 32) as u32, k as u32);
-            if (a as usize) < n_vertices && (b as usize) < n_vertices {
-                bedges.push((a, b));
-                bedges.push((b, a));
-            }
+    for k in once {
+        let (a, b) = ((k >> 32) as u32, k as u32);
+        if (a as usize) < n_vertices && (b as usize) < n_vertices {
+            bedges.push((a, b));
+            bedges.push((b, a));
         }
     }
     bedges.sort_unstable();

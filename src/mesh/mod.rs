@@ -20,6 +20,7 @@ pub mod assemble;
 pub mod checks;
 pub mod complete;
 pub mod cracks;
+pub(crate) mod edges;
 pub mod extend;
 mod geom;
 pub mod holes;

@@ -113,6 +113,7 @@ pub(crate) fn fans(
 }
 
 /// Disjoint-set forest over `n` elements.
+#[derive(Clone)]
 pub(crate) struct UnionFind {
     parent: Vec<u32>,
 }
@@ -122,6 +123,11 @@ impl UnionFind {
         Self {
             parent: (0..n as u32).collect(),
         }
+    }
+    /// Adds singletons up to `n` elements.
+    pub(crate) fn grow(&mut self, n: usize) {
+        let m = self.parent.len();
+        self.parent.extend(m as u32..n.max(m) as u32);
     }
     pub(crate) fn find(&mut self, mut x: u32) -> u32 {
         while self.parent[x as usize] != x {
