@@ -420,7 +420,7 @@ fn erode_cracks(
     for v in 0..nv as u32 {
         if on_crack[v as usize] {
             seeds.push(v);
-            index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
+            index.nearest_to_vertex(vertices, v, opts.proposal.k + 1, &mut nb);
             seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
         }
     }
@@ -503,7 +503,7 @@ fn cut_cracks_once(
     for (l, _) in loops.iter().filter(|(_, g)| g.crack) {
         for &v in &boundary.loops[*l] {
             seeds.push(v);
-            index.nearest(vertices, vertices[v as usize], opts.proposal.k + 1, &mut nb);
+            index.nearest_to_vertex(vertices, v, opts.proposal.k + 1, &mut nb);
             seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
         }
     }

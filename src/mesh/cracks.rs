@@ -242,7 +242,7 @@ impl Boundary {
         let mut out = vec![Vec::new(); n];
         let mut inside: FxMap<u32, ()> = fx_map_with_capacity(16);
         for (i, &v) in lp.iter().enumerate() {
-            index.nearest(vertices, vertices[v as usize], opts.k + 1, &mut nb);
+            index.nearest_to_vertex(vertices, v, opts.k + 1, &mut nb);
             for &(d2, w) in &nb {
                 let d = d2.sqrt();
                 let ok = match self.at.get(&w) {

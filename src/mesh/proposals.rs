@@ -62,6 +62,9 @@ pub struct PointIndex {
     item_to_vertex: Vec<u32>,
     /// Local triangles already computed per seed, per set of options (see [`propose`]).
     cache: Mutex<Vec<(ProposalOptions, LocalTriangles)>>,
+    /// Neighbours already found per (vertex, k) by [`PointIndex::nearest_to_vertex`]: the
+    /// crack rounds measure the same loops again and again.
+    near: Mutex<FxMap<u64, Box<[u32]>>>,
 }
 
 impl PointIndex {
@@ -83,6 +86,7 @@ impl PointIndex {
             tree,
             item_to_vertex: order,
             cache: Mutex::new(Vec::new()),
+            near: Mutex::new(FxMap::default()),
         }
     }
 
@@ -114,6 +118,31 @@ impl PointIndex {
             ));
         }
         out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    }
+
+    /// [`PointIndex::nearest`] of vertex `v`'s position, remembered per (`v`, `k`): the same
+    /// answer, found once (distances are recomputed the way `nearest` computes them).
+    pub fn nearest_to_vertex(
+        &self,
+        vertices: &[[f64; 3]],
+        v: u32,
+        k: usize,
+        out: &mut Vec<(f64, u32)>,
+    ) {
+        let key = ((v as u64) << 32) | (k.min(u32::MAX as usize) as u64);
+        let p = vertices[v as usize];
+        let lock = || self.near.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(ids) = lock().get(&key) {
+            out.clear();
+            let q = DVec3::from_array(p);
+            out.extend(
+                ids.iter()
+                    .map(|&w| ((point(vertices, w) - q).length_squared(), w)),
+            );
+            return;
+        }
+        self.nearest(vertices, p, k, out);
+        lock().insert(key, out.iter().map(|x| x.1).collect());
     }
 }
 

@@ -143,6 +143,8 @@ impl<'a> Builder<'a> {
         }
         let es = [(a, b, c), (b, c, a), (c, a, b)];
         let mut cnt = [0u8; 3];
+        // the face on each edge that has one (looked up once)
+        let mut on_edge = [u32::MAX; 3];
         for (i, &(x, y, z)) in es.iter().enumerate() {
             if let Some(s) = self.edges.get(&ekey(x, y)) {
                 if s.n >= 2 {
@@ -167,6 +169,7 @@ impl<'a> Builder<'a> {
                     }
                 }
                 cnt[i] = s.n;
+                on_edge[i] = s.f[0];
             }
         }
         // orientation: the new face must traverse each shared edge opposite to its neighbour
@@ -176,9 +179,7 @@ impl<'a> Builder<'a> {
             if cnt[i] != 1 {
                 continue;
             }
-            let Some(g) = self.edges.get(&ekey(x, y)).map(|s| s.f[0]) else {
-                continue;
-            };
+            let g = on_edge[i];
             let (root, pg) = self.winding.find(g);
             let s_fwd = has_directed(self.faces[g as usize], x, y) ^ pg;
             let d = has_directed(tri, x, y);
