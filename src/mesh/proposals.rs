@@ -342,6 +342,25 @@ mod tests {
             .collect()
     }
 
+    /// The remembered neighbours of a vertex are `nearest`'s answer, on the first call and on
+    /// later ones, for each k.
+    #[test]
+    fn remembered_neighbours_equal_a_fresh_query() {
+        let v = sheet();
+        let index = PointIndex::new(&v);
+        let (mut fresh, mut kept) = (Vec::new(), Vec::new());
+        for round in 0..2 {
+            for w in (0..v.len() as u32).step_by(37) {
+                for k in [5, 17, 33] {
+                    index.nearest(&v, v[w as usize], k, &mut fresh);
+                    index.nearest_to_vertex(&v, w, k, &mut kept);
+                    assert_eq!(fresh.len(), k);
+                    assert_eq!(fresh, kept, "vertex {w}, k {k}, round {round}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn later_rounds_reuse_local_triangulations_with_the_same_proposals() {
         let v = sheet();
