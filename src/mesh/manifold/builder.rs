@@ -8,11 +8,18 @@ use super::winding::WindingForest;
 use crate::mesh::geom::{fold_ok, point, triangle_quality};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 
-/// The faces on one edge (at most two are ever accepted).
+/// The faces on one edge (at most two are ever accepted; `u32::MAX`: none yet), in 8 bytes:
+/// the edge table is looked up for every edge of every face offered.
 #[derive(Clone, Copy)]
 struct EdgeSlot {
-    n: u8,
     f: [u32; 2],
+}
+
+impl EdgeSlot {
+    /// Faces on the edge.
+    fn n(&self) -> u8 {
+        (self.f[0] != u32::MAX) as u8 + (self.f[1] != u32::MAX) as u8
+    }
 }
 
 /// Which fans a new face may create.
@@ -147,10 +154,11 @@ impl<'a> Builder<'a> {
         let mut on_edge = [u32::MAX; 3];
         for (i, &(x, y, z)) in es.iter().enumerate() {
             if let Some(s) = self.edges.get(&ekey(x, y)) {
-                if s.n >= 2 {
+                let n = s.n();
+                if n >= 2 {
                     return Err(Refusal::Edge);
                 }
-                if s.n == 1 {
+                if n == 1 {
                     let w = third(self.faces[s.f[0] as usize], x, y);
                     if w == z {
                         return Err(Refusal::Duplicate);
@@ -168,7 +176,7 @@ impl<'a> Builder<'a> {
                         }
                     }
                 }
-                cnt[i] = s.n;
+                cnt[i] = n;
                 on_edge[i] = s.f[0];
             }
         }
@@ -231,12 +239,11 @@ impl<'a> Builder<'a> {
         self.winding
             .push(&joins[..nj], fb.map_or(0, |b| 1 + b as u8));
         for &(x, y, _) in &es {
-            let s = self.edges.entry(ekey(x, y)).or_insert(EdgeSlot {
-                n: 0,
-                f: [u32::MAX; 2],
-            });
-            s.f[s.n as usize] = fid;
-            s.n += 1;
+            let s = self
+                .edges
+                .entry(ekey(x, y))
+                .or_insert(EdgeSlot { f: [u32::MAX; 2] });
+            s.f[s.n() as usize] = fid;
         }
         Ok(())
     }
