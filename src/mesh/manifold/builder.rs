@@ -8,11 +8,18 @@ use super::winding::WindingForest;
 use crate::mesh::geom::{fold_ok, point, triangle_quality};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 
-/// The faces on one edge (at most two are ever accepted).
+/// The faces on one edge (at most two are ever accepted; `u32::MAX`: none yet), in 8 bytes:
+/// the edge table is looked up for every edge of every face offered.
 #[derive(Clone, Copy)]
 struct EdgeSlot {
-    n: u8,
     f: [u32; 2],
+}
+
+impl EdgeSlot {
+    /// Faces on the edge.
+    fn n(&self) -> u8 {
+        (self.f[0] != u32::MAX) as u8 + (self.f[1] != u32::MAX) as u8
+    }
 }
 
 /// Which fans a new face may create.
@@ -46,6 +53,7 @@ fn third(f: [u32; 3], x: u32, y: u32) -> u32 {
     f[0] ^ f[1] ^ f[2] ^ x ^ y
 }
 
+#[derive(Clone)]
 pub(super) struct Builder<'a> {
     verts: &'a [[f64; 3]],
     pub(super) faces: Vec<[u32; 3]>,
@@ -142,12 +150,15 @@ impl<'a> Builder<'a> {
         }
         let es = [(a, b, c), (b, c, a), (c, a, b)];
         let mut cnt = [0u8; 3];
+        // the face on each edge that has one (looked up once)
+        let mut on_edge = [u32::MAX; 3];
         for (i, &(x, y, z)) in es.iter().enumerate() {
             if let Some(s) = self.edges.get(&ekey(x, y)) {
-                if s.n >= 2 {
+                let n = s.n();
+                if n >= 2 {
                     return Err(Refusal::Edge);
                 }
-                if s.n == 1 {
+                if n == 1 {
                     let w = third(self.faces[s.f[0] as usize], x, y);
                     if w == z {
                         return Err(Refusal::Duplicate);
@@ -165,7 +176,8 @@ impl<'a> Builder<'a> {
                         }
                     }
                 }
-                cnt[i] = s.n;
+                cnt[i] = n;
+                on_edge[i] = s.f[0];
             }
         }
         // orientation: the new face must traverse each shared edge opposite to its neighbour
@@ -175,9 +187,7 @@ impl<'a> Builder<'a> {
             if cnt[i] != 1 {
                 continue;
             }
-            let Some(g) = self.edges.get(&ekey(x, y)).map(|s| s.f[0]) else {
-                continue;
-            };
+            let g = on_edge[i];
             let (root, pg) = self.winding.find(g);
             let s_fwd = has_directed(self.faces[g as usize], x, y) ^ pg;
             let d = has_directed(tri, x, y);
@@ -229,12 +239,11 @@ impl<'a> Builder<'a> {
         self.winding
             .push(&joins[..nj], fb.map_or(0, |b| 1 + b as u8));
         for &(x, y, _) in &es {
-            let s = self.edges.entry(ekey(x, y)).or_insert(EdgeSlot {
-                n: 0,
-                f: [u32::MAX; 2],
-            });
-            s.f[s.n as usize] = fid;
-            s.n += 1;
+            let s = self
+                .edges
+                .entry(ekey(x, y))
+                .or_insert(EdgeSlot { f: [u32::MAX; 2] });
+            s.f[s.n() as usize] = fid;
         }
         Ok(())
     }
