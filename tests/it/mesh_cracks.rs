@@ -328,14 +328,35 @@ fn tiled_sphere_of(
     (rt, ts)
 }
 
+/// The shipped model decoding as the contract's first rule did: the two rows that best fit
+/// the predicted sphere, with no emptiness test. Its triangles disagree more between
+/// neighbouring points, which leaves the cracks that the erosion rounds exist for.
+fn first_rule_detector() -> CpuDetector {
+    let mut model = circmesh::model::shipped::shipped_model().unwrap();
+    model.config.decode.candidates = 2;
+    model.config.decode.centre_tol = 1e3;
+    model.config.decode.empty_margin = 0.999;
+    CpuDetector::new(model)
+}
+
 /// [`tiled_sphere_of`] with the mesh.
 fn tiled_sphere_mesh(
     opts: &MeshOptions,
     n: usize,
     tile_points: usize,
 ) -> (Mesh, circmesh::mesh::MeshReport, circmesh::TiledSummary) {
-    use circmesh::{mesh_tiled, TileOptions};
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    tiled_sphere_mesh_by(&det, opts, n, tile_points)
+}
+
+/// [`tiled_sphere_mesh`] with another detector.
+fn tiled_sphere_mesh_by(
+    det: &CpuDetector,
+    opts: &MeshOptions,
+    n: usize,
+    tile_points: usize,
+) -> (Mesh, circmesh::mesh::MeshReport, circmesh::TiledSummary) {
+    use circmesh::{mesh_tiled, TileOptions};
     let cloud = sphere_white_noise(n, 21);
     let dir = tempfile::tempdir().unwrap();
     let topts = TileOptions {
@@ -343,7 +364,7 @@ fn tiled_sphere_mesh(
         stream_dir: Some(dir.path().join("tiles")),
         ..Default::default()
     };
-    let (tiled, ts) = mesh_tiled(&cloud, &det, opts, &topts, &Progress::hidden()).unwrap();
+    let (tiled, ts) = mesh_tiled(&cloud, det, opts, &topts, &Progress::hidden()).unwrap();
     assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
     let rt = assert_manifold("tiled", &tiled);
     assert_eq!(ts.mesh.report, rt);
@@ -377,13 +398,15 @@ fn tiled_sphere_mesh(
 /// own new faces are removed and the region meshed again. A triangle removed and meshed
 /// again winds with its new neighbours, so windings tied across tiles are never contradicted
 /// (`tiled_sphere_of` asserts no conflict and no inconsistent edge: this sphere in eight
-/// tiles left 8 inconsistent edges when such a triangle kept its old winding).
+/// tiles left 8 inconsistent edges when such a triangle kept its old winding). The shipped
+/// decoding leaves this sphere no crack worth eroding, so the detector decodes as the first
+/// rule did.
 #[test]
 fn tiles_erode_cracks_and_keep_windings() {
-    let (rep, ts) = tiled_sphere_of(&v1_options(true), 12_000, 2400);
+    let (_, rep, ts) = tiled_sphere_mesh_by(&first_rule_detector(), &v1_options(true), 8_000, 1000);
     let c = &ts.tiling.complete;
     eprintln!(
-        "white-noise sphere 12k, {} tiles: eroded {}, boundary edges {}",
+        "white-noise sphere 8k, {} tiles: eroded {}, boundary edges {}",
         ts.tiling.tiles, c.eroded_faces, rep.boundary_edges
     );
     assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
