@@ -284,7 +284,7 @@ const CACHE_MAX_K: usize = 64;
 /// The circumcentres and emptiness of the row pairs `(u, v)` (ordered, as ranked) of one patch,
 /// computed at most once each; stamped per patch so that starting the next one costs nothing.
 #[derive(Default)]
-pub struct PairCache {
+struct PairCache {
     patch: Option<usize>,
     k: usize,
     stamp: u32,

@@ -33,6 +33,18 @@ fn synthetic(k: usize) -> Vec<[f64; 3]> {
     rows
 }
 
+/// The contract's anchor grid (720 cells).
+fn grid() -> AnchorGrid {
+    AnchorGrid {
+        n_rho: 10,
+        n_theta: 12,
+        n_phi: 6,
+        d_rho: 0.02,
+        d_theta: PI / 6.0,
+        d_phi: PI / 6.0,
+    }
+}
+
 /// The rule used by the shipped models (the contract's defaults).
 fn rule() -> DecodeRule {
     DecodeRule {
@@ -174,14 +186,7 @@ fn decode_patch_maps_rows_to_point_indices() {
 
 #[test]
 fn anchor_roundtrip_of_a_circumcentre() {
-    let grid = AnchorGrid {
-        n_rho: 10,
-        n_theta: 12,
-        n_phi: 6,
-        d_rho: 0.02,
-        d_theta: PI / 6.0,
-        d_phi: PI / 6.0,
-    };
+    let grid = grid();
     let rows = synthetic(50);
     let (u, v) = empty_pairs(&rows)[2];
     let c = circumcentre(rows[u], rows[v]);
@@ -199,14 +204,7 @@ fn a_batch_decodes_as_its_centres_do_one_by_one() {
     // decode_detections reuses pair circumcentres and emptiness across a patch's centres; the
     // triangles must be those of decoding each centre alone.
     use circmesh::detect::{Detections, Selected};
-    let grid = AnchorGrid {
-        n_rho: 10,
-        n_theta: 12,
-        n_phi: 6,
-        d_rho: 0.02,
-        d_theta: PI / 6.0,
-        d_phi: PI / 6.0,
-    };
+    let grid = grid();
     let k = 50;
     let (mut rows, mut idx, mut centre) = (Vec::new(), Vec::new(), Vec::new());
     for p in 0..4u32 {

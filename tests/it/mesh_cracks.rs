@@ -312,6 +312,22 @@ fn misoriented(mesh: &Mesh) -> usize {
     outward.min(mesh.faces.len() - outward)
 }
 
+/// Issue 12's seam bar: the tiled mesh has at most 0.1 % of the edges more boundary edges
+/// than the in-memory one.
+fn assert_seams_within_bar(
+    label: &str,
+    tiled: &circmesh::mesh::MeshReport,
+    whole: &circmesh::mesh::MeshReport,
+) {
+    let margin = (whole.edges / 1000).max(1);
+    assert!(
+        tiled.boundary_edges <= whole.boundary_edges + margin,
+        "{label}: tiled {} vs in memory {} (+{margin} allowed)",
+        tiled.boundary_edges,
+        whole.boundary_edges
+    );
+}
+
 fn tiled_sphere(opts: &MeshOptions) -> (circmesh::mesh::MeshReport, usize) {
     let (rep, ts) = tiled_sphere_of(opts, 4000, 800);
     (rep, ts.tiling.tiles)
@@ -465,13 +481,7 @@ fn tiled_white_noise_sphere_matches_in_memory() {
         ts.tiling.tiles, rw.boundary_edges, rt.boundary_edges
     );
     assert!(rt.boundary_edges < before, "{:?}", ts.tiling.seam);
-    let margin = (rw.edges / 1000).max(1);
-    assert!(
-        rt.boundary_edges <= rw.boundary_edges + margin,
-        "tiled {} vs in memory {} (+{margin} allowed)",
-        rt.boundary_edges,
-        rw.boundary_edges
-    );
+    assert_seams_within_bar("white-noise sphere", &rt, &rw);
 }
 
 /// Issue 12, seams, where the tiles twisted the windings: the white-noise spheres of 8,000
@@ -501,12 +511,6 @@ fn tiled_white_noise_spheres_are_wound_one_way_and_match_in_memory() {
             "{n}: {wrong} of {} faces wound the other way (in memory {wrong_whole})",
             rt.faces
         );
-        let margin = (rw.edges / 1000).max(1);
-        assert!(
-            rt.boundary_edges <= rw.boundary_edges + margin,
-            "{n}: tiled {} vs in memory {} (+{margin} allowed)",
-            rt.boundary_edges,
-            rw.boundary_edges
-        );
+        assert_seams_within_bar(&format!("{n}"), &rt, &rw);
     }
 }

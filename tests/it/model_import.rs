@@ -289,3 +289,42 @@ fn corrupted_bytes_never_panic() {
         }
     }
 }
+
+/// The decoding fields: a file written before them (only `fit_tol`, as the shipped v1) loads
+/// with the contract's defaults; values outside their ranges are refused with one line.
+#[test]
+fn decode_fields_default_and_are_checked() {
+    let mut p = proto();
+    set_config(&mut p, |v| {
+        v["decode"] = serde_json::json!({"fit_tol": 0.2})
+    });
+    let d = Model::from_proto(&p, "m.onnx").unwrap().config.decode;
+    assert_eq!((d.candidates, d.centre_tol, d.empty_margin), (6, 0.8, 0.02));
+    for (field, value, words) in [
+        (
+            "candidates",
+            serde_json::json!(1),
+            "decode.candidates = 1 not in 2..=8",
+        ),
+        (
+            "candidates",
+            serde_json::json!(9),
+            "decode.candidates = 9 not in 2..=8",
+        ),
+        (
+            "centre_tol",
+            serde_json::json!(-0.5),
+            "decode.centre_tol = -0.5 invalid",
+        ),
+        (
+            "empty_margin",
+            serde_json::json!(1.0),
+            "decode.empty_margin = 1 not in [0, 1)",
+        ),
+    ] {
+        let mut p = proto();
+        set_config(&mut p, |v| v["decode"][field] = value);
+        let msg = refuse(&p);
+        assert!(msg.contains(words), "{msg}");
+    }
+}
