@@ -288,11 +288,19 @@ struct PairCache {
     patch: Option<usize>,
     k: usize,
     stamp: u32,
-    /// Per pair `u * k + v`: the stamp of the patch it was computed for.
+    /// Per pair `u * k + v`: the stamp of the patch its entry belongs to.
     seen: Vec<u32>,
-    cc: Vec<Option<[f64; 3]>>,
-    /// For the stamp in `seen`: 3 nothing computed, 0 circumcentre only, 1 empty, 2 not empty.
-    empty: Vec<u8>,
+    entry: Vec<PairEntry>,
+}
+
+/// What is known of one pair of the current patch.
+#[derive(Clone, Copy)]
+enum PairEntry {
+    Unknown,
+    /// The circumcentre (`None`: degenerate), emptiness not tested yet.
+    Centre(Option<[f64; 3]>),
+    /// The circumcentre and whether its circumsphere is empty.
+    Tested([f64; 3], bool),
 }
 
 impl PairCache {
@@ -309,8 +317,7 @@ impl PairCache {
         if self.k != k {
             self.k = k;
             self.seen = vec![0; k * k];
-            self.cc = vec![None; k * k];
-            self.empty = vec![0; k * k];
+            self.entry = vec![PairEntry::Unknown; k * k];
             self.stamp = 0;
         }
         self.stamp = self.stamp.wrapping_add(1);
@@ -320,28 +327,32 @@ impl PairCache {
         }
     }
 
-    fn slot(&mut self, u: usize, v: usize) -> Option<usize> {
+    /// The entry of pair `(u, v)` for the current patch, or `None` when nothing is cached.
+    fn slot(&mut self, u: usize, v: usize) -> Option<&mut PairEntry> {
         if self.k == 0 || self.patch.is_none() {
             return None;
         }
         let at = u * self.k + v;
         if self.seen[at] != self.stamp {
             self.seen[at] = self.stamp;
-            self.cc[at] = None;
-            self.empty[at] = 3; // circumcentre not computed yet
+            self.entry[at] = PairEntry::Unknown;
         }
-        Some(at)
+        Some(&mut self.entry[at])
     }
 
     fn circumcentre(&mut self, rows: &[[f64; 3]], u: usize, v: usize) -> Option<[f64; 3]> {
-        let Some(at) = self.slot(u, v) else {
+        let Some(entry) = self.slot(u, v) else {
             return circumcentre_at_origin(rows[u], rows[v]);
         };
-        if self.empty[at] == 3 {
-            self.cc[at] = circumcentre_at_origin(rows[u], rows[v]);
-            self.empty[at] = 0;
+        match *entry {
+            PairEntry::Unknown => {
+                let cc = circumcentre_at_origin(rows[u], rows[v]);
+                *entry = PairEntry::Centre(cc);
+                cc
+            }
+            PairEntry::Centre(cc) => cc,
+            PairEntry::Tested(cc, _) => Some(cc),
         }
-        self.cc[at]
     }
 
     fn is_empty(
@@ -352,17 +363,14 @@ impl PairCache {
         u: usize,
         v: usize,
     ) -> bool {
-        // Only called after `circumcentre` for the same pair, so the slot is current.
-        let Some(at) = self.slot(u, v) else {
+        let Some(entry) = self.slot(u, v) else {
             return circumsphere_is_empty(rows, cc, margin, u, v);
         };
-        if self.empty[at] == 0 {
-            self.empty[at] = if circumsphere_is_empty(rows, cc, margin, u, v) {
-                1
-            } else {
-                2
-            };
+        if let PairEntry::Tested(_, empty) = *entry {
+            return empty;
         }
-        self.empty[at] == 1
+        let empty = circumsphere_is_empty(rows, cc, margin, u, v);
+        *entry = PairEntry::Tested(cc, empty);
+        empty
     }
 }
