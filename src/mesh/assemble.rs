@@ -22,6 +22,9 @@ pub struct AssembleOptions {
     /// Minimum opening angle (degrees) between two faces sharing an edge; smaller ones are
     /// folds ("flaps") and are refused, both in selection and in hole filling. 0 disables.
     pub min_dihedral_deg: f64,
+    /// Faces opening sharper than this (degrees) against their neighbours are selected only
+    /// after the smoother ones, joins among them by vote (see `manifold`). 0 disables.
+    pub defer_dihedral_deg: f64,
     /// Candidates with radius ratio below this are dropped (degenerate ones always are).
     pub min_quality: f64,
     /// Join the fans of pinched vertices with small triangles (see `manifold`).
@@ -40,11 +43,25 @@ impl Default for AssembleOptions {
         Self {
             max_hole: HoleOptions::DEFAULT_MAX_HOLE,
             min_dihedral_deg: ManifoldOptions::DEFAULT_MIN_DIHEDRAL_DEG,
+            defer_dihedral_deg: ManifoldOptions::DEFAULT_DEFER_DIHEDRAL_DEG,
             min_quality: ManifoldOptions::DEFAULT_MIN_QUALITY,
             repair_pinches: true,
             orient_outward: true,
             confident_threshold: None,
             complete: CompleteOptions::default(),
+        }
+    }
+}
+
+impl AssembleOptions {
+    /// The selection's options (every stage that selects faces uses these).
+    pub fn manifold_options(&self) -> ManifoldOptions {
+        ManifoldOptions {
+            min_dihedral_deg: self.min_dihedral_deg,
+            defer_dihedral_deg: self.defer_dihedral_deg,
+            min_quality: self.min_quality,
+            repair_pinches: self.repair_pinches,
+            ..Default::default()
         }
     }
 }
@@ -184,12 +201,7 @@ pub fn assemble(
         candidates.len() - candidates.iter().filter(|c| distinct(c.tri)).count();
     stats.soup_triangles = soup.len() + low.as_ref().map_or(0, |l| l.len());
     let t1 = Instant::now();
-    let mopts = ManifoldOptions {
-        min_dihedral_deg: opts.min_dihedral_deg,
-        min_quality: opts.min_quality,
-        repair_pinches: opts.repair_pinches,
-        ..Default::default()
-    };
+    let mopts = opts.manifold_options();
     let (mut faces, mstats) = select_manifold(vertices, &soup, &mopts);
     drop(soup);
     stats.manifold = mstats;

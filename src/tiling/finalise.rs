@@ -207,9 +207,7 @@ fn select(
     let a = &eo.assemble;
     let mopts = ManifoldOptions {
         min_dihedral_deg: a.min_dihedral_deg.max(TILE_MIN_DIHEDRAL_DEG),
-        min_quality: a.min_quality,
-        repair_pinches: a.repair_pinches,
-        ..Default::default()
+        ..a.manifold_options()
     };
     let frozen: Vec<bool> = local.complete.iter().map(|&c| !c).collect();
     let mut fixed = local.fixed.clone();
@@ -315,12 +313,7 @@ fn complete_owned(
     if local.low.is_empty() && !c.proposals && !c.close_cracks {
         return;
     }
-    let mopts = ManifoldOptions {
-        min_dihedral_deg: a.min_dihedral_deg,
-        min_quality: a.min_quality,
-        repair_pinches: a.repair_pinches,
-        ..Default::default()
-    };
+    let mopts = a.manifold_options();
     let lv = &local.coords;
     let plan = ctx.plan;
     let owned = |t: [u32; 3]| -> bool {

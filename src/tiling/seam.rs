@@ -34,7 +34,7 @@ use crate::mesh::complete::{GEOMETRIC, HOLE_FILLING};
 use crate::mesh::cracks::fill_crack_holes;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
-use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, ManifoldOptions};
+use crate::mesh::{fill_holes_where, FaceSources, HoleOptions};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
 use std::collections::BTreeMap;
@@ -347,12 +347,7 @@ impl Batch<'_, '_> {
         };
         let a = &self.eo.assemble;
         let c = &a.complete;
-        let mopts = ManifoldOptions {
-            min_dihedral_deg: a.min_dihedral_deg,
-            min_quality: a.min_quality,
-            repair_pinches: a.repair_pinches,
-            ..Default::default()
-        };
+        let mopts = a.manifold_options();
         let index = PointIndex::new(coords);
         let mut work = given.clone();
         let mut cs = CompleteStats::default();

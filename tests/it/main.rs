@@ -34,6 +34,7 @@ mod mesh_orient;
 mod mesh_perf;
 mod mesh_props;
 mod mesh_real;
+mod mesh_windings;
 mod metrics_eval;
 mod model_import;
 mod output_targets;

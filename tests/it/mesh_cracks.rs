@@ -415,11 +415,13 @@ fn tiled_sphere_mesh_by(
 /// again winds with its new neighbours, so windings tied across tiles are never contradicted
 /// (`tiled_sphere_of` asserts no conflict and no inconsistent edge: this sphere in eight
 /// tiles left 8 inconsistent edges when such a triangle kept its old winding). The shipped
-/// decoding leaves this sphere no crack worth eroding, so the detector decodes as the first
-/// rule did.
+/// decoding and the vote on joins through folds leave this sphere no crack worth eroding, so
+/// the detector decodes as the first rule did and the selection joins components at once.
 #[test]
 fn tiles_erode_cracks_and_keep_windings() {
-    let (_, rep, ts) = tiled_sphere_mesh_by(&first_rule_detector(), &v1_options(true), 8_000, 1000);
+    let mut opts = v1_options(true);
+    opts.assemble.defer_dihedral_deg = 0.0;
+    let (_, rep, ts) = tiled_sphere_mesh_by(&first_rule_detector(), &opts, 8_000, 1000);
     let c = &ts.tiling.complete;
     eprintln!(
         "white-noise sphere 8k, {} tiles: eroded {}, boundary edges {}",

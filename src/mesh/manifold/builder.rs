@@ -5,7 +5,7 @@
 
 use super::fans::VertexFans;
 use super::winding::WindingForest;
-use crate::mesh::geom::{fold_ok, point, triangle_quality};
+use crate::mesh::geom::{fold_ok, opening_cos, point, triangle_quality};
 use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
 
 /// The faces on one edge (at most two are ever accepted; `u32::MAX`: none yet), in 8 bytes:
@@ -38,10 +38,15 @@ pub(super) enum Mode {
 pub(super) enum Refusal {
     Edge,
     Orientation,
+    /// Folds sharper than `cos_defer` against an accepted neighbour: offered again later.
+    Defer,
     Duplicate,
     Fold,
     Vertex,
 }
+
+/// Two orientation components (smaller root first) and the relative parity a face gives them.
+pub(super) type JoinParity = (u32, u32, bool);
 
 #[inline]
 fn has_directed(t: [u32; 3], x: u32, y: u32) -> bool {
@@ -62,6 +67,10 @@ pub(super) struct Builder<'a> {
     edges: FxMap<u64, EdgeSlot>,
     pub(super) fans: Vec<VertexFans>,
     cos_fold: Option<f64>,
+    /// A face whose opening angle against an accepted neighbour is sharper than this is
+    /// refused with [`Refusal::Defer`], to be offered after the smoother ones (see
+    /// `deferred`); `None`: no such rule.
+    pub(super) cos_defer: Option<f64>,
     winding: WindingForest,
     /// Most votes among the faces at each vertex (drives the second-fan rule).
     vmax: Vec<u8>,
@@ -83,6 +92,7 @@ impl<'a> Builder<'a> {
             edges: fx_map_with_capacity(cap * 2 + 16),
             fans: vec![VertexFans::default(); verts.len()],
             cos_fold,
+            cos_defer: None,
             winding: WindingForest::with_capacity(cap),
             vmax: vec![0; verts.len()],
             is_fixed: Vec::with_capacity(cap),
@@ -152,6 +162,8 @@ impl<'a> Builder<'a> {
         let mut cnt = [0u8; 3];
         // the face on each edge that has one (looked up once)
         let mut on_edge = [u32::MAX; 3];
+        // cosine of the sharpest opening angle against a neighbour (for `cos_defer`)
+        let mut sharpest = f64::NEG_INFINITY;
         for (i, &(x, y, z)) in es.iter().enumerate() {
             if let Some(s) = self.edges.get(&ekey(x, y)) {
                 let n = s.n();
@@ -165,14 +177,12 @@ impl<'a> Builder<'a> {
                     }
                     if mode != Mode::Force {
                         let p = self.verts;
-                        if !fold_ok(
-                            self.cos_fold,
-                            point(p, x),
-                            point(p, y),
-                            point(p, w),
-                            point(p, z),
-                        ) {
+                        let (px, py, pw, pz) = (point(p, x), point(p, y), point(p, w), point(p, z));
+                        if !fold_ok(self.cos_fold, px, py, pw, pz) {
                             return Err(Refusal::Fold);
+                        }
+                        if self.cos_defer.is_some() {
+                            sharpest = sharpest.max(opening_cos(px, py, pw, pz));
                         }
                     }
                 }
@@ -200,6 +210,11 @@ impl<'a> Builder<'a> {
             }
             joins[nj] = (root, q);
             nj += 1;
+        }
+        if let Some(lim) = self.cos_defer {
+            if sharpest > lim {
+                return Err(Refusal::Defer);
+            }
         }
         // fixed faces: the parity of every fixed face of the merged component to its root
         // must agree (their windings cannot change)
@@ -246,6 +261,35 @@ impl<'a> Builder<'a> {
             s.f[s.n() as usize] = fid;
         }
         Ok(())
+    }
+
+    /// The two orientation components `tri` would join through its shared edges (smaller root
+    /// first) and the relative parity it would give them; `None` when it joins fewer than two
+    /// or an edge of it is full.
+    pub(super) fn join_parity(&mut self, tri: [u32; 3]) -> Option<JoinParity> {
+        let [a, b, c] = tri;
+        let mut first: Option<(u32, bool)> = None;
+        for (x, y) in [(a, b), (b, c), (c, a)] {
+            let Some(s) = self.edges.get(&ekey(x, y)) else {
+                continue;
+            };
+            if s.n() != 1 {
+                return None;
+            }
+            let g = s.f[0];
+            let (root, pg) = self.winding.find(g);
+            // as in `try_add_fixed`: parity of the new face to the root through this edge
+            let q = has_directed(tri, x, y) ^ !(has_directed(self.faces[g as usize], x, y) ^ pg);
+            match first {
+                None => first = Some((root, q)),
+                Some((r0, q0)) if r0 != root => {
+                    let (lo, hi) = if r0 < root { (r0, root) } else { (root, r0) };
+                    return Some((lo, hi, q0 ^ q));
+                }
+                Some(_) => {}
+            }
+        }
+        None
     }
 
     /// Unites the orientation components of the fixed faces of each group (the first faces of

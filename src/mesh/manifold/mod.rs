@@ -10,7 +10,10 @@
 //!    confirmed surface). Each accepted face also joins an orientation union-find (with
 //!    parity): a triangle whose neighbours demand contradictory windings inside one component
 //!    would make the surface non-orientable (a twist) and is refused, so the output is
-//!    orientable and comes out consistently wound.
+//!    orientable and comes out consistently wound. A triangle that folds sharply against an
+//!    accepted neighbour (opening angle below `defer_dihedral_deg`) waits until every smoother
+//!    one was offered; joins of orientation components among the waiting ones are decided by
+//!    vote (`deferred`: a fold accepted first would wind everything grown from it inwards).
 //! 2. *Pinch repair*: a vertex left with several fans gets small triangles joining the end of
 //!    one fan to the end of another (the common case: one missing face between two fans).
 //! 3. *Resolution*: at each vertex still holding several fans, the faces of all but the
@@ -22,10 +25,12 @@
 //! Everything is O(F log F) with hash maps keyed by edges.
 //!
 //! Layout: `builder` holds the incremental state and the acceptance rules of steps 1, 2 and
-//! 4, `fans` the per-vertex fan bookkeeping, `winding` the orientation union-find, `resolve`
-//! the whole-mesh repair of step 3; this file runs the steps in order.
+//! 4, `deferred` the second offer of the sharp folds, `fans` the per-vertex fan bookkeeping,
+//! `winding` the orientation union-find, `resolve` the whole-mesh repair of step 3; this file
+//! runs the steps in order.
 
 mod builder;
+mod deferred;
 mod fans;
 mod resolve;
 mod winding;
@@ -53,12 +58,19 @@ pub struct ManifoldOptions {
     pub pinch_min_quality: f64,
     /// Offer the rejected triangles again after resolution (strict mode).
     pub refill: bool,
+    /// A triangle whose opening angle against an accepted neighbour is below this (degrees)
+    /// is deferred until the smoother ones were offered; deferred triangles that join two
+    /// orientation components are decided by vote (see `deferred`). 0 disables.
+    pub defer_dihedral_deg: f64,
 }
 
 impl ManifoldOptions {
     /// Smallest opening angle accepted by default between faces sharing an edge, in the
     /// selection, hole filling and assembly.
     pub const DEFAULT_MIN_DIHEDRAL_DEG: f64 = 20.0;
+    /// Sharpest opening angle the selection accepts before the smoother faces were offered
+    /// (bench/results/cracks.md, "Smooth faces first").
+    pub const DEFAULT_DEFER_DIHEDRAL_DEG: f64 = 120.0;
     /// Default radius-ratio floor of the candidates: 0 keeps every non-degenerate one.
     pub const DEFAULT_MIN_QUALITY: f64 = 0.0;
     /// Default radius-ratio floor of a pinch-repair triangle.
@@ -73,6 +85,7 @@ impl Default for ManifoldOptions {
             repair_pinches: true,
             pinch_min_quality: Self::DEFAULT_PINCH_MIN_QUALITY,
             refill: true,
+            defer_dihedral_deg: Self::DEFAULT_DEFER_DIHEDRAL_DEG,
         }
     }
 }
@@ -89,6 +102,10 @@ pub struct ManifoldStats {
     pub refused_fold: usize,
     /// Refused because the surface would become non-orientable (a twist).
     pub refused_orientation: usize,
+    /// Faces the greedy pass deferred (sharp folds against their neighbours), and how many of
+    /// them were accepted afterwards (counted in `accepted_greedy` too).
+    pub deferred: usize,
+    pub deferred_accepted: usize,
     pub pinch_faces: usize,
     /// Faces removed to make every vertex a single fan.
     pub removed_nonmanifold: usize,
@@ -257,6 +274,9 @@ fn select_core(
     if let Some(g) = groups {
         b.join_groups(&fixed_of, g);
     }
+    let cos_defer = cos_limit_from_deg(opts.defer_dihedral_deg);
+    b.cos_defer = cos_defer;
+    let mut deferred: Vec<u32> = Vec::new();
     for (r, &i) in order.iter().enumerate() {
         let t = &tris[i as usize];
         match b.try_add(t.key, r as u32, t.votes, Mode::Lenient) {
@@ -265,8 +285,13 @@ fn select_core(
             Err(Refusal::Fold) => stats.refused_fold += 1,
             Err(Refusal::Vertex) => stats.refused_vertex += 1,
             Err(Refusal::Orientation) => stats.refused_orientation += 1,
+            Err(Refusal::Defer) => deferred.push(r as u32),
         }
     }
+    stats.deferred = deferred.len();
+    stats.deferred_accepted =
+        deferred::offer_deferred(&mut b, deferred, &order, tris, Mode::Lenient);
+    stats.accepted_greedy += stats.deferred_accepted;
     if opts.repair_pinches {
         stats.pinch_faces = b.repair_pinches(opts.pinch_min_quality);
     }
@@ -300,6 +325,7 @@ fn select_core(
                 (b2, 0)
             }
         };
+        b2.cos_defer = cos_defer;
         for (f, t) in faces.iter().enumerate().skip(from) {
             if alive[f]
                 && b2
@@ -317,12 +343,20 @@ fn select_core(
             b2.join_groups(&fixed_of2, g);
         }
         if opts.refill {
+            let mut deferred: Vec<u32> = Vec::new();
             for (r, &i) in order.iter().enumerate() {
                 let t = &tris[i as usize];
-                if !used[r] && b2.try_add(t.key, r as u32, t.votes, Mode::Strict).is_ok() {
-                    stats.refilled += 1;
+                if used[r] {
+                    continue;
+                }
+                match b2.try_add(t.key, r as u32, t.votes, Mode::Strict) {
+                    Ok(()) => stats.refilled += 1,
+                    Err(Refusal::Defer) => deferred.push(r as u32),
+                    Err(_) => {}
                 }
             }
+            stats.refilled +=
+                deferred::offer_deferred(&mut b2, deferred, &order, tris, Mode::Strict);
         }
         labelled_faces(&mut b2, &fixed_of2, &mut out);
     } else {
