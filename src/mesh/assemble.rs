@@ -10,6 +10,7 @@ use super::holes::{fill_holes, HoleOptions, HoleStats};
 use super::manifold::{enforce_manifold, select_manifold, ManifoldOptions, ManifoldStats};
 use super::orient::{orient_faces, OrientStats};
 use super::proposals::PointIndex;
+use super::reopen::{reopen_holes, Part};
 use super::soup::TriangleSoup;
 use super::{Candidate, Mesh};
 use std::time::Instant;
@@ -258,6 +259,13 @@ pub fn assemble(
         stats.crack_holes = fill_crack_holes(vertices, &mut faces, index, &hopts, crack, None, all);
     }
     tags.resize(faces.len(), HOLE_FILLING);
+    if let (true, Some(index)) = (c.proposals && hopts.max_hole >= 3, &index) {
+        let (st, holes) = (&mut stats.complete, &mut stats.holes);
+        let part = Part::default();
+        reopen_holes(
+            vertices, &mut faces, &mut tags, index, c, &mopts, &hopts, st, holes, part, None,
+        );
+    }
     let t3 = Instant::now();
     stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);
     let t4 = Instant::now();

@@ -83,6 +83,9 @@ pub struct CompleteOptions {
     /// Most rounds of removing the faces around cracks whose sides overlap and meshing the
     /// region again (kept only when the boundary shrinks).
     pub erode_rounds: usize,
+    /// Most rounds of reopening the short loops hole filling left open (see
+    /// [`super::reopen`]; kept only when the boundary shrinks). 0 disables.
+    pub reopen_rounds: usize,
     pub crack: CrackOptions,
 }
 
@@ -95,6 +98,7 @@ impl Default for CompleteOptions {
             close_cracks: true,
             crack_rounds: 3,
             erode_rounds: 4,
+            reopen_rounds: 2,
             crack: CrackOptions::default(),
         }
     }
@@ -124,6 +128,10 @@ pub struct CompleteStats {
     pub eroded_faces: usize,
     /// Pinch-repair faces of these passes (part of `second_faces` / `geometric_faces`).
     pub pinch_faces: usize,
+    /// Short loops left open by hole filling that were reopened, and the faces removed around
+    /// them (see [`super::reopen`]; counted only where the round was kept).
+    pub reopened_loops: usize,
+    pub reopened_faces: usize,
 }
 
 impl CompleteStats {
@@ -143,6 +151,8 @@ impl CompleteStats {
         self.refused_orientation += o.refused_orientation;
         self.eroded_faces += o.eroded_faces;
         self.pinch_faces += o.pinch_faces;
+        self.reopened_loops += o.reopened_loops;
+        self.reopened_faces += o.reopened_faces;
     }
 
     fn count(&mut self, m: &ManifoldStats) {
@@ -375,9 +385,71 @@ fn erode_cracks(
     }
     let saved = (faces.clone(), tags.clone(), stats.clone(), edges.clone());
     let b0 = edges.boundary_edge_count();
-    let n_before = faces.len();
     let mut marks = marks;
-    let kept: Vec<bool> = (0..faces.len())
+    let saved_marks = marks.as_deref().cloned();
+    let removed = remesh_around(
+        vertices,
+        faces,
+        edges,
+        tags,
+        index,
+        &on_crack,
+        opts,
+        mopts,
+        stats,
+        scope,
+        marks.as_deref_mut(),
+    );
+    let scope = Scope {
+        groups: marks.as_deref().map(|m| m.groups.as_slice()),
+        keep: marks.as_deref().map(|m| m.keep.as_slice()),
+        ..scope
+    };
+    cut_cracks_once(
+        vertices, faces, edges, index, max_hole, opts, mopts, stats, scope,
+    );
+    tags.resize(faces.len(), GEOMETRIC);
+    if edges.boundary_edge_count() < b0 {
+        stats.eroded_faces += removed;
+        true
+    } else {
+        (*faces, *tags, *stats, *edges) = saved;
+        if let (Some(m), Some(s)) = (marks, saved_marks) {
+            *m = s;
+        }
+        false
+    }
+}
+
+/// Marks on the faces given to the completion (see [`Scope::groups`] and [`Scope::keep`]),
+/// carried through the stages that remove faces (crack erosion, `reopen`) as faces come and go.
+#[derive(Debug, Clone, Default)]
+pub struct Marks {
+    pub groups: Vec<u32>,
+    pub keep: Vec<bool>,
+}
+
+/// Removes the faces touching the vertices `on` marks (never those `marks` keeps; a vertex
+/// the removal pinches keeps its largest fan) and meshes the region again with up to
+/// `opts.rounds` rounds of proposals seeded there and at the open points around; `faces`,
+/// `edges`, `tags` (new faces: [`GEOMETRIC`]) and `marks` follow. Returns the faces removed.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn remesh_around(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    on: &[bool],
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    stats: &mut CompleteStats,
+    scope: Scope,
+    mut marks: Option<&mut Marks>,
+) -> usize {
+    let nv = vertices.len();
+    let n_before = faces.len();
+    let kept: Vec<bool> = (0..n_before)
         .map(|f| {
             marks
                 .as_deref()
@@ -389,17 +461,16 @@ fn erode_cracks(
     let mut alive: Vec<bool> = faces
         .iter()
         .zip(&kept)
-        .map(|(t, &k)| k || !t.iter().any(|&v| on_crack[v as usize]))
+        .map(|(t, &k)| k || !t.iter().any(|&v| on[v as usize]))
         .collect();
     // removing faces can pinch a vertex: keep its largest fan (and the faces that must stay)
-    let rank: Vec<u32> = (0..faces.len() as u32).collect();
+    let rank: Vec<u32> = (0..n_before as u32).collect();
     let dead: Vec<[u32; 3]> = faces
         .iter()
         .zip(&alive)
         .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
         .collect();
     super::manifold::enforce_manifold_keep(nv, &dead, &rank, &mut alive, &kept);
-    let saved_marks = marks.as_ref().map(|m| (m.groups.clone(), m.keep.clone()));
     if let Some(m) = marks.as_deref_mut() {
         m.groups.resize(n_before, u32::MAX);
         m.keep.resize(n_before, false);
@@ -409,16 +480,17 @@ fn erode_cracks(
     retain_alive(faces, tags, &alive);
     edges.rebuild(faces);
     let scope = Scope {
-        groups: marks.as_deref().map(|m| m.groups.as_slice()),
-        keep: marks.as_deref().map(|m| m.keep.as_slice()),
+        groups: scope
+            .groups
+            .and(marks.as_deref().map(|m| m.groups.as_slice())),
+        keep: scope.keep.and(marks.as_deref().map(|m| m.keep.as_slice())),
         ..scope
     };
-    let removed = n_before - faces.len();
     let mut seeds: Vec<u32> = Vec::new();
     let mut nb = Vec::new();
     let open = edges.open_vertices(faces);
     for v in 0..nv as u32 {
-        if on_crack[v as usize] {
+        if on[v as usize] {
             seeds.push(v);
             index.nearest_to_vertex(vertices, v, opts.proposal.k + 1, &mut nb);
             seeds.extend(nb.iter().map(|x| x.1).filter(|&w| open[w as usize]));
@@ -447,27 +519,8 @@ fn erode_cracks(
             break;
         }
     }
-    cut_cracks_once(
-        vertices, faces, edges, index, max_hole, opts, mopts, stats, scope,
-    );
     tags.resize(faces.len(), GEOMETRIC);
-    if edges.boundary_edge_count() < b0 {
-        stats.eroded_faces += removed;
-        true
-    } else {
-        (*faces, *tags, *stats, *edges) = saved;
-        if let (Some(m), Some((g, k))) = (marks, saved_marks) {
-            (m.groups, m.keep) = (g, k);
-        }
-        false
-    }
-}
-
-/// A tile's marks on the faces it gives the completion (see [`Scope::groups`] and
-/// [`Scope::keep`]), carried through the erosion rounds as faces come and go.
-struct Marks {
-    groups: Vec<u32>,
-    keep: Vec<bool>,
+    n_before - alive.iter().filter(|&&a| a).count()
 }
 
 /// One round of [`cut_cracks`]; returns (long loops, cracks) measured before it.

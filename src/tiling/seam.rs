@@ -29,12 +29,14 @@ use super::options::EngineOptions;
 use super::plan::{gather, TilePlan};
 use super::seam_boundary::{grow_cells, SeamBatch, SeamBoundary};
 use super::source::TileSource;
+use crate::mesh::complete::Marks;
 use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope};
 use crate::mesh::complete::{GEOMETRIC, HOLE_FILLING};
 use crate::mesh::cracks::fill_crack_holes;
 use crate::mesh::proposals::PointIndex;
+use crate::mesh::reopen::{reopen_holes, Part};
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
-use crate::mesh::{fill_holes_where, FaceSources, HoleOptions};
+use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
 use std::collections::BTreeMap;
@@ -157,7 +159,12 @@ pub(crate) fn seam_pass(
     if !c.proposals && !c.close_cracks {
         return Ok((edits, stats));
     }
-    let (batches, n_boundary) = boundary.batches(plan);
+    let short_max = if c.proposals && c.reopen_rounds > 0 {
+        eo.assemble.max_hole
+    } else {
+        0
+    };
+    let (batches, n_boundary) = boundary.batches(plan, short_max);
     stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();
@@ -350,28 +357,27 @@ impl Batch<'_, '_> {
         let mopts = a.manifold_options();
         let index = PointIndex::new(coords);
         let mut work = given.clone();
+        // the source of each face of `work` (given faces: 0, never recorded)
+        let mut tags = vec![0u8; work.len()];
         let mut cs = CompleteStats::default();
         if c.proposals {
             geometric(
                 coords, &mut work, &index, a.max_hole, c, &mopts, &mut cs, scope,
             );
+            tags.resize(work.len(), GEOMETRIC);
         }
         if c.close_cracks {
-            let mut tags = vec![0u8; work.len()];
             cut_cracks(
                 coords, &mut work, &mut tags, &index, a.max_hole, c, &mopts, &mut cs, scope,
             );
         }
-        let (alive, n_kept) = survivors(&given, &work);
-        let n_staged = work.len();
         let hopts = HoleOptions {
             max_hole: a.max_hole,
             min_dihedral_deg: a.min_dihedral_deg,
             ..Default::default()
         };
         let all_core = |lp: &[u32]| lp.iter().all(|&l| core[l as usize]);
-        let h = fill_holes_where(coords, &mut work, &hopts, all_core);
-        let mut filled = h.filled + h.partially_filled;
+        let mut h = fill_holes_where(coords, &mut work, &hopts, all_core);
         if c.close_cracks {
             let ch = fill_crack_holes(
                 coords,
@@ -382,10 +388,18 @@ impl Batch<'_, '_> {
                 Some(core),
                 all_core,
             );
-            filled += ch.filled + ch.partially_filled;
+            h.filled += ch.filled + ch.partially_filled;
         }
+        tags.resize(work.len(), HOLE_FILLING);
+        if c.proposals {
+            self.reopen(
+                coords, &index, &given, &groups, &keep, &mut work, &mut tags, &mut cs, &mut h,
+                scope,
+            );
+        }
+        let (alive, n_kept) = survivors(&given, &work);
         self.stats.complete.add(&cs);
-        self.stats.filled += filled;
+        self.stats.filled += h.filled + h.partially_filled;
         // the kept faces in their windings, the new ones wound against them
         let mut out: Vec<[u32; 3]> = (0..given.len())
             .filter(|&f| alive[f])
@@ -401,9 +415,85 @@ impl Batch<'_, '_> {
             &gtag,
             &alive,
             &out[n_out..],
-            n_staged - n_kept,
+            &tags[n_kept..],
         );
         Ok(())
+    }
+
+    /// Reopens the short loops left open (`mesh::reopen`) where every face around them belongs
+    /// to one fragment: there the given windings agree, so the faces meshed again can be wound
+    /// with all of them (around faces of several fragments, removing and re-adding faces could
+    /// tie fragments against the windings they are flipped to at the end).
+    #[allow(clippy::too_many_arguments)]
+    fn reopen(
+        &self,
+        coords: &[[f64; 3]],
+        index: &PointIndex,
+        given: &[[u32; 3]],
+        groups: &[u32],
+        keep: &[bool],
+        work: &mut Vec<[u32; 3]>,
+        tags: &mut Vec<u8>,
+        cs: &mut CompleteStats,
+        h: &mut HoleStats,
+        scope: Scope,
+    ) {
+        let a = &self.eo.assemble;
+        let (alive, n_kept) = survivors(given, work);
+        // the marks of the given faces still there, in `work`'s order
+        let mut marks = Marks::default();
+        for f in (0..given.len()).filter(|&f| alive[f]) {
+            marks.groups.push(groups[f]);
+            marks.keep.push(keep[f]);
+        }
+        debug_assert_eq!(marks.groups.len(), n_kept);
+        // per vertex: the one fragment of its faces (u32::MAX: several, or a face of this batch)
+        const MIXED: u32 = u32::MAX - 1;
+        let mut root = vec![u32::MAX; coords.len()];
+        for (f, t) in work.iter().enumerate() {
+            let g = marks.groups.get(f).copied().unwrap_or(MIXED);
+            for &v in t {
+                let r = &mut root[v as usize];
+                *r = if *r == u32::MAX || *r == g { g } else { MIXED };
+            }
+        }
+        let mut nbrs: FxMap<u32, Vec<u32>> = fx_map_with_capacity(64);
+        for t in work.iter() {
+            for &v in t {
+                nbrs.entry(v).or_default().extend_from_slice(t);
+            }
+        }
+        let one_fragment = |lp: &[u32]| {
+            let r0 = root[lp[0] as usize];
+            r0 < MIXED
+                && lp.iter().all(|&v| {
+                    nbrs.get(&v)
+                        .is_some_and(|ws| ws.iter().all(|&w| root[w as usize] == r0))
+                })
+        };
+        let hopts = HoleOptions {
+            max_hole: a.max_hole,
+            min_dihedral_deg: a.min_dihedral_deg,
+            ..Default::default()
+        };
+        // and only faces within one fragment's region are added
+        let within = |t: [u32; 3]| {
+            let r0 = root[t[0] as usize];
+            r0 < MIXED
+                && t.iter().all(|&v| root[v as usize] == r0)
+                && scope.accept.is_none_or(|acc| acc(t))
+        };
+        let part = Part {
+            scope: Scope {
+                accept: Some(&within),
+                ..scope
+            },
+            allow: Some(&one_fragment),
+        };
+        let mopts = a.manifold_options();
+        let c = &a.complete;
+        let m = Some(&mut marks);
+        reopen_holes(coords, work, tags, index, c, &mopts, &hopts, cs, h, part, m);
     }
 
     /// Records the batch's removals and additions in the edits, the fragments and the sources.
@@ -416,7 +506,7 @@ impl Batch<'_, '_> {
         gtag: &[u8],
         alive: &[bool],
         new: &[[u32; 3]],
-        n_geometric: usize,
+        new_tags: &[u8],
     ) {
         let p = |g: u32| vs.coords[vs.local(g).unwrap_or(0) as usize];
         let mut join_faces: Vec<[u32; 3]> = Vec::with_capacity(stored.len() + new.len());
@@ -435,11 +525,7 @@ impl Batch<'_, '_> {
         }
         for (i, l) in new.iter().enumerate() {
             let t = l.map(|l| vs.global[l as usize]);
-            let tag = if i < n_geometric {
-                GEOMETRIC
-            } else {
-                HOLE_FILLING
-            };
+            let tag = new_tags[i];
             let nf = self.frags.add();
             self.frags.add_volume(nf, t.map(p));
             let smallest = t.iter().copied().min().unwrap_or(0);

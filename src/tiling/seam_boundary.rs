@@ -5,7 +5,8 @@
 //! edge of the whole mesh is a boundary edge exactly when one tile alone lists it (an edge used
 //! once in two tiles is a seam the two share; no edge has three faces). Memory is one entry per
 //! seam or boundary edge, not per face. The boundary edges are joined into components (loops);
-//! a component whose vertices lie in two tiles or more is one no tile saw whole. Its vertices'
+//! a component whose vertices lie in two tiles or more is one no tile saw whole (and a short
+//! one within a tile is one its hole filling could not close, to be reopened). Its vertices'
 //! cells, grown by [`SEAM_GROW_CELLS`], are the *core* cells of the pass around it; components
 //! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points.
 
@@ -87,8 +88,9 @@ impl SeamBoundary {
     }
 
     /// The batches of the pass (see the module docs), in a fixed order: components by their
-    /// smallest vertex; and how many boundary edges the whole mesh has.
-    pub fn batches(&mut self, plan: &TilePlan) -> (Vec<SeamBatch>, usize) {
+    /// smallest vertex; and how many boundary edges the whole mesh has. Components within one
+    /// tile are included when they have at most `short_max` vertices (0: none).
+    pub fn batches(&mut self, plan: &TilePlan, short_max: usize) -> (Vec<SeamBatch>, usize) {
         let boundary = self.boundary_edges();
         self.close();
         let coord = |v: u32| -> Option<[f64; 3]> {
@@ -152,7 +154,8 @@ impl SeamBoundary {
                 .collect();
             tiles.sort_unstable();
             tiles.dedup();
-            if tiles.len() < 2 {
+            // within one tile: only short loops its hole filling left (see `mesh::reopen`)
+            if tiles.len() < 2 && comp.len() > short_max {
                 continue;
             }
             let mut cells: Vec<u32> = comp
@@ -242,7 +245,7 @@ mod tests {
         b.add_tile(0, &[[0, 1, 2]], &v);
         b.add_tile(1, &[[1, 3, 2]], &v);
         assert!(!b.boundary_edges().contains(&ekey(1, 2)));
-        let (batches, n) = b.batches(&plan);
+        let (batches, n) = b.batches(&plan, 0);
         assert_eq!(n, 4);
         assert_eq!(batches.len(), 1, "{batches:?}");
         assert_eq!(batches[0].components, 1);
@@ -255,7 +258,7 @@ mod tests {
             .collect();
         let mut b = SeamBoundary::default();
         b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
-        let (batches, n) = b.batches(&plan);
+        let (batches, n) = b.batches(&plan, 0);
         assert_eq!((batches.len(), n), (0, 4));
     }
 

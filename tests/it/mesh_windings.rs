@@ -13,7 +13,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rand::Rng;
 
 /// `n` points uniformly random by area on `m` (white noise, as scanners never give blue noise).
-fn white_noise(m: &OffMesh, n: usize, seed: u64) -> PointCloud {
+pub(crate) fn white_noise(m: &OffMesh, n: usize, seed: u64) -> PointCloud {
     // stored as f32 and sorted, as bench/clouds.py writes its clouds
     let mut points: Vec<[f64; 3]> = sample(m, n, seed)
         .into_iter()

@@ -1,0 +1,144 @@
+//! Holes that hole filling could not close, reopened: the faces around them are removed, the
+//! region is meshed again from its points, and hole filling runs again.
+//!
+//! On noisy and white-noise clouds most of what stays open after hole filling is loops of 3–6
+//! edges whose fill would fold onto a neighbour: the faces around such a hole overlap it (on
+//! white-noise fandisk, 16 loops of 3 edges whose one possible face opens at 0–20° against
+//! every neighbour). No triangulation of the loop alone closes them; removing the faces that
+//! touch the loop and meshing the region again (geometric proposals, then hole filling) can.
+//! The result is kept only when the mesh ends with fewer boundary edges.
+//!
+//! Within a part of the mesh (the tiles' seam pass), [`Part`] says which vertices measure a
+//! loop (`scope.measured`), which triangles may be added and which faces must stay, and which
+//! loops may be reopened at all (`allow`: the seam pass reopens only loops whose faces around
+//! belong to one fragment, since re-meshing across fragments of opposite windings tied them
+//! against their final flips: 1–16 inconsistent edges on the building scan); the orientation
+//! groups and keep marks of the first faces follow the removals ([`Marks`]).
+
+use super::complete::HOLE_FILLING;
+use super::complete::{remesh_around, CompleteOptions, CompleteStats, Marks, Scope};
+use super::edges::FaceEdges;
+use super::holes::{fill_holes_where, loops_from_boundary_edges, HoleOptions, HoleStats};
+use super::manifold::ManifoldOptions;
+use super::proposals::PointIndex;
+
+/// Where [`reopen_holes`] works: the scope, and which short loops it may reopen and fill
+/// (`None`: every one whose vertices `scope.measured` allows).
+#[derive(Clone, Copy, Default)]
+pub struct Part<'a> {
+    pub scope: Scope<'a>,
+    pub allow: Option<&'a LoopFilter<'a>>,
+}
+
+/// Which loops (by their vertices) a stage may work on.
+pub type LoopFilter<'a> = dyn Fn(&[u32]) -> bool + 'a;
+
+/// Reopens the boundary loops of at most `hopts.max_hole` edges still open (see the module
+/// documentation), in up to `opts.reopen_rounds` rounds; each round is kept only when it
+/// leaves fewer boundary edges, and its hole filling is added to `holes`. Faces come and go
+/// in `faces` and `tags` (and `marks`, which must be given when the scope has groups or keep
+/// marks) in step.
+#[allow(clippy::too_many_arguments)]
+pub fn reopen_holes(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    hopts: &HoleOptions,
+    stats: &mut CompleteStats,
+    holes: &mut HoleStats,
+    part: Part,
+    mut marks: Option<&mut Marks>,
+) {
+    let scope = part.scope;
+    if (scope.groups.is_some() || scope.keep.is_some()) && marks.is_none() {
+        return;
+    }
+    for _ in 0..opts.reopen_rounds {
+        let m = marks.as_deref_mut();
+        let once = reopen_once(
+            vertices, faces, tags, index, opts, mopts, hopts, stats, part, m,
+        );
+        let Some(h) = once else {
+            break;
+        };
+        holes.loops += h.loops;
+        holes.filled += h.filled;
+        holes.partially_filled += h.partially_filled;
+        holes.too_large += h.too_large;
+        holes.unfillable += h.unfillable;
+        holes.faces_added += h.faces_added;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn reopen_once(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    tags: &mut Vec<u8>,
+    index: &PointIndex,
+    opts: &CompleteOptions,
+    mopts: &ManifoldOptions,
+    hopts: &HoleOptions,
+    stats: &mut CompleteStats,
+    part: Part,
+    mut marks: Option<&mut Marks>,
+) -> Option<HoleStats> {
+    let scope = part.scope;
+    let measured = |v: u32| {
+        scope
+            .measured
+            .is_none_or(|m| m.get(v as usize) == Some(&true))
+    };
+    let nv = vertices.len();
+    let mut edges = FaceEdges::new(nv, faces);
+    let b0 = edges.boundary_edge_count();
+    let loops = loops_from_boundary_edges(nv, edges.boundary_edges());
+    let mut on_hole = vec![false; nv];
+    let mut n_loops = 0;
+    let short = |l: &&Vec<u32>| {
+        l.len() <= hopts.max_hole
+            && l.iter().all(|&v| measured(v))
+            && part.allow.is_none_or(|a| a(l))
+    };
+    for lp in loops.iter().filter(short) {
+        n_loops += 1;
+        for &v in lp {
+            on_hole[v as usize] = true;
+        }
+    }
+    if n_loops == 0 {
+        return None;
+    }
+    let saved = (faces.clone(), tags.clone(), stats.clone());
+    let saved_marks = marks.as_deref().cloned();
+    let removed = remesh_around(
+        vertices,
+        faces,
+        &mut edges,
+        tags,
+        index,
+        &on_hole,
+        opts,
+        mopts,
+        stats,
+        scope,
+        marks.as_deref_mut(),
+    );
+    let fillable = |lp: &[u32]| lp.iter().all(|&v| measured(v)) && part.allow.is_none_or(|a| a(lp));
+    let h = fill_holes_where(vertices, faces, hopts, fillable);
+    tags.resize(faces.len(), HOLE_FILLING);
+    if FaceEdges::new(nv, faces).boundary_edge_count() < b0 {
+        stats.reopened_loops += n_loops;
+        stats.reopened_faces += removed;
+        Some(h)
+    } else {
+        (*faces, *tags, *stats) = saved;
+        if let (Some(m), Some(s)) = (marks, saved_marks) {
+            *m = s;
+        }
+        None
+    }
+}
