@@ -56,11 +56,17 @@ pub fn reopen_holes(
     if (scope.groups.is_some() || scope.keep.is_some()) && marks.is_none() {
         return;
     }
+    let round = Round {
+        vertices,
+        index,
+        opts,
+        mopts,
+        hopts,
+        part,
+    };
     for _ in 0..opts.reopen_rounds {
         let m = marks.as_deref_mut();
-        let once = reopen_once(
-            vertices, faces, tags, index, opts, mopts, hopts, stats, part, m,
-        );
+        let once = round.run(faces, tags, stats, m);
         let Some(h) = once else {
             break;
         };
@@ -73,72 +79,88 @@ pub fn reopen_holes(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn reopen_once(
-    vertices: &[[f64; 3]],
-    faces: &mut Vec<[u32; 3]>,
-    tags: &mut Vec<u8>,
-    index: &PointIndex,
-    opts: &CompleteOptions,
-    mopts: &ManifoldOptions,
-    hopts: &HoleOptions,
-    stats: &mut CompleteStats,
-    part: Part,
-    mut marks: Option<&mut Marks>,
-) -> Option<HoleStats> {
-    let scope = part.scope;
-    let measured = |v: u32| {
-        scope
-            .measured
-            .is_none_or(|m| m.get(v as usize) == Some(&true))
-    };
-    let nv = vertices.len();
-    let mut edges = FaceEdges::new(nv, faces);
-    let b0 = edges.boundary_edge_count();
-    let loops = loops_from_boundary_edges(nv, edges.boundary_edges());
-    let mut on_hole = vec![false; nv];
-    let mut n_loops = 0;
-    let short = |l: &&Vec<u32>| {
-        l.len() <= hopts.max_hole
-            && l.iter().all(|&v| measured(v))
-            && part.allow.is_none_or(|a| a(l))
-    };
-    for lp in loops.iter().filter(short) {
-        n_loops += 1;
-        for &v in lp {
-            on_hole[v as usize] = true;
+/// What every round of [`reopen_holes`] works with.
+struct Round<'a> {
+    vertices: &'a [[f64; 3]],
+    index: &'a PointIndex,
+    opts: &'a CompleteOptions,
+    mopts: &'a ManifoldOptions,
+    hopts: &'a HoleOptions,
+    part: Part<'a>,
+}
+
+impl Round<'_> {
+    /// One round; `None` when nothing was reopened or the round was undone.
+    fn run(
+        &self,
+        faces: &mut Vec<[u32; 3]>,
+        tags: &mut Vec<u8>,
+        stats: &mut CompleteStats,
+        mut marks: Option<&mut Marks>,
+    ) -> Option<HoleStats> {
+        let Round {
+            vertices,
+            index,
+            opts,
+            mopts,
+            hopts,
+            part,
+        } = *self;
+        let scope = part.scope;
+        let measured = |v: u32| {
+            scope
+                .measured
+                .is_none_or(|m| m.get(v as usize) == Some(&true))
+        };
+        let nv = vertices.len();
+        let mut edges = FaceEdges::new(nv, faces);
+        let b0 = edges.boundary_edge_count();
+        let loops = loops_from_boundary_edges(nv, edges.boundary_edges());
+        let mut on_hole = vec![false; nv];
+        let mut n_loops = 0;
+        let short = |l: &&Vec<u32>| {
+            l.len() <= hopts.max_hole
+                && l.iter().all(|&v| measured(v))
+                && part.allow.is_none_or(|a| a(l))
+        };
+        for lp in loops.iter().filter(short) {
+            n_loops += 1;
+            for &v in lp {
+                on_hole[v as usize] = true;
+            }
         }
-    }
-    if n_loops == 0 {
-        return None;
-    }
-    let saved = (faces.clone(), tags.clone(), stats.clone());
-    let saved_marks = marks.as_deref().cloned();
-    let removed = remesh_around(
-        vertices,
-        faces,
-        &mut edges,
-        tags,
-        index,
-        &on_hole,
-        opts,
-        mopts,
-        stats,
-        scope,
-        marks.as_deref_mut(),
-    );
-    let fillable = |lp: &[u32]| lp.iter().all(|&v| measured(v)) && part.allow.is_none_or(|a| a(lp));
-    let h = fill_holes_where(vertices, faces, hopts, fillable);
-    tags.resize(faces.len(), HOLE_FILLING);
-    if FaceEdges::new(nv, faces).boundary_edge_count() < b0 {
-        stats.reopened_loops += n_loops;
-        stats.reopened_faces += removed;
-        Some(h)
-    } else {
-        (*faces, *tags, *stats) = saved;
-        if let (Some(m), Some(s)) = (marks, saved_marks) {
-            *m = s;
+        if n_loops == 0 {
+            return None;
         }
-        None
+        let saved = (faces.clone(), tags.clone(), stats.clone());
+        let saved_marks = marks.as_deref().cloned();
+        let removed = remesh_around(
+            vertices,
+            faces,
+            &mut edges,
+            tags,
+            index,
+            &on_hole,
+            opts,
+            mopts,
+            stats,
+            scope,
+            marks.as_deref_mut(),
+        );
+        let fillable =
+            |lp: &[u32]| lp.iter().all(|&v| measured(v)) && part.allow.is_none_or(|a| a(lp));
+        let h = fill_holes_where(vertices, faces, hopts, fillable);
+        tags.resize(faces.len(), HOLE_FILLING);
+        if FaceEdges::new(nv, faces).boundary_edge_count() < b0 {
+            stats.reopened_loops += n_loops;
+            stats.reopened_faces += removed;
+            Some(h)
+        } else {
+            (*faces, *tags, *stats) = saved;
+            if let (Some(m), Some(s)) = (marks, saved_marks) {
+                *m = s;
+            }
+            None
+        }
     }
 }
