@@ -27,6 +27,7 @@ pub mod holes;
 pub mod manifold;
 pub mod orient;
 pub mod proposals;
+pub(crate) mod remesh;
 pub mod reopen;
 pub mod soup;
 pub(crate) mod topo;

@@ -16,11 +16,12 @@
 //! groups and keep marks of the first faces follow the removals ([`Marks`]).
 
 use super::complete::HOLE_FILLING;
-use super::complete::{remesh_around, CompleteOptions, CompleteStats, Marks, Scope};
+use super::complete::{CompleteOptions, CompleteStats, Scope};
 use super::edges::FaceEdges;
 use super::holes::{fill_holes_where, loops_from_boundary_edges, HoleOptions, HoleStats};
 use super::manifold::ManifoldOptions;
 use super::proposals::PointIndex;
+use super::remesh::{remesh_around, Marks};
 
 /// Where [`reopen_holes`] works: the scope, and which short loops it may reopen and fill
 /// (`None`: every one whose vertices `scope.measured` allows).
