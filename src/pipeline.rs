@@ -208,7 +208,8 @@ pub fn mesh_cloud(
     }
     progress.detail(&format!(
         "assembly: {} candidates, {} soup triangles\n  faces by source: {}\n  selection: {:?}\n  \
-         completion: {:?}\n  holes: {:?}\n  crack holes: {:?}\n  seconds: {:?}",
+         completion: {:?}\n  holes: {:?}\n  crack holes: {:?}\n  shadow holes: {:?}\n  \
+         seconds: {:?}",
         stats.candidates,
         stats.soup_triangles,
         stats.sources,
@@ -216,6 +217,7 @@ pub fn mesh_cloud(
         stats.complete,
         stats.holes,
         stats.crack_holes,
+        stats.shadow_holes,
         stats.seconds
     ));
     let summary = MeshSummary {

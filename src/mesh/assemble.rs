@@ -11,6 +11,7 @@ use super::manifold::{enforce_manifold, select_manifold, ManifoldOptions, Manifo
 use super::orient::{orient_faces, OrientStats};
 use super::proposals::PointIndex;
 use super::reopen::{reopen_holes, Part};
+use super::shadows::fill_shadows;
 use super::soup::TriangleSoup;
 use super::{Candidate, Mesh};
 use std::time::Instant;
@@ -91,6 +92,8 @@ pub struct AssembleStats {
     pub holes: HoleStats,
     /// Long loops closed because they are cracks (after `holes`).
     pub crack_holes: HoleStats,
+    /// Long loops closed because their parts are closed but for them (after everything else).
+    pub shadow_holes: HoleStats,
     pub complete: CompleteStats,
     pub sources: FaceSources,
     /// Faces removed by the final safety net (expected 0).
@@ -265,6 +268,11 @@ pub fn assemble(
         reopen_holes(
             vertices, &mut faces, &mut tags, index, c, &mopts, &hopts, st, holes, part, None,
         );
+    }
+    if c.close_shadows {
+        let (h, d) = (opts.max_hole, opts.min_dihedral_deg);
+        stats.shadow_holes = fill_shadows(vertices, &mut faces, h, d, &c.shadow, |_| true);
+        tags.resize(faces.len(), HOLE_FILLING);
     }
     let t3 = Instant::now();
     stats.orient = orient_faces(vertices, &mut faces, opts.orient_outward);

@@ -18,6 +18,7 @@ use super::holes::loops_from_boundary_edges;
 use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
 use super::remesh::{remesh_around, Marks};
+use super::shadows::ShadowOptions;
 use super::soup::TriangleSoup;
 
 /// Which offered triangles a stage may add (a tile adds only the triangles it owns, see
@@ -88,6 +89,10 @@ pub struct CompleteOptions {
     /// [`super::reopen`]; kept only when the boundary shrinks). 0 disables.
     pub reopen_rounds: usize,
     pub crack: CrackOptions,
+    /// Close the long loops of parts that are closed but for holes the scanner never sampled
+    /// (see [`super::shadows`]), after every other stage.
+    pub close_shadows: bool,
+    pub shadow: ShadowOptions,
 }
 
 impl Default for CompleteOptions {
@@ -101,6 +106,8 @@ impl Default for CompleteOptions {
             erode_rounds: 4,
             reopen_rounds: 2,
             crack: CrackOptions::default(),
+            close_shadows: true,
+            shadow: ShadowOptions::default(),
         }
     }
 }

@@ -29,6 +29,7 @@ pub mod orient;
 pub mod proposals;
 pub(crate) mod remesh;
 pub mod reopen;
+pub mod shadows;
 pub mod soup;
 pub(crate) mod topo;
 

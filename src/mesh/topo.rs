@@ -129,6 +129,9 @@ impl UnionFind {
         let m = self.parent.len();
         self.parent.extend(m as u32..n.max(m) as u32);
     }
+    pub(crate) fn len(&self) -> usize {
+        self.parent.len()
+    }
     pub(crate) fn find(&mut self, mut x: u32) -> u32 {
         while self.parent[x as usize] != x {
             let g = self.parent[self.parent[x as usize] as usize];

@@ -35,6 +35,7 @@ use crate::mesh::cracks::fill_crack_holes;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::remesh::Marks;
 use crate::mesh::reopen::{reopen_holes, Part};
+use crate::mesh::shadows::{fill_shadow_keys, Parts};
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
@@ -139,6 +140,8 @@ pub struct SeamStats {
     pub complete: CompleteStats,
     /// Loops closed by hole filling (small ones and cracks).
     pub filled: usize,
+    /// Shadow loops closed (`mesh::shadows`).
+    pub shadows: usize,
 }
 
 /// Runs the pass over the final faces of a sweep (see the module docs). `boundary` holds every
@@ -164,7 +167,11 @@ pub(crate) fn seam_pass(
     } else {
         0
     };
-    let (batches, n_boundary) = boundary.batches(plan, short_max);
+    let shadows = match c.close_shadows {
+        true => shadow_keys(boundary, faces, eo)?,
+        false => Vec::new(),
+    };
+    let (batches, n_boundary) = boundary.batches(plan, short_max, &shadows);
     stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();
@@ -175,6 +182,7 @@ pub(crate) fn seam_pass(
         let mut ctx = Batch {
             plan,
             eo,
+            shadows: &shadows,
             edits: &mut edits,
             frags,
             stats: &mut stats,
@@ -222,9 +230,39 @@ fn read_err(e: io::Error) -> MeshError {
     MeshError::Tiling(format!("reading the final faces: {e}"))
 }
 
+/// The shadows of the sweep's mesh (`mesh::shadows`), by smallest vertex: its long loops
+/// measured from the boundary, its parts from one pass over the final faces (and one more
+/// to count them).
+fn shadow_keys(
+    boundary: &mut SeamBoundary,
+    faces: &mut dyn FinalFaces,
+    eo: &EngineOptions,
+) -> Result<Vec<u32>, MeshError> {
+    let loops = boundary.long_loops(eo.assemble.max_hole);
+    if loops.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut parts = Parts::new();
+    faces
+        .scan(&mut |t, _, _| {
+            parts.join(t);
+            Ok(())
+        })
+        .map_err(read_err)?;
+    faces
+        .scan(&mut |t, _, _| {
+            parts.tally(t);
+            Ok(())
+        })
+        .map_err(read_err)?;
+    Ok(parts.shadow_keys(&loops, &eo.assemble.complete.shadow))
+}
+
 struct Batch<'a, 'b> {
     plan: &'a TilePlan,
     eo: &'a EngineOptions<'b>,
+    /// Smallest global vertex of each shadow loop, ascending.
+    shadows: &'a [u32],
     edits: &'a mut SeamEdits,
     frags: &'a mut Fragments,
     stats: &'a mut SeamStats,
@@ -396,6 +434,20 @@ impl Batch<'_, '_> {
                 coords, &index, &given, &groups, &keep, &mut work, &mut tags, &mut cs, &mut h,
                 scope,
             );
+        }
+        if c.close_shadows {
+            // loops are named by their smallest vertex; core vertices are points, whose local
+            // order is the global one
+            let keys: Vec<u32> = self
+                .shadows
+                .iter()
+                .filter_map(|&g| vs.local(g))
+                .filter(|&l| core[l as usize])
+                .collect();
+            let d = a.min_dihedral_deg;
+            let sh = fill_shadow_keys(coords, &mut work, &keys, d, &c.shadow, all_core);
+            self.stats.shadows += sh.filled + sh.partially_filled;
+            tags.resize(work.len(), HOLE_FILLING);
         }
         let (alive, n_kept) = survivors(&given, &work);
         self.stats.complete.add(&cs);

@@ -11,6 +11,7 @@
 //! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points.
 
 use super::plan::TilePlan;
+use crate::mesh::holes::loops_from_boundary_edges;
 use crate::mesh::topo::ekey;
 
 /// Cells around a loop vertex that the pass may change (a cell is a few spacings wide: the
@@ -87,19 +88,46 @@ impl SeamBoundary {
         self.coords.dedup_by_key(|c| c.0);
     }
 
-    /// The batches of the pass (see the module docs), in a fixed order: components by their
-    /// smallest vertex; and how many boundary edges the whole mesh has. Components within one
-    /// tile are included when they have at most `short_max` vertices (0: none).
-    pub fn batches(&mut self, plan: &TilePlan, short_max: usize) -> (Vec<SeamBatch>, usize) {
+    /// The boundary loops of the whole mesh longer than `min_len` edges, each with its
+    /// vertices' coordinates (loops with a vertex of unknown coordinates are left out).
+    pub fn long_loops(&mut self, min_len: usize) -> Vec<(Vec<u32>, Vec<glam::DVec3>)> {
         let boundary = self.boundary_edges();
         self.close();
-        let coord = |v: u32| -> Option<[f64; 3]> {
-            self.coords
-                .binary_search_by_key(&v, |c| c.0)
-                .ok()
-                .map(|k| self.coords[k].1)
-                .filter(|p| p.iter().all(|c| c.is_finite()))
-        };
+        let loops = loops_from_boundary_edges(usize::MAX, boundary.into_iter());
+        loops
+            .into_iter()
+            .filter(|lp| lp.len() > min_len)
+            .filter_map(|lp| {
+                let pts: Option<Vec<glam::DVec3>> = lp
+                    .iter()
+                    .map(|&v| self.coord(v).map(glam::DVec3::from_array))
+                    .collect();
+                pts.map(|p| (lp, p))
+            })
+            .collect()
+    }
+
+    fn coord(&self, v: u32) -> Option<[f64; 3]> {
+        self.coords
+            .binary_search_by_key(&v, |c| c.0)
+            .ok()
+            .map(|k| self.coords[k].1)
+            .filter(|p| p.iter().all(|c| c.is_finite()))
+    }
+
+    /// The batches of the pass (see the module docs), in a fixed order: components by their
+    /// smallest vertex; and how many boundary edges the whole mesh has. Components within one
+    /// tile are included when they have at most `short_max` vertices (0: none) or when their
+    /// smallest vertex is in `also` (ascending: the shadows, `mesh::shadows`).
+    pub fn batches(
+        &mut self,
+        plan: &TilePlan,
+        short_max: usize,
+        also: &[u32],
+    ) -> (Vec<SeamBatch>, usize) {
+        let boundary = self.boundary_edges();
+        self.close();
+        let coord = |v: u32| self.coord(v);
         // components of the boundary graph over its vertices
         let mut verts: Vec<u32> = boundary
             .iter()
@@ -155,7 +183,7 @@ impl SeamBoundary {
             tiles.sort_unstable();
             tiles.dedup();
             // within one tile: only short loops its hole filling left (see `mesh::reopen`)
-            if tiles.len() < 2 && comp.len() > short_max {
+            if tiles.len() < 2 && comp.len() > short_max && also.binary_search(&comp[0]).is_err() {
                 continue;
             }
             let mut cells: Vec<u32> = comp
@@ -245,7 +273,7 @@ mod tests {
         b.add_tile(0, &[[0, 1, 2]], &v);
         b.add_tile(1, &[[1, 3, 2]], &v);
         assert!(!b.boundary_edges().contains(&ekey(1, 2)));
-        let (batches, n) = b.batches(&plan, 0);
+        let (batches, n) = b.batches(&plan, 0, &[]);
         assert_eq!(n, 4);
         assert_eq!(batches.len(), 1, "{batches:?}");
         assert_eq!(batches[0].components, 1);
@@ -258,7 +286,7 @@ mod tests {
             .collect();
         let mut b = SeamBoundary::default();
         b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
-        let (batches, n) = b.batches(&plan, 0);
+        let (batches, n) = b.batches(&plan, 0, &[]);
         assert_eq!((batches.len(), n), (0, 4));
     }
 

@@ -35,6 +35,7 @@ mod mesh_perf;
 mod mesh_props;
 mod mesh_real;
 mod mesh_reopen;
+mod mesh_shadows;
 pub(crate) mod mesh_windings;
 mod metrics_eval;
 mod model_import;
