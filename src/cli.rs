@@ -90,6 +90,10 @@ pub struct MeshArgs {
     /// Fill boundary loops of at most this many edges.
     #[arg(long, default_value_t = HoleOptions::DEFAULT_MAX_HOLE)]
     pub max_hole: usize,
+    /// Leave open the long holes of closed parts that no point samples (occlusion shadows of
+    /// a scan); by default a part whose only long boundary loops are small beside it is closed.
+    #[arg(long)]
+    pub keep_shadows: bool,
     /// Mesh tile by tile, each tile owning at most N points (bounded memory, seams stitched;
     /// clouds over 1M points are spilled to temporary files). 0: all in memory. Default: tiled
     /// with 200000-point tiles when the cloud is larger, in memory otherwise.
@@ -235,6 +239,7 @@ impl MeshArgs {
             ..MeshOptions::default()
         };
         mesh.assemble.max_hole = self.max_hole;
+        mesh.assemble.complete.close_shadows = !self.keep_shadows;
         let tiles = TileOptions {
             stream_dir: self.stream.clone(),
             resume: self.resume,

@@ -28,6 +28,7 @@ fn without_completion() -> AssembleOptions {
         complete: CompleteOptions {
             proposals: false,
             close_cracks: false,
+            close_shadows: false,
             ..Default::default()
         },
         ..Default::default()

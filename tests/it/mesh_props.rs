@@ -98,6 +98,7 @@ fn check_result(
         foreign
             <= stats.holes.faces_added
                 + stats.crack_holes.faces_added
+                + stats.shadow_holes.faces_added
                 + stats.manifold.pinch_faces
                 + stats.complete.pinch_faces
                 + stats.sources.geometric,
@@ -126,6 +127,7 @@ fn completion(seed: u64) -> CompleteOptions {
         1 => {
             c.proposals = false;
             c.close_cracks = false;
+            c.close_shadows = false;
         }
         2 => {
             c.proposal.max_radius = 4.0;
@@ -256,6 +258,7 @@ fn hostile_inputs_do_not_panic() {
         complete: CompleteOptions {
             proposals: false,
             close_cracks: false,
+            close_shadows: false,
             ..Default::default()
         },
         ..Default::default()

@@ -129,6 +129,7 @@ fn noisy(
         complete: circmesh::mesh::CompleteOptions {
             proposals: false,
             close_cracks: false,
+            close_shadows: false,
             ..Default::default()
         },
         ..opts
@@ -243,6 +244,7 @@ fn open_mesh_keeps_its_border() {
     let plain = circmesh::mesh::CompleteOptions {
         proposals: false,
         close_cracks: false,
+        close_shadows: false,
         ..Default::default()
     };
     let no_fold = AssembleOptions {

@@ -179,3 +179,29 @@ fn a_room_without_ceiling_keeps_its_border() {
         assert!(d < 0.5 * s, "face {t:?} at {c} bridges the room");
     }
 }
+
+/// `--keep-shadows` leaves the shadowed sphere's two holes open; by default the CLI closes them.
+#[test]
+fn cli_keeps_shadows_only_when_asked() {
+    use std::fmt::Write as _;
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("sphere.xyz");
+    let mut text = String::new();
+    for p in shadowed_sphere().points {
+        writeln!(text, "{} {} {}", p[0], p[1], p[2]).unwrap();
+    }
+    std::fs::write(&input, text).unwrap();
+    let long_loops_of = |extra: &[&str]| {
+        let out = dir.path().join("out.ply");
+        let run = crate::common::cli::mesh_cpu(&input, &out, extra);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let mesh = circmesh::io::read_mesh(&out).unwrap();
+        long_loops(&mesh).len()
+    };
+    assert_eq!(long_loops_of(&["--keep-shadows"]), 2);
+    assert_eq!(long_loops_of(&[]), 0);
+}

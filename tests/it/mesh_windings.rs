@@ -84,12 +84,15 @@ fn white_noise_anchor_is_wound_one_way() {
     };
     let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
     let hidden = Progress::hidden();
-    let mut in_order = MeshOptions::default();
+    // shadow closing off on both sides: it would close the cracks the wrong windings leave
+    let mut smooth_first = MeshOptions::default();
+    smooth_first.assemble.complete.close_shadows = false;
+    let mut in_order = smooth_first.clone();
     in_order.assemble.defer_dihedral_deg = 0.0;
     for seed in [3, 6] {
         let cloud = white_noise(&anchor, 10_000, seed);
         let (m0, _) = mesh_cloud(&cloud, &det, &in_order, &hidden).unwrap();
-        let (m1, _) = mesh_cloud(&cloud, &det, &MeshOptions::default(), &hidden).unwrap();
+        let (m1, _) = mesh_cloud(&cloud, &det, &smooth_first, &hidden).unwrap();
         let (r0, r1) = (check_mesh(&m0), check_mesh(&m1));
         let (w0, w1) = (
             wound_against_majority(&m0, &anchor),
