@@ -68,6 +68,20 @@ impl AssembleOptions {
     }
 }
 
+/// Seconds of the finishing stages, one by one (see [`super::complete`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CompletionSeconds {
+    pub second_chance: f64,
+    /// Geometric proposals (with the point index they query).
+    pub proposals: f64,
+    /// Crack cuts and erosion.
+    pub cracks: f64,
+    /// Hole filling and the long crack fill.
+    pub fill: f64,
+    pub reopen: f64,
+    pub shadows: f64,
+}
+
 /// Seconds spent per stage.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StageSeconds {
@@ -75,7 +89,10 @@ pub struct StageSeconds {
     pub select: f64,
     /// Second chance, geometric proposals and crack cuts.
     pub complete: f64,
+    /// Hole filling, the long crack fill, reopening and shadows.
     pub holes: f64,
+    /// `complete` and `holes` step by step.
+    pub steps: CompletionSeconds,
     pub orient: f64,
     pub check: f64,
     pub total: f64,
@@ -223,6 +240,7 @@ pub fn assemble(
         );
         tags.resize(faces.len(), SECOND_CHANCE);
     }
+    let t_second = Instant::now();
     let index = (c.proposals || c.close_cracks).then(|| PointIndex::new(vertices));
     if let (true, Some(index)) = (c.proposals, &index) {
         geometric(
@@ -237,6 +255,7 @@ pub fn assemble(
         );
         tags.resize(faces.len(), GEOMETRIC);
     }
+    let t_proposals = Instant::now();
     if let (true, Some(index)) = (c.close_cracks, &index) {
         cut_cracks(
             vertices,
@@ -262,6 +281,7 @@ pub fn assemble(
         stats.crack_holes = fill_crack_holes(vertices, &mut faces, index, &hopts, crack, None, all);
     }
     tags.resize(faces.len(), HOLE_FILLING);
+    let t_fill = Instant::now();
     if let (true, Some(index)) = (c.proposals && hopts.max_hole >= 3, &index) {
         let (st, holes) = (&mut stats.complete, &mut stats.holes);
         let part = Part::default();
@@ -269,6 +289,7 @@ pub fn assemble(
             vertices, &mut faces, &mut tags, index, c, &mopts, &hopts, st, holes, part, None,
         );
     }
+    let t_reopen = Instant::now();
     if c.close_shadows {
         let (h, d) = (opts.max_hole, opts.min_dihedral_deg);
         stats.shadow_holes = fill_shadows(vertices, &mut faces, h, d, &c.shadow, |_| true);
@@ -304,6 +325,14 @@ pub fn assemble(
         select: (t2 - t1).as_secs_f64(),
         complete: (t2b - t2).as_secs_f64(),
         holes: (t3 - t2b).as_secs_f64(),
+        steps: CompletionSeconds {
+            second_chance: (t_second - t2).as_secs_f64(),
+            proposals: (t_proposals - t_second).as_secs_f64(),
+            cracks: (t2b - t_proposals).as_secs_f64(),
+            fill: (t_fill - t2b).as_secs_f64(),
+            reopen: (t_reopen - t_fill).as_secs_f64(),
+            shadows: (t3 - t_reopen).as_secs_f64(),
+        },
         orient: (t4 - t3).as_secs_f64(),
         check: (t5 - t4).as_secs_f64(),
         total: (t5 - t0).as_secs_f64(),

@@ -65,9 +65,11 @@ pub fn reopen_holes(
         hopts,
         part,
     };
+    // one edge index for all rounds: each round keeps it in step with `faces`
+    let mut edges = FaceEdges::new(vertices.len(), faces);
     for _ in 0..opts.reopen_rounds {
         let m = marks.as_deref_mut();
-        let once = round.run(faces, tags, stats, m);
+        let once = round.run(faces, &mut edges, tags, stats, m);
         let Some(h) = once else {
             break;
         };
@@ -95,6 +97,7 @@ impl Round<'_> {
     fn run(
         &self,
         faces: &mut Vec<[u32; 3]>,
+        edges: &mut FaceEdges,
         tags: &mut Vec<u8>,
         stats: &mut CompleteStats,
         mut marks: Option<&mut Marks>,
@@ -114,7 +117,6 @@ impl Round<'_> {
                 .is_none_or(|m| m.get(v as usize) == Some(&true))
         };
         let nv = vertices.len();
-        let mut edges = FaceEdges::new(nv, faces);
         let b0 = edges.boundary_edge_count();
         let loops = loops_from_boundary_edges(nv, edges.boundary_edges());
         let mut on_hole = vec![false; nv];
@@ -133,12 +135,12 @@ impl Round<'_> {
         if n_loops == 0 {
             return None;
         }
-        let saved = (faces.clone(), tags.clone(), stats.clone());
+        let saved = (faces.clone(), tags.clone(), stats.clone(), edges.clone());
         let saved_marks = marks.as_deref().cloned();
         let removed = remesh_around(
             vertices,
             faces,
-            &mut edges,
+            edges,
             tags,
             index,
             &on_hole,
@@ -152,12 +154,14 @@ impl Round<'_> {
             |lp: &[u32]| lp.iter().all(|&v| measured(v)) && part.allow.is_none_or(|a| a(lp));
         let h = fill_holes_where(vertices, faces, hopts, fillable);
         tags.resize(faces.len(), HOLE_FILLING);
-        if FaceEdges::new(nv, faces).boundary_edge_count() < b0 {
+        // hole filling only appended faces
+        edges.append(faces);
+        if edges.boundary_edge_count() < b0 {
             stats.reopened_loops += n_loops;
             stats.reopened_faces += removed;
             Some(h)
         } else {
-            (*faces, *tags, *stats) = saved;
+            (*faces, *tags, *stats, *edges) = saved;
             if let (Some(m), Some(s)) = (marks, saved_marks) {
                 *m = s;
             }
