@@ -87,6 +87,7 @@ def mesh(
     *,
     threshold: float | None = None,
     max_hole: int = 20,
+    keep_shadows: bool = False,
     tile_points: int | None = None,
     backend: Backend = "auto",
     threads: int | None = None,
@@ -103,6 +104,9 @@ def mesh(
             into the library's float64 cloud; the array itself is never modified.
         threshold: cell confidence threshold in (0, 1); None uses the model's default.
         max_hole: fill boundary loops of at most this many edges.
+        keep_shadows: leave open the long holes of closed parts that no point samples
+            (a scan's occlusion shadows; by default a part whose only long boundary loops
+            are small beside it is closed, as `circmesh mesh` does without --keep-shadows).
         tile_points: None meshes like `circmesh mesh` does a file of these points: in one
             piece up to 200,000 points, above that in tiles of 200,000 (seams stitched, less
             memory). 0 always meshes in one piece, N > 0 in tiles of at most N points.
@@ -134,6 +138,7 @@ def mesh(
         arr,
         threshold=threshold,
         max_hole=max_hole,
+        keep_shadows=keep_shadows,
         tile_points=tile_points,
         backend=backend,
         threads=threads,
@@ -151,6 +156,7 @@ def mesh_file(
     *,
     threshold: float | None = None,
     max_hole: int = 20,
+    keep_shadows: bool = False,
     tile_points: int | None = None,
     stream: PathLike | None = None,
     resume: bool = False,
@@ -192,6 +198,7 @@ def mesh_file(
         os.fspath(output),
         threshold=threshold,
         max_hole=max_hole,
+        keep_shadows=keep_shadows,
         tile_points=tile_points,
         stream=stream,
         resume=resume,

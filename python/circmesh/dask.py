@@ -82,6 +82,7 @@ def mesh_file(
     *,
     threshold: float | None = None,
     max_hole: int = 20,
+    keep_shadows: bool = False,
     tile_points: int | None = None,
     backend: str = "auto",
     threads: int | None = None,
@@ -118,6 +119,7 @@ def mesh_file(
     options: dict[str, Any] = {
         "threshold": threshold,
         "max_hole": max_hole,
+        "keep_shadows": keep_shadows,
         "tile_points": tile_points,
         "backend": backend,
         "threads": threads,

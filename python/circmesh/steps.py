@@ -12,7 +12,7 @@ batch scheduler (an array job per step kind) can run them too. In order:
 The schedule lists, per tile, the detections its finalisation reads ("detections") and the
 tile it follows ("finalise_after"): finalisations are one chain, as each one reads the
 winding fragments and seams of every tile finalised before it. Every step takes the same
-keyword options as `circmesh.mesh_file` (threshold, max_hole, tile_points, backend,
+keyword options as `circmesh.mesh_file` (threshold, max_hole, keep_shadows, tile_points, backend,
 threads, model, drop_invalid, drop_outliers, plus ascii for the output), and every step of
 one run must get the same ones (checked: the plan records a key of the input, model and
 options). Every file is written atomically; a step whose output is there and valid returns

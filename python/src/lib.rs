@@ -24,6 +24,7 @@ use std::sync::{Arc, Mutex};
 pub(crate) struct Common {
     threshold: Option<f32>,
     max_hole: usize,
+    keep_shadows: bool,
     tile_points: Option<u64>,
     backend: BackendChoice,
     pub(crate) threads: Option<usize>,
@@ -38,6 +39,7 @@ impl Common {
     pub(crate) fn new(
         threshold: Option<f32>,
         max_hole: usize,
+        keep_shadows: bool,
         tile_points: Option<u64>,
         backend: &str,
         threads: Option<usize>,
@@ -69,6 +71,7 @@ impl Common {
         Ok(Common {
             threshold,
             max_hole,
+            keep_shadows,
             tile_points,
             backend,
             threads,
@@ -87,6 +90,7 @@ impl Common {
             ..MeshOptions::default()
         };
         mesh.assemble.max_hole = self.max_hole;
+        mesh.assemble.complete.close_shadows = !self.keep_shadows;
         let mut opts = RunOptions {
             mesh,
             tiles: TileOptions::default(),
@@ -143,7 +147,7 @@ pub(crate) fn emit_warnings(py: Python<'_>, warnings: &Mutex<Vec<String>>) -> Py
 }
 
 #[pyfunction]
-#[pyo3(signature = (points, *, threshold=None, max_hole=20, tile_points=None, backend="auto",
+#[pyo3(signature = (points, *, threshold=None, max_hole=20, keep_shadows=false, tile_points=None, backend="auto",
     threads=None, model=None, progress=false, drop_invalid=false, drop_outliers=false))]
 #[allow(clippy::too_many_arguments)]
 fn mesh<'py>(
@@ -151,6 +155,7 @@ fn mesh<'py>(
     points: &Bound<'py, PyAny>,
     threshold: Option<f32>,
     max_hole: usize,
+    keep_shadows: bool,
     tile_points: Option<u64>,
     backend: &str,
     threads: Option<usize>,
@@ -162,6 +167,7 @@ fn mesh<'py>(
     let common = Common::new(
         threshold,
         max_hole,
+        keep_shadows,
         tile_points,
         backend,
         threads,
@@ -188,7 +194,7 @@ fn mesh<'py>(
 }
 
 #[pyfunction]
-#[pyo3(signature = (input, output, *, threshold=None, max_hole=20, tile_points=None,
+#[pyo3(signature = (input, output, *, threshold=None, max_hole=20, keep_shadows=false, tile_points=None,
     stream=None, resume=false, max_memory=None, backend="auto", threads=None, model=None,
     progress=false, drop_invalid=false, drop_outliers=false, attributes="all"))]
 #[allow(clippy::too_many_arguments)]
@@ -198,6 +204,7 @@ fn mesh_file<'py>(
     output: PathBuf,
     threshold: Option<f32>,
     max_hole: usize,
+    keep_shadows: bool,
     tile_points: Option<u64>,
     stream: Option<PathBuf>,
     resume: bool,
@@ -213,6 +220,7 @@ fn mesh_file<'py>(
     let common = Common::new(
         threshold,
         max_hole,
+        keep_shadows,
         tile_points,
         backend,
         threads,

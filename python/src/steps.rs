@@ -26,9 +26,10 @@ struct StepArgs {
 impl StepArgs {
     /// From `mesh_file`'s keyword arguments (the same names and defaults, `ascii` added).
     fn from_kwargs(kw: Option<&Bound<'_, PyDict>>) -> PyResult<StepArgs> {
-        const KNOWN: [&str; 9] = [
+        const KNOWN: [&str; 10] = [
             "threshold",
             "max_hole",
+            "keep_shadows",
             "tile_points",
             "backend",
             "threads",
@@ -71,6 +72,7 @@ impl StepArgs {
         let common = Common::new(
             arg!("threshold", f32),
             arg!("max_hole", usize).unwrap_or(circmesh::mesh::HoleOptions::DEFAULT_MAX_HOLE),
+            arg!("keep_shadows", bool).unwrap_or(false),
             tile_points.or(Some(circmesh::TileOptions::DEFAULT_TILE_POINTS as u64)),
             backend.as_deref().unwrap_or("auto"),
             arg!("threads", usize),

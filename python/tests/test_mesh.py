@@ -74,6 +74,27 @@ def test_options_reach_the_library(kitten, tmp_path):
     np.testing.assert_array_equal(one_thread, circmesh.mesh(kitten, backend="cpu"))
 
 
+def _boundary_edges(faces: np.ndarray) -> int:
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, count = np.unique(e, axis=0, return_counts=True)
+    return int((count == 1).sum())
+
+
+def test_keep_shadows_matches_the_cli(tmp_path):
+    """A sphere with an unsampled cap (a scanner's shadow): closed by default, open with
+    keep_shadows=True, the same faces as the CLI either way."""
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(9_000, 3))
+    pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+    pts = pts[pts[:, 2] < np.cos(np.radians(25))][:4_000]
+    xyz = write_xyz(tmp_path / "shadowed.xyz", pts)
+    closed = circmesh.mesh(pts, backend="cpu")
+    kept = circmesh.mesh(pts, keep_shadows=True, backend="cpu")
+    assert _boundary_edges(kept) > _boundary_edges(closed) + 20
+    np.testing.assert_array_equal(closed, cli_faces(xyz, tmp_path))
+    np.testing.assert_array_equal(kept, cli_faces(xyz, tmp_path, "--keep-shadows"))
+
+
 @pytest.mark.parametrize(
     ("points", "message"),
     [
