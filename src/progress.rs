@@ -154,13 +154,6 @@ impl StageTimes {
     }
 
     /// Adds `seconds` to stage `name` (stages that run in several pieces accumulate).
-    /// Adds every stage of `other` (work timed on another thread).
-    pub fn merge(&mut self, other: &StageTimes) {
-        for &(name, seconds) in &other.stages {
-            self.add(name, seconds);
-        }
-    }
-
     pub fn add(&mut self, name: &'static str, seconds: f64) {
         match self.stages.iter_mut().find(|(n, _)| *n == name) {
             Some((_, s)) => *s += seconds,

@@ -106,98 +106,28 @@ pub fn run(
         sweep.frags = saved.frags;
         sweep.routing.hand_on(&saved.carried);
     }
-    let nt = plan.tiles.len();
-    // with more than one worker thread, tile ti + 1 is detected while the tiles ready after
-    // tile ti are finalised (the selection is sequential and leaves cores idle); the order in
-    // which candidates are routed and hooks are called does not change
-    // (in a pool of its own with one thread fewer: the finalisation's parallel parts must not
-    // queue behind the detection's work in the global pool)
-    let threads = rayon::current_num_threads();
-    let ahead = (threads > 1)
-        .then(|| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads - 1)
-                .build()
-                .ok()
-        })
-        .flatten();
-    let mut next: Option<Obtained> = None;
-    for ti in 0..nt {
-        let got = match next.take() {
-            Some(got) => got,
-            None => sweep.obtain(ti, hooks),
-        };
-        let (det, resumed) = match got {
-            Obtained::Saved(det) => (det, true),
-            Obtained::Nothing => (DetectedTile::default(), true),
-            Obtained::Detected(det, n) => {
-                sweep.stats.detected_points += n;
-                (det, false)
+    'sweep: for ti in 0..plan.tiles.len() {
+        sweep.detect(ti, source, params, eo, times, hooks)?;
+        while let Some(tf) = sweep.next_ready() {
+            if eo.cancelled() {
+                return Err(MeshError::Cancelled);
             }
-            Obtained::Compute => {
-                let region = &relations.regions[ti];
-                let (det, n) = detect_tile(plan, source, ti, region, params, eo, times)?;
-                sweep.stats.detected_points += n;
-                (det, false)
+            sweep.finalise(tf, eo, times, hooks)?;
+            sweep.release(tf, hooks)?;
+            if hooks.stop_after(tf) {
+                let state = SweepState {
+                    frags: sweep.frags.clone(),
+                    carried: sweep.routing.carried_after(tf),
+                };
+                hooks
+                    .stopped(tf, state)
+                    .map_err(|e| hook_err("saving the sweep after", tf, e))?;
+                break 'sweep;
             }
-        };
-        sweep.detected(ti, det, resumed, hooks)?;
-        // only while some tile is ready: detecting ahead runs on fewer threads
-        let upcoming = match (ti + 1 < nt && sweep.any_ready(), &ahead) {
-            (true, Some(pool)) => Some((sweep.obtain(ti + 1, hooks), pool)),
-            _ => None,
-        };
-        let stopped = match upcoming {
-            Some((Obtained::Compute, pool)) => {
-                let region = &relations.regions[ti + 1];
-                let mut side = StageTimes::default();
-                let (stopped, det) = std::thread::scope(|scope| {
-                    let work = scope.spawn(|| {
-                        pool.install(|| {
-                            detect_tile(plan, source, ti + 1, region, params, eo, &mut side)
-                        })
-                    });
-                    let stopped = sweep.finalise_ready(eo, times, hooks);
-                    let det = work.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-                    (stopped, det)
-                });
-                times.merge(&side);
-                // a sweep stopped here never needed it (a run-directory step has no points)
-                if stopped? {
-                    break;
-                }
-                let (det, n) = det?;
-                // a tile whose neighbours all turned out finalised before needs no detection
-                next = Some(match sweep.obtain(ti + 1, hooks) {
-                    Obtained::Nothing => Obtained::Nothing,
-                    _ => Obtained::Detected(det, n),
-                });
-                false
-            }
-            got => {
-                // saved detections and `Nothing` stay as they are after the finalisations
-                next = got.map(|g| g.0);
-                sweep.finalise_ready(eo, times, hooks)?
-            }
-        };
-        if stopped {
-            break;
         }
     }
     sweep.stats.winding_conflicts = sweep.frags.conflicts;
     Ok((sweep.stats, sweep.frags))
-}
-
-/// How the detection of a tile is had.
-enum Obtained {
-    /// Saved by an earlier run.
-    Saved(DetectedTile),
-    /// Not needed: every tile that could own its candidates was finalised before.
-    Nothing,
-    /// Detected ahead, with the owned points run through the detector.
-    Detected(DetectedTile, usize),
-    /// To be detected.
-    Compute,
 }
 
 fn hook_err(what: &str, tile: usize, e: std::io::Error) -> MeshError {
@@ -247,28 +177,33 @@ impl<'a> Sweep<'a> {
         }
     }
 
-    /// How tile `ti`'s detection is had (see [`Obtained`]).
-    fn obtain(&self, ti: usize, hooks: &mut dyn Hooks) -> Obtained {
-        match hooks.saved_detection(ti) {
-            Some(d) => Obtained::Saved(d),
+    /// Detects tile `ti` (or reuses a saved detection; none is needed when every tile that
+    /// could own its candidates was finalised before) and routes its candidates.
+    fn detect(
+        &mut self,
+        ti: usize,
+        source: &mut dyn TileSource,
+        params: PatchParams,
+        eo: &EngineOptions,
+        times: &mut StageTimes,
+        hooks: &mut dyn Hooks,
+    ) -> Result<(), MeshError> {
+        let (det, resumed) = match hooks.saved_detection(ti) {
+            Some(d) => (d, true),
             None if self.rel.near[ti]
                 .iter()
                 .all(|&u| hooks.has_saved_final(u as usize)) =>
             {
-                Obtained::Nothing
+                (DetectedTile::default(), true)
             }
-            None => Obtained::Compute,
-        }
-    }
-
-    /// Routes tile `ti`'s candidates and reports its detection.
-    fn detected(
-        &mut self,
-        ti: usize,
-        det: DetectedTile,
-        resumed: bool,
-        hooks: &mut dyn Hooks,
-    ) -> Result<(), MeshError> {
+            None => {
+                let region = &self.rel.regions[ti];
+                let (det, detected) =
+                    detect_tile(self.plan, source, ti, region, params, eo, times)?;
+                self.stats.detected_points += detected;
+                (det, false)
+            }
+        };
         self.stats.candidates += det.cands.len();
         self.routing.route(self.plan, &det);
         self.state[ti] = TileState::Detected;
@@ -283,41 +218,8 @@ impl<'a> Sweep<'a> {
         Ok(())
     }
 
-    /// Finalises every tile whose soup is complete, in sweep order; `true` when the hooks
-    /// asked to stop after one of them (the sweep's state is then saved).
-    fn finalise_ready(
-        &mut self,
-        eo: &EngineOptions,
-        times: &mut StageTimes,
-        hooks: &mut dyn Hooks,
-    ) -> Result<bool, MeshError> {
-        while let Some(tf) = self.next_ready() {
-            if eo.cancelled() {
-                return Err(MeshError::Cancelled);
-            }
-            self.finalise(tf, eo, times, hooks)?;
-            self.release(tf, hooks)?;
-            if hooks.stop_after(tf) {
-                let state = SweepState {
-                    frags: self.frags.clone(),
-                    carried: self.routing.carried_after(tf),
-                };
-                hooks
-                    .stopped(tf, state)
-                    .map_err(|e| hook_err("saving the sweep after", tf, e))?;
-                return Ok(true);
-            }
-        }
-        Ok(false)
-    }
-
     fn count(&self, s: TileState) -> usize {
         self.state.iter().filter(|&&x| x == s).count()
-    }
-
-    /// Whether the next tile in sweep order has its soup complete.
-    fn any_ready(&self) -> bool {
-        self.next_final < self.state.len() && self.undetected[self.next_final] == 0
     }
 
     /// The next tile in sweep order whose soup is complete.

@@ -47,7 +47,7 @@ impl HaloPoints {
 }
 
 /// A source of tile points.
-pub trait TileSource: Send {
+pub trait TileSource {
     /// The points of the cells of `b` (all of them, usable or not), sorted by global index.
     fn gather(&mut self, grid: &Grid, b: &CellBox) -> io::Result<HaloPoints>;
 }
