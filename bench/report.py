@@ -370,38 +370,45 @@ def plot_scaling(latest: dict, path: Path) -> str | None:
     return big
 
 
+def draw_mesh(ax, v: np.ndarray, t: np.ndarray, linewidth: float) -> np.ndarray:
+    """Draws a mesh on a 3D axis (faces shaded by one light, boundary edges in red, a cube of
+    view around it); returns the boundary edges."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    light = np.array([0.4, 0.3, 0.85]) / np.linalg.norm([0.4, 0.3, 0.85])
+    tri = v[t]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    shade = 0.25 + 0.75 * np.abs(n @ light)
+    ax.add_collection3d(Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade], edgecolor="none"))
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    uniq, cnt = np.unique(e, axis=0, return_counts=True)
+    bnd = uniq[cnt == 1]
+    if len(bnd):
+        ax.add_collection3d(Line3DCollection(v[bnd], colors="red", linewidths=linewidth))
+    lo, hi = v.min(0), v.max(0)
+    c, r = (lo + hi) / 2, (hi - lo).max() / 2
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    return bnd
+
+
 def plot_renders(path: Path, mesh: str = "fandisk", methods=("circmesh", "afsr", "bpa")) -> bool:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import open3d as o3d
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
     files = [WORK / "meshes" / "clean" / f"{mesh}.{m}.{'off' if m == 'afsr' else 'ply'}" for m in methods]
     if not all(f.exists() for f in files):
         return False
     fig = plt.figure(figsize=(3.6 * len(methods), 3.8), dpi=80)
-    light = np.array([0.4, 0.3, 0.85]) / np.linalg.norm([0.4, 0.3, 0.85])
     for i, (m, f) in enumerate(zip(methods, files)):
         tm = o3d.io.read_triangle_mesh(str(f))
         v, t = np.asarray(tm.vertices), np.asarray(tm.triangles)
         ax = fig.add_subplot(1, len(methods), i + 1, projection="3d")
-        tri = v[t]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-        shade = 0.25 + 0.75 * np.abs(n @ light)
-        ax.add_collection3d(Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade * 1.05 / 1.05],
-                                             edgecolor="none"))
-        e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-        uniq, cnt = np.unique(e, axis=0, return_counts=True)
-        bnd = uniq[cnt == 1]
-        if len(bnd):
-            ax.add_collection3d(Line3DCollection(v[bnd], colors="red", linewidths=0.8))
-        lo, hi = v.min(0), v.max(0)
-        c, r = (lo + hi) / 2, (hi - lo).max() / 2
-        ax.set_xlim(c[0] - r, c[0] + r)
-        ax.set_ylim(c[1] - r, c[1] + r)
-        ax.set_zlim(c[2] - r, c[2] + r)
+        bnd = draw_mesh(ax, v, t, linewidth=0.8)
         ax.view_init(elev=25, azim=35)
         ax.set_box_aspect(None, zoom=1.15)
         ax.set_axis_off()

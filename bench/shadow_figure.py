@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
 WORK = ROOT / "bench" / "work" / "bench"
 
 
@@ -42,25 +43,10 @@ def mesh(binary: str, cloud: Path, out: Path, extra: list[str]) -> tuple[np.ndar
 
 
 def panel(fig, pos: int, v: np.ndarray, t: np.ndarray, title: str, view: tuple[float, float]) -> None:
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+    from report import draw_mesh
 
     ax = fig.add_subplot(1, 3, pos, projection="3d")
-    tri = v[t]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-    light = np.array([0.4, 0.3, 0.85]) / np.linalg.norm([0.4, 0.3, 0.85])
-    shade = 0.25 + 0.75 * np.abs(n @ light)
-    ax.add_collection3d(Poly3DCollection(tri, facecolors=np.c_[shade, shade, shade], edgecolor="none"))
-    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    uniq, cnt = np.unique(e, axis=0, return_counts=True)
-    bnd = uniq[cnt == 1]
-    if len(bnd):
-        ax.add_collection3d(Line3DCollection(v[bnd], colors="red", linewidths=1.6))
-    lo, hi = v.min(0), v.max(0)
-    c, r = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
+    bnd = draw_mesh(ax, v, t, linewidth=1.6)
     ax.view_init(elev=view[0], azim=view[1])
     ax.set_axis_off()
     ax.set_title(f"{title}\n{len(t)} faces, {len(bnd)} boundary edges", fontsize=8)

@@ -52,14 +52,17 @@ fn long_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
     loops
 }
 
+fn centroid(mesh: &Mesh, t: &[u32; 3]) -> DVec3 {
+    t.iter()
+        .map(|&v| DVec3::from_array(mesh.vertices[v as usize]))
+        .sum::<DVec3>()
+        / 3.0
+}
+
 /// Every face lies on the sphere or on the plane of a cap's rim (a lid), never inside.
 fn assert_on_sphere_or_lid(name: &str, mesh: &Mesh) {
     for t in &mesh.faces {
-        let c = t
-            .iter()
-            .map(|&v| DVec3::from_array(mesh.vertices[v as usize]))
-            .sum::<DVec3>()
-            / 3.0;
+        let c = centroid(mesh, t);
         let lid = CAPS.iter().any(|(d, deg)| {
             let h = c.dot(DVec3::from_array(*d));
             (h - deg.to_radians().cos()).abs() < 0.03
@@ -168,11 +171,7 @@ fn a_room_without_ceiling_keeps_its_border() {
     );
     // every face lies on the floor or a wall
     for t in &mesh.faces {
-        let c = t
-            .iter()
-            .map(|&v| DVec3::from_array(mesh.vertices[v as usize]))
-            .sum::<DVec3>()
-            / 3.0;
+        let c = centroid(&mesh, t);
         let d = [c.z, c.x, c.y, 2.0 - c.x, 2.0 - c.y]
             .into_iter()
             .fold(f64::INFINITY, f64::min);
