@@ -17,7 +17,7 @@ use super::geom::point;
 use super::holes::loops_from_boundary_edges;
 use super::manifold::{ManifoldOptions, ManifoldStats};
 use super::proposals::{propose, PointIndex, ProposalOptions};
-use super::remesh::{remesh_around, Marks};
+use super::remesh::{remesh_around, Marks, Snapshot};
 use super::shadows::ShadowOptions;
 use super::soup::TriangleSoup;
 
@@ -391,10 +391,9 @@ fn erode_cracks(
     if !any {
         return false;
     }
-    let saved = (faces.clone(), tags.clone(), stats.clone(), edges.clone());
-    let b0 = edges.boundary_edge_count();
     let mut marks = marks;
-    let saved_marks = marks.as_deref().cloned();
+    let saved = Snapshot::take(faces, tags, stats, edges, marks.as_deref());
+    let b0 = edges.boundary_edge_count();
     let removed = remesh_around(
         vertices,
         faces,
@@ -421,10 +420,7 @@ fn erode_cracks(
         stats.eroded_faces += removed;
         true
     } else {
-        (*faces, *tags, *stats, *edges) = saved;
-        if let (Some(m), Some(s)) = (marks, saved_marks) {
-            *m = s;
-        }
+        saved.restore(faces, tags, stats, edges, marks);
         false
     }
 }

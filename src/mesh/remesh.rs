@@ -15,6 +15,48 @@ pub struct Marks {
     pub keep: Vec<bool>,
 }
 
+/// What a trial re-meshing (crack erosion, reopening) undoes when the boundary did not
+/// shrink: the faces, their tags, the counters, the edge index and the marks.
+pub(crate) struct Snapshot {
+    faces: Vec<[u32; 3]>,
+    tags: Vec<u8>,
+    stats: CompleteStats,
+    edges: FaceEdges,
+    marks: Option<Marks>,
+}
+
+impl Snapshot {
+    pub(crate) fn take(
+        faces: &[[u32; 3]],
+        tags: &[u8],
+        stats: &CompleteStats,
+        edges: &FaceEdges,
+        marks: Option<&Marks>,
+    ) -> Snapshot {
+        Snapshot {
+            faces: faces.to_vec(),
+            tags: tags.to_vec(),
+            stats: stats.clone(),
+            edges: edges.clone(),
+            marks: marks.cloned(),
+        }
+    }
+
+    pub(crate) fn restore(
+        self,
+        faces: &mut Vec<[u32; 3]>,
+        tags: &mut Vec<u8>,
+        stats: &mut CompleteStats,
+        edges: &mut FaceEdges,
+        marks: Option<&mut Marks>,
+    ) {
+        (*faces, *tags, *stats, *edges) = (self.faces, self.tags, self.stats, self.edges);
+        if let (Some(m), Some(s)) = (marks, self.marks) {
+            *m = s;
+        }
+    }
+}
+
 /// Removes the faces touching the vertices `on` marks (never those `marks` keeps; a vertex
 /// the removal pinches keeps its largest fan) and meshes the region again with up to
 /// `opts.rounds` rounds of proposals seeded there and at the open points around; `faces`,

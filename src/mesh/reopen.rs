@@ -21,7 +21,7 @@ use super::edges::FaceEdges;
 use super::holes::{fill_holes_where, loops_from_boundary_edges, HoleOptions, HoleStats};
 use super::manifold::ManifoldOptions;
 use super::proposals::PointIndex;
-use super::remesh::{remesh_around, Marks};
+use super::remesh::{remesh_around, Marks, Snapshot};
 
 /// Where [`reopen_holes`] works: the scope, and which short loops it may reopen and fill
 /// (`None`: every one whose vertices `scope.measured` allows).
@@ -135,8 +135,7 @@ impl Round<'_> {
         if n_loops == 0 {
             return None;
         }
-        let saved = (faces.clone(), tags.clone(), stats.clone(), edges.clone());
-        let saved_marks = marks.as_deref().cloned();
+        let saved = Snapshot::take(faces, tags, stats, edges, marks.as_deref());
         let removed = remesh_around(
             vertices,
             faces,
@@ -161,10 +160,7 @@ impl Round<'_> {
             stats.reopened_faces += removed;
             Some(h)
         } else {
-            (*faces, *tags, *stats, *edges) = saved;
-            if let (Some(m), Some(s)) = (marks, saved_marks) {
-                *m = s;
-            }
+            saved.restore(faces, tags, stats, edges, marks);
             None
         }
     }

@@ -168,7 +168,7 @@ pub(crate) fn seam_pass(
         0
     };
     let shadows = match c.close_shadows {
-        true => shadow_keys(boundary, faces, eo)?,
+        true => sweep_shadows(boundary, faces, eo)?,
         false => Vec::new(),
     };
     let (batches, n_boundary) = boundary.batches(plan, short_max, &shadows);
@@ -233,7 +233,7 @@ fn read_err(e: io::Error) -> MeshError {
 /// The shadows of the sweep's mesh (`mesh::shadows`), by smallest vertex: its long loops
 /// measured from the boundary, its parts from one pass over the final faces (and one more
 /// to count them).
-fn shadow_keys(
+fn sweep_shadows(
     boundary: &mut SeamBoundary,
     faces: &mut dyn FinalFaces,
     eo: &EngineOptions,
