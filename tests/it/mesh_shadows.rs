@@ -204,3 +204,37 @@ fn cli_keeps_shadows_only_when_asked() {
     assert_eq!(long_loops_of(&["--keep-shadows"]), 2);
     assert_eq!(long_loops_of(&[]), 0);
 }
+
+/// `-v`'s seconds of the finishing steps split the `complete` and `holes` stages exactly (each
+/// timer starts where the one before stopped), on a torus whose detector missed a face in ten.
+#[test]
+fn step_seconds_split_the_finishing_stages() {
+    use circmesh::mesh::{assemble, AssembleOptions};
+    let t = torus(60, 30, 7);
+    let mut r = rng(8);
+    let kept: Vec<[u32; 3]> = t
+        .faces
+        .iter()
+        .copied()
+        .filter(|_| r.random_bool(0.9))
+        .collect();
+    let cands = candidates_from_faces(&kept, &mut r, (0.85, 1.0));
+    let (_, stats) = assemble(&t.vertices, &cands, &AssembleOptions::default());
+    let (s, st) = (&stats.seconds, &stats.seconds.steps);
+    let steps = [
+        st.second_chance,
+        st.proposals,
+        st.cracks,
+        st.fill,
+        st.reopen,
+        st.shadows,
+    ];
+    assert!(steps.iter().all(|&x| x >= 0.0), "{s:?}");
+    assert!(st.proposals > 0.0, "{s:?}");
+    let complete = st.second_chance + st.proposals + st.cracks;
+    assert!((complete - s.complete).abs() < 1e-9, "{s:?}");
+    assert!(
+        (st.fill + st.reopen + st.shadows - s.holes).abs() < 1e-9,
+        "{s:?}"
+    );
+}
