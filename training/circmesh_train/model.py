@@ -97,3 +97,60 @@ class CircNet(nn.Module):
 
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+def macs_per_patch(cfg: ModelConfig) -> int:
+    """Multiply-adds of one patch as the Rust and WGSL detectors run it: every layer up to the
+    logits; the offset head only for the cells above the threshold (a handful), left out."""
+    dims = [3 + 6 * cfg.pe_levels] + list(cfg.point)
+    ch = cfg.point[-1]
+    star = ch * cfg.star_beta
+    gdims = [star] + list(cfg.global_)
+    return (cfg.k * sum(a * b for a, b in itertools.pairwise(dims)) + cfg.k * ch * star + cfg.k * star
+            + sum(a * b for a, b in itertools.pairwise(gdims)) + gdims[-1] * cfg.n_cells)
+
+
+def widen(small: CircNet, cfg: ModelConfig, seed: int = 0) -> CircNet:
+    """A CircNet of the wider `cfg` that computes exactly what `small` computes.
+
+    Net2Net-style: the old units keep their weights (and get zero weights from the new inputs),
+    the new units get fresh incoming weights and zero outgoing weights. Training then starts from
+    the small model's function and the new units learn from the first step (their outgoing
+    weights have a gradient), instead of a cold start that would lose the warm start's recall.
+    """
+    s = small.cfg
+    same = ("k", "pe_levels", "n_cells", "s")
+    if any(getattr(s, f) != getattr(cfg, f) for f in same):
+        raise ValueError(f"widen keeps {', '.join(same)}; only the widths may change")
+    if len(s.point) != len(cfg.point) or len(s.global_) != len(cfg.global_):
+        raise ValueError(f"widen keeps the number of layers: {s.widths()} -> {cfg.widths()}")
+    if any(a > b for a, b in zip(s.point + s.global_ + [s.star_beta], cfg.point + cfg.global_ + [cfg.star_beta])):
+        raise ValueError(f"widen only widens: {s.widths()} -> {cfg.widths()}")
+    torch.manual_seed(seed)
+    big = CircNet(cfg)
+
+    def ar(n):
+        return torch.arange(n)
+
+    # where each old feature sits in the wider model: appended units, and the star's (c, j)
+    # layout (index c * beta + j) re-strided to the new beta
+    star_map = (ar(s.point[-1])[:, None] * cfg.star_beta + ar(s.star_beta)[None, :]).reshape(-1)
+
+    def copy(dst: nn.Linear, src: nn.Linear, rows: torch.Tensor, cols: torch.Tensor):
+        dst.weight[rows] = 0.0  # old units ignore the new inputs
+        dst.weight[rows[:, None], cols[None, :]] = src.weight
+        dst.bias[rows] = src.bias
+
+    with torch.no_grad():
+        cols = ar(3 + 6 * s.pe_levels)
+        for dst, src, w in zip(big.point, small.point, s.point):
+            copy(dst, src, ar(w), cols)
+            cols = ar(w)
+        copy(big.star, small.star, star_map, cols)
+        cols = star_map
+        for dst, src, w in zip(big.glob, small.glob, s.global_):
+            copy(dst, src, ar(w), cols)
+            cols = ar(w)
+        copy(big.head_logit, small.head_logit, ar(s.n_cells), cols)
+        copy(big.head_offset, small.head_offset, ar(s.n_cells * s.s * 3), cols)
+    return big

@@ -27,7 +27,7 @@ from .data import load_meshes
 from .dataset import MeshItem, make_patch_batch, to_torch
 from .export import export, load_onnx, model_metadata
 from .loss import circnet_loss
-from .model import CircNet, ModelConfig
+from .model import CircNet, ModelConfig, macs_per_patch, widen
 from .validate import ValSet, kind_valsets
 
 
@@ -149,10 +149,14 @@ def train(cfg: dict, fresh: bool = False, quiet: bool = False, data_dir=None, va
         print(f"resumed {ck_path} at step {step} ({elapsed / 60:.1f} min)", file=sys.stderr)
     elif tcfg.get("init_onnx"):
         warm, _ = load_onnx(str(repo_path(tcfg["init_onnx"])))
-        if warm.cfg.widths() != mcfg.widths():
-            raise ValueError(f"init_onnx widths {warm.cfg.widths()} differ from the config's {mcfg.widths()}")
-        model.load_state_dict(warm.state_dict())
-        print(f"warm start from {tcfg['init_onnx']}", file=sys.stderr)
+        if warm.cfg.widths() != mcfg.widths():  # a wider config: start from the same function
+            model.load_state_dict(widen(warm, mcfg, seed).state_dict())
+            print(f"warm start from {tcfg['init_onnx']}, widened {warm.cfg.widths()} -> {mcfg.widths()} "
+                  f"({macs_per_patch(mcfg) / macs_per_patch(warm.cfg):.2f} x the multiply-adds per patch)",
+                  file=sys.stderr)
+        else:
+            model.load_state_dict(warm.state_dict())
+            print(f"warm start from {tcfg['init_onnx']}", file=sys.stderr)
 
     def save(path=ck_path):
         tmp = str(path) + ".tmp"
