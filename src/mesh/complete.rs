@@ -42,6 +42,10 @@ pub struct Scope<'a> {
     /// Vertices whose faces are all known, the only ones that measure a loop (see
     /// [`classify_loop`]); `None`: all.
     pub measured: Option<&'a [bool]>,
+    /// Vertices `accept` may take (`None`: all): every vertex of an accepted triangle must be
+    /// one, so proposals seeded anywhere else are left out unseen (a proposal holds its seed).
+    /// Around a part of the mesh, most open vertices are on its cut and cannot take faces.
+    pub seedable: Option<&'a [bool]>,
 }
 
 impl Scope<'_> {
@@ -208,7 +212,15 @@ pub(super) fn proposal_round(
     rims: Option<&Boundary>,
     scope: Scope,
 ) -> usize {
-    let mut soup = propose(vertices, index, open, seeds, popts);
+    let seeds: Vec<u32> = match scope.seedable {
+        Some(ok) => seeds
+            .iter()
+            .copied()
+            .filter(|&v| ok.get(v as usize) == Some(&true))
+            .collect(),
+        None => seeds.to_vec(),
+    };
+    let mut soup = propose(vertices, index, open, &seeds, popts);
     scope.retain_accepted(&mut soup);
     if let Some(b) = rims {
         soup.triangles.retain(|t| {
@@ -501,4 +513,58 @@ pub(crate) fn retain_alive<T, U>(faces: &mut Vec<T>, tags: &mut Vec<U>, alive: &
 fn retain_by<T>(v: &mut Vec<T>, alive: &[bool]) {
     let mut keep = alive.iter();
     v.retain(|_| *keep.next().unwrap_or(&false));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A jittered 24 x 24 grid on a gently curved sheet.
+    fn sheet() -> Vec<[f64; 3]> {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut jitter = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        (0..576)
+            .map(|i| {
+                let (x, y) = (
+                    (i % 24) as f64 + 0.4 * jitter(),
+                    (i / 24) as f64 + 0.4 * jitter(),
+                );
+                [x, y, 0.02 * (x * x + y * y).sqrt()]
+            })
+            .collect()
+    }
+
+    /// Seeding only where `accept` can take faces changes nothing: the same faces, in the same
+    /// order, as seeding at every open vertex (a proposal holds its seed, so one seeded outside
+    /// `seedable` is always refused).
+    #[test]
+    fn seedable_vertices_give_the_faces_of_every_seed() {
+        let v = sheet();
+        let core: Vec<bool> = v.iter().map(|p| p[0] < 14.0).collect();
+        let accept = |t: [u32; 3]| t.iter().all(|&l| core[l as usize]);
+        let run = |seedable: Option<&[bool]>| {
+            let mut faces = Vec::new();
+            let mut st = CompleteStats::default();
+            let scope = Scope {
+                accept: Some(&accept),
+                seedable,
+                ..Scope::default()
+            };
+            let (opts, mopts) = (CompleteOptions::default(), ManifoldOptions::default());
+            let index = PointIndex::new(&v);
+            geometric(&v, &mut faces, &index, 12, &opts, &mopts, &mut st, scope);
+            (faces, st.geometric_offered)
+        };
+        let (all, offered_all) = run(None);
+        let (some, offered_some) = run(Some(&core));
+        assert!(all.len() > 400, "{} faces", all.len());
+        assert!(all.iter().flatten().all(|&l| core[l as usize]));
+        assert_eq!(all, some);
+        assert_eq!(offered_all, offered_some);
+    }
 }

@@ -12,7 +12,7 @@
 //!   instead of recomputed, so a resumed run gives the same faces as an uninterrupted one.
 
 use super::checkpoint::{DetectedTile, FinalRecord};
-use super::finalise::{finalise_tile, Context, FinaliseCounts};
+use super::finalise::{finalise_tile, Context, FinaliseCounts, FinaliseSeconds};
 use super::fixed::Fixed;
 use super::fragments::Fragments;
 use super::grid::CellBox;
@@ -64,6 +64,10 @@ pub struct TilingStats {
     pub resumed_tiles: usize,
     /// The final seam pass over the loops that run through several tiles (`seam`).
     pub seam: SeamStats,
+    /// Seconds of the finalisation steps, summed over the tiles finalised in this run.
+    pub finalise_seconds: FinaliseSeconds,
+    /// Seconds of the seam pass.
+    pub seam_seconds: f64,
 }
 
 impl TilingStats {
@@ -71,6 +75,7 @@ impl TilingStats {
         self.soup_triangles += c.soup_triangles;
         self.fixed_refused += c.fixed_refused;
         self.seam_removed += c.seam_removed;
+        self.finalise_seconds.add(&c.seconds);
         self.complete.add(&c.complete);
         let (acc, h) = (&mut self.holes, &c.holes);
         acc.loops += h.loops;

@@ -38,6 +38,7 @@ use crate::mesh::{
     enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
     ManifoldOptions, TriangleSoup,
 };
+use std::time::Instant;
 
 /// What the finalisation of a tile reads besides the tile's own triangles.
 pub struct Context<'a> {
@@ -62,6 +63,30 @@ pub struct FinaliseCounts {
     pub complete: CompleteStats,
     /// New faces removed to keep vertices single-fanned at seams.
     pub seam_removed: usize,
+    pub seconds: FinaliseSeconds,
+}
+
+/// Seconds of each finalisation step (summed over tiles by the engine; `-v` prints them).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FinaliseSeconds {
+    /// Gathering the soup and its neighbourhood (`TileSoup::gather`, `Local::new`).
+    pub gather: f64,
+    pub select: f64,
+    /// Second chance, proposals and cracks (`complete_owned`).
+    pub complete: f64,
+    pub fill: f64,
+    /// `keep_single_fans` and `record`.
+    pub record: f64,
+}
+
+impl FinaliseSeconds {
+    pub fn add(&mut self, o: &FinaliseSeconds) {
+        self.gather += o.gather;
+        self.select += o.select;
+        self.complete += o.complete;
+        self.fill += o.fill;
+        self.record += o.record;
+    }
 }
 
 /// Finalises tile `tf`: takes its pending triangles out of `routing` and returns its record
@@ -73,14 +98,32 @@ pub fn finalise_tile(
     frags: &mut Fragments,
 ) -> (FinalRecord, FinaliseCounts) {
     let mut counts = FinaliseCounts::default();
+    let mut clock = Instant::now();
+    let mut lap = || {
+        std::mem::replace(&mut clock, Instant::now())
+            .elapsed()
+            .as_secs_f64()
+    };
     let soup = TileSoup::gather(routing, tf, ctx.eo.assemble.confident_threshold);
     counts.soup_triangles = soup.own.len() + soup.low.len();
     let local = Local::new(&soup, ctx.fixed);
+    let gather = lap();
     let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
+    let select_s = lap();
     complete_owned(ctx, tf, &local, routing, &mut sel, frags, &mut counts);
+    let complete = lap();
     fill_settled_holes(ctx, &local, routing, &mut sel, frags, &mut counts);
+    let fill = lap();
     let alive = keep_single_fans(&local, &sel, &mut counts);
-    (record(&local, &soup, &sel, &alive, frags), counts)
+    let rec = record(&local, &soup, &sel, &alive, frags);
+    counts.seconds = FinaliseSeconds {
+        gather,
+        select: select_s,
+        complete,
+        fill,
+        record: lap(),
+    };
+    (rec, counts)
 }
 
 /// The tile's neighbourhood in local indices: the soup's vertices and those of the fixed faces
@@ -337,11 +380,16 @@ fn complete_owned(
     let measured: Vec<bool> = (0..lv.len() as u32)
         .map(|l| settled(ctx, local, routing, l))
         .collect();
+    // a necessary condition of `owned`
+    let seedable: Vec<bool> = (0..lv.len())
+        .map(|l| local.complete[l] && lv[l].iter().all(|x| x.is_finite()))
+        .collect();
     let scope = Scope {
         accept: Some(&owned),
         groups: Some(&groups),
         measured: Some(&measured),
         keep: Some(&keep),
+        seedable: Some(&seedable),
     };
     let st = &mut counts.complete;
     if !local.low.is_empty() {

@@ -40,6 +40,7 @@ use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::collections::BTreeMap;
 use std::io;
 
@@ -222,7 +223,8 @@ pub(crate) fn finish_sweep(
     stats.faces = edits.faces_after(stats.faces as u64) as usize;
     stats.winding_conflicts = frags.conflicts;
     stats.seam = seam;
-    times.add("assemble", t.elapsed().as_secs_f64());
+    stats.seam_seconds = t.elapsed().as_secs_f64();
+    times.add("assemble", stats.seam_seconds);
     Ok((edits, frags.final_flips()))
 }
 
@@ -280,6 +282,49 @@ struct Vertices {
     extra: FxMap<u32, u32>,
 }
 
+/// Whether a point lies within its distance of one of a batch's loop vertices (see
+/// [`SeamBatch::centres`]).
+struct NearCentres {
+    tree: Option<ImmutableKdTree<f64, 3>>,
+    pts: Vec<[f64; 3]>,
+    reach2: Vec<f64>,
+    max2: f64,
+}
+
+impl NearCentres {
+    fn new(centres: &[([f64; 3], f64)]) -> NearCentres {
+        let pts: Vec<[f64; 3]> = centres.iter().map(|c| c.0).collect();
+        let reach2: Vec<f64> = centres.iter().map(|c| c.1 * c.1).collect();
+        NearCentres {
+            tree: match pts.len() >= 16 {
+                true => ImmutableKdTree::new_from_slice(&pts).ok(),
+                false => None,
+            },
+            pts,
+            max2: reach2.iter().copied().fold(0.0, f64::max),
+            reach2,
+        }
+    }
+
+    fn contains(&self, p: &[f64; 3]) -> bool {
+        let Some(t) = &self.tree else {
+            // too few for a tree (kiddo needs a handful): every centre
+            return self
+                .pts
+                .iter()
+                .zip(&self.reach2)
+                .any(|(c, r2)| (0..3).map(|k| (c[k] - p[k]).powi(2)).sum::<f64>() <= *r2);
+        };
+        let hits = t
+            .query(p)
+            .within::<SquaredEuclidean<f64>>(self.max2)
+            .unsorted()
+            .execute();
+        hits.iter()
+            .any(|n| n.distance <= self.reach2[n.item as usize])
+    }
+}
+
 impl Vertices {
     fn local(&self, g: u32) -> Option<u32> {
         match self.global[..self.n_points].binary_search(&g) {
@@ -319,6 +364,7 @@ impl Batch<'_, '_> {
             .collect();
         tiles.sort_unstable();
         tiles.dedup();
+        let near = NearCentres::new(&b.centres);
         let mut pts: Vec<(u32, [f64; 3], bool)> = Vec::new();
         for &t in &tiles {
             let hp = gather(source, grid, &self.plan.tiles[t as usize].cells)?;
@@ -329,7 +375,9 @@ impl Batch<'_, '_> {
                 }
                 let c = grid.cell_index(&p) as u32;
                 if known.binary_search(&c).is_ok() {
-                    pts.push((hp.idx[i], p, b.cells.binary_search(&c).is_ok()));
+                    let core = b.full.binary_search(&c).is_ok()
+                        || (b.cells.binary_search(&c).is_ok() && near.contains(&p));
+                    pts.push((hp.idx[i], p, core));
                 }
             }
         }
@@ -389,6 +437,7 @@ impl Batch<'_, '_> {
             groups: Some(&groups),
             keep: Some(&keep),
             measured: Some(core),
+            seedable: Some(core),
         };
         let a = &self.eo.assemble;
         let c = &a.complete;

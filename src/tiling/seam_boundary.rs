@@ -15,8 +15,29 @@ use crate::mesh::holes::loops_from_boundary_edges;
 use crate::mesh::topo::ekey;
 
 /// Cells around a loop vertex that the pass may change (a cell is a few spacings wide: the
-/// two sides of a crack and the points inside it lie within this band).
+/// two sides of a crack and the points inside it lie within this band): the points within
+/// this many cell widths of the loop's vertices.
 pub const SEAM_GROW_CELLS: u32 = 2;
+/// The same around a short loop within one tile (reopened: its faces and their neighbours are
+/// meshed again, a ring or two of spacings). Most of the pass's loops are such, and two cells
+/// around each of them made the pass cover most of the mesh (873k of 1M points in one batch,
+/// whose every completion stage ran over all of its faces).
+pub const SHORT_GROW_CELLS: u32 = 1;
+/// Within those cells, the core around a short loop: the points within this many times the
+/// loop's diameter of its vertices (reopening re-meshes the faces at the loop and proposes
+/// among their nearest neighbours, a few spacings away).
+pub const SHORT_REACH: f64 = 8.0;
+
+/// Largest distance between two of `pts`.
+fn diameter(pts: &[[f64; 3]]) -> f64 {
+    let mut d2: f64 = 0.0;
+    for (i, a) in pts.iter().enumerate() {
+        for b in &pts[i + 1..] {
+            d2 = d2.max((0..3).map(|k| (a[k] - b[k]).powi(2)).sum());
+        }
+    }
+    d2.sqrt()
+}
 /// A batch holds about as many points as this many of the largest tiles (one component larger
 /// than that is a batch of its own).
 pub const SEAM_BATCH_TILES: usize = 2;
@@ -36,6 +57,11 @@ pub struct SeamBoundary {
 pub struct SeamBatch {
     pub cells: Vec<u32>,
     pub components: usize,
+    /// Cells whose every point is core: those around the long and the cross-tile components.
+    pub full: Vec<u32>,
+    /// The short components' vertices with the distance around them that is core: there the
+    /// core is the points of `cells` within that distance of one of them.
+    pub centres: Vec<([f64; 3], f64)>,
 }
 
 impl SeamBoundary {
@@ -193,7 +219,22 @@ impl SeamBoundary {
                 .collect();
             cells.sort_unstable();
             cells.dedup();
-            let cells = grow_cells(grid, &cells, SEAM_GROW_CELLS);
+            let cells = match tiles.len() < 2 && comp.len() <= short_max {
+                true => {
+                    let at: Vec<[f64; 3]> = comp.iter().filter_map(|&v| coord(v)).collect();
+                    let cap = SHORT_GROW_CELLS as f64 * grid.cell;
+                    let reach = (SHORT_REACH * diameter(&at)).min(cap);
+                    current.centres.extend(at.iter().map(|&p| (p, reach)));
+                    grow_cells(grid, &cells, SHORT_GROW_CELLS)
+                }
+                false => {
+                    let cells = grow_cells(grid, &cells, SEAM_GROW_CELLS);
+                    current.full.extend_from_slice(&cells);
+                    current.full.sort_unstable();
+                    current.full.dedup();
+                    cells
+                }
+            };
             current.cells.extend_from_slice(&cells);
             current.cells.sort_unstable();
             current.cells.dedup();
@@ -288,6 +329,58 @@ mod tests {
         b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
         let (batches, n) = b.batches(&plan, 0, &[]);
         assert_eq!((batches.len(), n), (0, 4));
+    }
+
+    /// A short loop within one tile (reopened by the pass): its core is the points within
+    /// `SHORT_REACH` times its diameter, not whole cells; a loop across tiles gets whole cells.
+    #[test]
+    fn short_loops_get_a_ball_of_core_and_cross_tile_loops_whole_cells() {
+        let bbox = Bbox {
+            min: [0.0, 0.0, 0.0],
+            max: [8.0, 8.0, 8.0],
+        };
+        let grid = Grid::new(&bbox, 512);
+        let d = grid.dims;
+        let half = |lo: u32, hi: u32| crate::tiling::grid::TileBox {
+            cells: crate::tiling::grid::CellBox {
+                lo: [lo, 0, 0],
+                hi: [hi, d[1], d[2]],
+            },
+            points: 100,
+        };
+        let plan = TilePlan::of_tiles(grid, vec![half(0, d[0] / 2), half(d[0] / 2, d[0])]);
+        let s = 0.05;
+        let square = |x0: f64, x1: f64| -> Vec<(u32, [f64; 3])> {
+            vec![
+                (0, [x0, 1.0, 1.0]),
+                (1, [x1, 1.0, 1.0]),
+                (2, [x0, 1.0 + s, 1.0]),
+                (3, [x1, 1.0 + s, 1.0]),
+            ]
+        };
+        let mut b = SeamBoundary::default();
+        let w = square(1.0, 1.0 + s);
+        b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
+        let (batches, _) = b.batches(&plan, 4, &[]);
+        assert_eq!(batches.len(), 1, "{batches:?}");
+        let want = SHORT_REACH * 2f64.sqrt() * s;
+        assert!(batches[0].full.is_empty());
+        assert_eq!(batches[0].centres.len(), 4);
+        assert!(batches[0]
+            .centres
+            .iter()
+            .all(|c| (c.1 - want).abs() < 1e-12));
+        // across the two tiles
+        let v = square(0.5, 7.5);
+        let mut b = SeamBoundary::default();
+        b.add_tile(0, &[[0, 1, 2]], &v);
+        b.add_tile(1, &[[1, 3, 2]], &v);
+        let (batches, _) = b.batches(&plan, 4, &[]);
+        assert_eq!(batches.len(), 1, "{batches:?}");
+        assert!(batches[0].centres.is_empty());
+        let cell = plan.grid.cell_index(&v[0].1) as u32;
+        assert!(batches[0].full.binary_search(&cell).is_ok());
+        assert_eq!(batches[0].full, batches[0].cells);
     }
 
     #[test]

@@ -72,13 +72,20 @@ impl TileSoup {
             .map(|q| vec![false; q.cands.len() + q.carried.len()])
             .collect();
         for _ in 0..COMPETITOR_RINGS {
+            // membership by global index: the scan below tests every pending triangle of every
+            // other tile (millions), a binary search per vertex cost seconds per tile at 1M points
+            let mut in_reach = vec![false; reach.last().map_or(0, |&v| v as usize + 1)];
+            for &v in &reach {
+                in_reach[v as usize] = true;
+            }
+            let reached = |v: &u32| in_reach.get(*v as usize).copied().unwrap_or(false);
             let mut next: Vec<u32> = Vec::new();
             for (o, q) in routing.tiles.iter().enumerate() {
                 if o == tf {
                     continue;
                 }
                 for (i, tri) in q.keys().enumerate() {
-                    if taken[o][i] || !tri.iter().any(|v| reach.binary_search(v).is_ok()) {
+                    if taken[o][i] || !tri.iter().any(reached) {
                         continue;
                     }
                     taken[o][i] = true;
