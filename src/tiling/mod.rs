@@ -8,8 +8,9 @@
 //! (pending triangles per owner tile), `fixed` (final faces kept for later tiles) and
 //! `finalise` (one tile's selection around fixed faces, completion, hole filling, carried
 //! triangles) with `tile_soup` (its own triangles and competitors),
-//! `fragments` (windings across tiles); after the sweep, `seam` with `seam_boundary` (the
-//! final seam pass over the loops that run through several tiles). Where points come from:
+//! `fragments` (windings across tiles); after the sweep, `seam` with `seam_boundary` and
+//! `seam_points` (the final seam pass over the loops that run through several tiles). Where
+//! points come from:
 //! `source`, `spill`; where results go: `hooks`, `run_hooks`, `stream` with `tile_file`,
 //! `checkpoint` and `stream_dir` (`--stream DIR`, `--resume`), `faces_file` (the final faces
 //! of an out-of-core run). Entries: `memory` ([`mesh_tiled`]) and `file`
@@ -41,6 +42,7 @@ mod run_hooks;
 pub mod schedule;
 pub mod seam;
 mod seam_boundary;
+mod seam_points;
 pub mod source;
 pub mod spill;
 pub mod spill_owner;
