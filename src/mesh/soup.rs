@@ -22,63 +22,54 @@ pub struct TriangleSoup {
     pub dropped: usize,
 }
 
-#[inline]
-fn pack(k: [u32; 3]) -> u128 {
-    ((k[0] as u128) << 64) | ((k[1] as u128) << 32) | k[2] as u128
+/// A sorted triple packed into an integer whose order is the triples' lexicographic order.
+trait Key: Ord + Copy + Send + Sync {
+    fn pack(k: [u32; 3]) -> Self;
+    fn unpack(self) -> [u32; 3];
 }
 
-#[inline]
-fn unpack(p: u128) -> [u32; 3] {
-    [(p >> 64) as u32, (p >> 32) as u32, p as u32]
+impl Key for u128 {
+    #[inline]
+    fn pack(k: [u32; 3]) -> u128 {
+        ((k[0] as u128) << 64) | ((k[1] as u128) << 32) | k[2] as u128
+    }
+    #[inline]
+    fn unpack(self) -> [u32; 3] {
+        [(self >> 64) as u32, (self >> 32) as u32, self as u32]
+    }
+}
+
+/// 21 bits per index: records half the size of `u128`'s, for clouds under 2^21 points (the
+/// sort of millions of candidates is most of the soup's time).
+impl Key for u64 {
+    #[inline]
+    fn pack(k: [u32; 3]) -> u64 {
+        ((k[0] as u64) << 42) | ((k[1] as u64) << 21) | k[2] as u64
+    }
+    #[inline]
+    fn unpack(self) -> [u32; 3] {
+        const M: u64 = (1 << 21) - 1;
+        [
+            (self >> 42) as u32,
+            ((self >> 21) & M) as u32,
+            (self & M) as u32,
+        ]
+    }
 }
 
 impl TriangleSoup {
     /// Merges candidates: key = sorted vertex indices; `votes` = distinct predicting vertices
     /// (`tri[0]`) among the merged candidates; `confidence` = max. Parallel sort-based merge.
     pub fn from_candidates(candidates: &[Candidate]) -> TriangleSoup {
-        let mut recs: Vec<(u128, u32, f32)> = candidates
+        let max = candidates
             .par_iter()
-            .filter_map(|c| {
-                let [a, b, d] = c.tri;
-                if a == b || b == d || a == d {
-                    return None;
-                }
-                let mut k = [a, b, d];
-                k.sort_unstable();
-                let conf = if c.confidence.is_nan() {
-                    0.0
-                } else {
-                    c.confidence
-                };
-                Some((pack(k), a, conf))
-            })
-            .collect();
-        let dropped = candidates.len() - recs.len();
-        recs.par_sort_unstable_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
-        let mut triangles = Vec::with_capacity(recs.len() / 2 + 1);
-        let mut i = 0;
-        while i < recs.len() {
-            let key = recs[i].0;
-            let mut votes = 0u8;
-            let mut conf = f32::NEG_INFINITY;
-            let mut last_pred = None;
-            let mut j = i;
-            while j < recs.len() && recs[j].0 == key {
-                if last_pred != Some(recs[j].1) {
-                    votes = votes.saturating_add(1);
-                    last_pred = Some(recs[j].1);
-                }
-                conf = conf.max(recs[j].2);
-                j += 1;
-            }
-            triangles.push(SoupTriangle {
-                key: unpack(key),
-                votes: votes.min(3),
-                confidence: conf,
-            });
-            i = j;
+            .map(|c| c.tri.iter().copied().max().unwrap_or(0))
+            .max()
+            .unwrap_or(0);
+        match max < 1 << 21 {
+            true => merge::<u64>(candidates),
+            false => merge::<u128>(candidates),
         }
-        TriangleSoup { triangles, dropped }
     }
 
     pub fn len(&self) -> usize {
@@ -87,5 +78,89 @@ impl TriangleSoup {
 
     pub fn is_empty(&self) -> bool {
         self.triangles.is_empty()
+    }
+}
+
+/// [`TriangleSoup::from_candidates`] with keys of type `K`.
+fn merge<K: Key>(candidates: &[Candidate]) -> TriangleSoup {
+    let mut recs: Vec<(K, u32, f32)> = candidates
+        .par_iter()
+        .filter_map(|c| {
+            let [a, b, d] = c.tri;
+            if a == b || b == d || a == d {
+                return None;
+            }
+            let mut k = [a, b, d];
+            k.sort_unstable();
+            let conf = if c.confidence.is_nan() {
+                0.0
+            } else {
+                c.confidence
+            };
+            Some((K::pack(k), a, conf))
+        })
+        .collect();
+    let dropped = candidates.len() - recs.len();
+    recs.par_sort_unstable_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+    let mut triangles = Vec::with_capacity(recs.len() / 2 + 1);
+    let mut i = 0;
+    while i < recs.len() {
+        let key = recs[i].0;
+        let mut votes = 0u8;
+        let mut conf = f32::NEG_INFINITY;
+        let mut last_pred = None;
+        let mut j = i;
+        while j < recs.len() && recs[j].0 == key {
+            if last_pred != Some(recs[j].1) {
+                votes = votes.saturating_add(1);
+                last_pred = Some(recs[j].1);
+            }
+            conf = conf.max(recs[j].2);
+            j += 1;
+        }
+        triangles.push(SoupTriangle {
+            key: key.unpack(),
+            votes: votes.min(3),
+            confidence: conf,
+        });
+        i = j;
+    }
+    TriangleSoup { triangles, dropped }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The small keys merge exactly as the wide ones: same triangles, votes and confidences,
+    /// in the same order (indices up to the 21-bit limit, repeated predictors, a degenerate).
+    #[test]
+    fn small_keys_merge_as_wide_ones() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |n: u32| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as u32
+        };
+        let top = (1 << 21) - 1;
+        let mut cands: Vec<Candidate> = (0..5000)
+            .map(|_| Candidate {
+                tri: [next(40), next(40), next(40)].map(|v| if v == 39 { top } else { v }),
+                confidence: next(1000) as f32 / 1000.0,
+            })
+            .collect();
+        cands.push(Candidate {
+            tri: [3, 3, 7],
+            confidence: 0.9,
+        });
+        let (small, wide) = (merge::<u64>(&cands), merge::<u128>(&cands));
+        assert_eq!(small, wide);
+        assert!(small
+            .triangles
+            .iter()
+            .any(|t| t.key[2] == top && t.votes > 1));
+        assert!(small.dropped > 0);
+        assert_eq!(TriangleSoup::from_candidates(&cands), wide);
     }
 }
