@@ -81,6 +81,60 @@ impl TriangleSoup {
     }
 }
 
+/// Keeps one candidate per triangle among the consecutive candidates of each predicting
+/// vertex (`tri[0]`): the first, with the largest confidence of them (NaN counts as 0, as in
+/// [`TriangleSoup::from_candidates`]), in their order. Any soup made of them is the same, split
+/// by a threshold or not: votes count predicting vertices, confidence is the maximum. The
+/// decoder finds most triangles in several neighbouring cells (at 1M white-noise points with
+/// the second chance: 22M candidates for 2M triangles), and each copy costs memory and sorting
+/// downstream. Candidates with a repeated vertex are left as they are (the soup counts them).
+pub fn merge_per_point(candidates: Vec<Candidate>) -> Vec<Candidate> {
+    let conf = |c: &Candidate| match c.confidence.is_nan() {
+        true => 0.0,
+        false => c.confidence,
+    };
+    let runs: Vec<Vec<Candidate>> = candidates
+        .par_chunk_by(|a, b| a.tri[0] == b.tri[0])
+        .map(|run| {
+            // (key, position) sorted: each key's first occurrence leads its group
+            let mut order: Vec<([u32; 3], usize)> = run
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    let mut k = c.tri;
+                    k.sort_unstable();
+                    (k, i)
+                })
+                .collect();
+            order.sort_unstable();
+            let mut keep: Vec<(usize, f32)> = Vec::with_capacity(order.len());
+            let mut g = 0;
+            while g < order.len() {
+                let (key, first) = order[g];
+                let mut h = g;
+                let mut best = f32::NEG_INFINITY;
+                while h < order.len() && order[h].0 == key {
+                    best = best.max(conf(&run[order[h].1]));
+                    h += 1;
+                }
+                match key[0] == key[1] || key[1] == key[2] {
+                    true => keep.extend(order[g..h].iter().map(|&(_, i)| (i, run[i].confidence))),
+                    false => keep.push((first, best)),
+                }
+                g = h;
+            }
+            keep.sort_unstable_by_key(|k| k.0);
+            keep.iter()
+                .map(|&(i, c)| Candidate {
+                    tri: run[i].tri,
+                    confidence: c,
+                })
+                .collect()
+        })
+        .collect();
+    runs.into_iter().flatten().collect()
+}
+
 /// [`TriangleSoup::from_candidates`] with keys of type `K`.
 fn merge<K: Key>(candidates: &[Candidate]) -> TriangleSoup {
     let mut recs: Vec<(K, u32, f32)> = candidates
@@ -162,5 +216,62 @@ mod tests {
             .any(|t| t.key[2] == top && t.votes > 1));
         assert!(small.dropped > 0);
         assert_eq!(TriangleSoup::from_candidates(&cands), wide);
+    }
+
+    /// Merging each point's copies changes no soup (whole, or split into confident and second
+    /// chance), and leaves one copy per point and triangle.
+    #[test]
+    fn per_point_merge_keeps_every_soup() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |n: u32| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as u32
+        };
+        let mut cands = Vec::new();
+        for p in 0..300u32 {
+            for _ in 0..next(30) {
+                let (u, v) = (next(4), next(4));
+                let confidence = match next(50) {
+                    0 => f32::NAN,
+                    x => x as f32 / 50.0,
+                };
+                cands.push(Candidate {
+                    tri: [p, p + 1 + u, if v == 0 { p } else { p + 1 + v }],
+                    confidence,
+                });
+            }
+        }
+        let merged = merge_per_point(cands.clone());
+        assert!(
+            merged.len() * 4 < cands.len() * 3,
+            "{} of {}",
+            merged.len(),
+            cands.len()
+        );
+        assert_eq!(
+            TriangleSoup::from_candidates(&merged),
+            TriangleSoup::from_candidates(&cands)
+        );
+        for t in [0.3, 0.8] {
+            assert_eq!(
+                crate::mesh::assemble::split_soups(&merged, Some(t)),
+                crate::mesh::assemble::split_soups(&cands, Some(t))
+            );
+        }
+        let mut seen = std::collections::HashSet::new();
+        for c in &merged {
+            let mut k = c.tri;
+            k.sort_unstable();
+            if k[0] == k[1] || k[1] == k[2] {
+                continue;
+            }
+            assert!(
+                seen.insert((c.tri[0], k)),
+                "two copies of {k:?} from {}",
+                c.tri[0]
+            );
+        }
     }
 }

@@ -120,7 +120,8 @@ fn detect_batches(
         let patches = index.patches(batch)?;
         times.add("knn", t.elapsed().as_secs_f64());
         let t = Instant::now();
-        let mut found = candidates(run.detector, &patches, run.threshold)?;
+        let found = candidates(run.detector, &patches, run.threshold)?;
+        let mut found = crate::mesh::soup::merge_per_point(found);
         times.add("detect", t.elapsed().as_secs_f64());
         out.candidates.append(&mut found);
         out.detected += patches.len();
