@@ -37,7 +37,6 @@ use crate::mesh::proposals::PointIndex;
 use crate::mesh::remesh::Marks;
 use crate::mesh::reopen::{reopen_holes, Part};
 use crate::mesh::shadows::{fill_shadow_keys, Parts};
-use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
@@ -438,18 +437,25 @@ impl Batch<'_, '_> {
                 *r = if *r == u32::MAX || *r == g { g } else { MIXED };
             }
         }
-        let mut nbrs: FxMap<u32, Vec<u32>> = fx_map_with_capacity(64);
+        // per vertex: whether it has a face, and whether a face at it joins vertices of
+        // different roots (then not all its neighbours share its root)
+        let (mut has_face, mut mixed_at) = (vec![false; coords.len()], vec![false; coords.len()]);
         for t in work.iter() {
+            let r = root[t[0] as usize];
+            let mixed = t.iter().any(|&v| root[v as usize] != r);
             for &v in t {
-                nbrs.entry(v).or_default().extend_from_slice(t);
+                has_face[v as usize] = true;
+                mixed_at[v as usize] |= mixed;
             }
         }
+        // every neighbour of every loop vertex (the vertices of its faces) has the first
+        // vertex's root
         let one_fragment = |lp: &[u32]| {
             let r0 = root[lp[0] as usize];
             r0 < MIXED
                 && lp.iter().all(|&v| {
-                    nbrs.get(&v)
-                        .is_some_and(|ws| ws.iter().all(|&w| root[w as usize] == r0))
+                    let v = v as usize;
+                    has_face[v] && !mixed_at[v] && root[v] == r0
                 })
         };
         let hopts = HoleOptions {
