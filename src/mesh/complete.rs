@@ -517,27 +517,8 @@ fn retain_by<T>(v: &mut Vec<T>, alive: &[bool]) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::proposals::tests::sheet;
     use super::*;
-
-    /// A jittered 24 x 24 grid on a gently curved sheet.
-    fn sheet() -> Vec<[f64; 3]> {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut jitter = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        (0..576)
-            .map(|i| {
-                let (x, y) = (
-                    (i % 24) as f64 + 0.4 * jitter(),
-                    (i / 24) as f64 + 0.4 * jitter(),
-                );
-                [x, y, 0.02 * (x * x + y * y).sqrt()]
-            })
-            .collect()
-    }
 
     /// Seeding only where `accept` can take faces changes nothing: the same faces, in the same
     /// order, as seeding at every open vertex (a proposal holds its seed, so one seeded outside

@@ -319,11 +319,11 @@ pub fn propose(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A jittered 30 x 30 grid on a gently curved sheet.
-    fn sheet() -> Vec<[f64; 3]> {
+    pub(crate) fn sheet() -> Vec<[f64; 3]> {
         let mut state = 0x2545_f491_4f6c_dd1du64;
         let mut jitter = || {
             state ^= state << 13;

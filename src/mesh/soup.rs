@@ -186,17 +186,20 @@ fn merge<K: Key>(candidates: &[Candidate]) -> TriangleSoup {
 mod tests {
     use super::*;
 
+    /// A number below `n` from a xorshift generator.
+    fn xorshift(state: &mut u64, n: u32) -> u32 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        (*state % n as u64) as u32
+    }
+
     /// The small keys merge exactly as the wide ones: same triangles, votes and confidences,
     /// in the same order (indices up to the 21-bit limit, repeated predictors, a degenerate).
     #[test]
     fn small_keys_merge_as_wide_ones() {
         let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = |n: u32| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % n as u64) as u32
-        };
+        let mut next = |n: u32| xorshift(&mut state, n);
         let top = (1 << 21) - 1;
         let mut cands: Vec<Candidate> = (0..5000)
             .map(|_| Candidate {
@@ -223,12 +226,7 @@ mod tests {
     #[test]
     fn per_point_merge_keeps_every_soup() {
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = |n: u32| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % n as u64) as u32
-        };
+        let mut next = |n: u32| xorshift(&mut state, n);
         let mut cands = Vec::new();
         for p in 0..300u32 {
             for _ in 0..next(30) {

@@ -283,11 +283,8 @@ mod tests {
     use crate::cloud::Bbox;
     use crate::tiling::grid::Grid;
 
-    /// Two tiles side by side, a square of two triangles across them: the diagonal they share
-    /// is no boundary, the four sides are, and the one loop runs through both tiles; a square
-    /// inside one tile gives no batch.
-    #[test]
-    fn seams_are_not_boundary_and_loops_span_tiles() {
+    /// Two tiles side by side over an 8-unit cube of 512 cells (cells 1 unit wide).
+    fn two_tiles() -> TilePlan {
         let bbox = Bbox {
             min: [0.0, 0.0, 0.0],
             max: [8.0, 8.0, 8.0],
@@ -301,7 +298,15 @@ mod tests {
             },
             points: 100,
         };
-        let plan = TilePlan::of_tiles(grid, vec![half(0, d[0] / 2), half(d[0] / 2, d[0])]);
+        TilePlan::of_tiles(grid, vec![half(0, d[0] / 2), half(d[0] / 2, d[0])])
+    }
+
+    /// Two tiles side by side, a square of two triangles across them: the diagonal they share
+    /// is no boundary, the four sides are, and the one loop runs through both tiles; a square
+    /// inside one tile gives no batch.
+    #[test]
+    fn seams_are_not_boundary_and_loops_span_tiles() {
+        let plan = two_tiles();
         let (x0, x1) = (0.5, 7.5);
         let v: Vec<(u32, [f64; 3])> = vec![
             (0, [x0, 1.0, 1.0]),
@@ -335,20 +340,7 @@ mod tests {
     /// `SHORT_REACH` times its diameter, not whole cells; a loop across tiles gets whole cells.
     #[test]
     fn short_loops_get_a_ball_of_core_and_cross_tile_loops_whole_cells() {
-        let bbox = Bbox {
-            min: [0.0, 0.0, 0.0],
-            max: [8.0, 8.0, 8.0],
-        };
-        let grid = Grid::new(&bbox, 512);
-        let d = grid.dims;
-        let half = |lo: u32, hi: u32| crate::tiling::grid::TileBox {
-            cells: crate::tiling::grid::CellBox {
-                lo: [lo, 0, 0],
-                hi: [hi, d[1], d[2]],
-            },
-            points: 100,
-        };
-        let plan = TilePlan::of_tiles(grid, vec![half(0, d[0] / 2), half(d[0] / 2, d[0])]);
+        let plan = two_tiles();
         let s = 0.05;
         let square = |x0: f64, x1: f64| -> Vec<(u32, [f64; 3])> {
             vec![
