@@ -181,6 +181,49 @@ impl Fragments {
     }
 }
 
+/// The edges where joining `new` faces (a fragment each) to `kept` ones would record a winding
+/// conflict, each kept face wound as its root `root` is and one fragment per root (the faces
+/// of a root are wound consistently): each closes an odd cycle of windings, a patch no flip
+/// makes orientable. The parity of a cycle does not depend on how each new face is wound, so
+/// `new` may be wound either way. Edges as `(x, y)` vertex pairs.
+pub fn join_conflicts(kept: &[[u32; 3]], root: &[u32], new: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    let mut trial = Fragments::default();
+    let mut of_root: FxMap<u32, u32> = fx_map_with_capacity(64);
+    let mut frag: Vec<u32> = Vec::with_capacity(kept.len() + new.len());
+    for &r in root.iter().take(kept.len()) {
+        frag.push(*of_root.entry(r).or_insert_with(|| trial.add()));
+    }
+    for _ in new {
+        frag.push(trial.add());
+    }
+    let faces = kept.iter().chain(new);
+    // as `join_shared_edges`, noting the edges that conflict
+    let mut first: FxMap<u64, (u32, bool)> = fx_map_with_capacity((kept.len() + new.len()) * 2);
+    let mut out = Vec::new();
+    for (f, t) in faces.enumerate() {
+        for i in 0..3 {
+            let (x, y) = (t[i], t[(i + 1) % 3]);
+            match first.entry(ekey(x, y)) {
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert((f as u32, x < y));
+                }
+                std::collections::hash_map::Entry::Occupied(e) => {
+                    let (g, fwd) = *e.get();
+                    let (a, b) = (frag[f], frag[g as usize]);
+                    let before = trial.conflicts;
+                    if a != b {
+                        trial.union(a, b, fwd == (x < y));
+                    }
+                    if trial.conflicts > before {
+                        out.push((x, y));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Winds the faces `faces[from..]` (hole fills) consistently with their already wound
 /// neighbours; the faces before `from` keep their winding.
 pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
@@ -228,6 +271,25 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A strip of four triangles whose two end faces are kept, of one root, and the middle two
+    /// new: the root ties the ends, so the strip is a cycle. Wound consistently it has no
+    /// conflict, whatever the new faces' windings; with one end wound against the other (a
+    /// Moebius band) it has one, and with the ends of two roots (no cycle) none.
+    #[test]
+    fn join_conflicts_are_the_odd_cycles() {
+        // a strip of triangles 0..6 along a row of vertices: (0,1,2), (2,1,3), (2,3,4), (4,3,5)
+        let strip = [[0, 1, 2], [2, 1, 3], [2, 3, 4], [4, 3, 5]];
+        let kept = [strip[0], strip[3]];
+        let new = [strip[1], strip[2]];
+        assert!(join_conflicts(&kept, &[7, 7], &new).is_empty());
+        let flipped_new = [[2, 3, 1], [4, 3, 2]];
+        assert!(join_conflicts(&kept, &[7, 7], &flipped_new).is_empty());
+        // the last kept face wound against the first although both are of root 7
+        let twisted = [strip[0], [4, 5, 3]];
+        assert_eq!(join_conflicts(&twisted, &[7, 7], &new).len(), 1);
+        assert!(join_conflicts(&twisted, &[7, 8], &new).is_empty());
+    }
 
     #[test]
     fn parity_composes_through_unions() {

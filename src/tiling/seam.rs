@@ -24,7 +24,7 @@
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};
-use super::fragments::{orient_added, Fragments};
+use super::fragments::{join_conflicts, orient_added, Fragments};
 use super::options::EngineOptions;
 use super::plan::TilePlan;
 use super::seam_boundary::{SeamBatch, SeamBoundary};
@@ -40,6 +40,7 @@ use crate::mesh::shadows::{fill_shadow_keys, Parts};
 use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
+use glam::DVec3;
 use std::collections::BTreeMap;
 use std::io;
 
@@ -122,6 +123,17 @@ impl SeamEdits {
     }
 }
 
+/// Times a batch's reopening is done again without the loops near the odd winding cycles it
+/// made, before it is given up.
+const REOPEN_RETRIES: usize = 3;
+/// Loops with a vertex within this many times a conflicting edge's length of its ends are left
+/// alone by the next try (reopening re-meshes a few spacings around a loop).
+const DENY_REACH: f64 = 6.0;
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    DVec3::from_array(a).distance_squared(DVec3::from_array(b))
+}
+
 /// Counters of the pass.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SeamStats {
@@ -142,6 +154,9 @@ pub struct SeamStats {
     pub filled: usize,
     /// Shadow loops closed (`mesh::shadows`).
     pub shadows: usize,
+    /// Reopenings done again without the loops near an odd winding cycle they made (see
+    /// `fragments::join_conflicts`).
+    pub reopen_retries: usize,
 }
 
 /// Runs the pass over the final faces of a sweep (see the module docs). `boundary` holds every
@@ -358,10 +373,32 @@ impl Batch<'_, '_> {
         }
         tags.resize(work.len(), HOLE_FILLING);
         if c.proposals {
-            self.reopen(
-                coords, &index, &given, &groups, &keep, &mut work, &mut tags, &mut cs, &mut h,
-                scope,
-            );
+            // re-meshing where sheets meet (a wall's foot in a doorway, both floors against
+            // it) can tie the windings of one fragment into an odd cycle, which no final flip
+            // undoes (inconsistent edges): then reopening is done again without the loops
+            // near the cycle, and after REOPEN_RETRIES not at all
+            let before = (work.clone(), tags.clone(), cs.clone(), h.clone());
+            let mut denied: Vec<([f64; 3], f64)> = Vec::new();
+            for attempt in 0..=REOPEN_RETRIES {
+                self.reopen(
+                    coords, &index, &given, &groups, &keep, &mut work, &mut tags, &mut cs, &mut h,
+                    scope, &denied,
+                );
+                let twists = self.twists(&given, &groups, &work);
+                if twists.is_empty() {
+                    break;
+                }
+                (work, tags, cs, h) = before.clone();
+                self.stats.reopen_retries += 1;
+                if attempt == REOPEN_RETRIES {
+                    break;
+                }
+                for (x, y) in twists {
+                    let (p, q) = (coords[x as usize], coords[y as usize]);
+                    let r2 = DENY_REACH * DENY_REACH * dist2(p, q);
+                    denied.extend([(p, r2), (q, r2)]);
+                }
+            }
         }
         if c.close_shadows {
             // loops are named by their smallest vertex; core vertices are points, whose local
@@ -400,6 +437,16 @@ impl Batch<'_, '_> {
         Ok(())
     }
 
+    /// The edges where `work` (the given faces still there, then new ones) would record a
+    /// winding conflict when joined (see [`join_conflicts`]).
+    fn twists(&self, given: &[[u32; 3]], groups: &[u32], work: &[[u32; 3]]) -> Vec<(u32, u32)> {
+        let (alive, n_kept) = survivors(given, work);
+        let kept: Vec<usize> = (0..given.len()).filter(|&f| alive[f]).collect();
+        let faces: Vec<[u32; 3]> = kept.iter().map(|&f| given[f]).collect();
+        let roots: Vec<u32> = kept.iter().map(|&f| groups[f]).collect();
+        join_conflicts(&faces, &roots, &work[n_kept..])
+    }
+
     /// Reopens the short loops left open (`mesh::reopen`) where every face around them belongs
     /// to one fragment: there the given windings agree, so the faces meshed again can be wound
     /// with all of them (around faces of several fragments, removing and re-adding faces could
@@ -417,6 +464,7 @@ impl Batch<'_, '_> {
         cs: &mut CompleteStats,
         h: &mut HoleStats,
         scope: Scope,
+        denied: &[([f64; 3], f64)],
     ) {
         let a = &self.eo.assemble;
         let (alive, n_kept) = survivors(given, work);
@@ -455,7 +503,8 @@ impl Batch<'_, '_> {
             r0 < MIXED
                 && lp.iter().all(|&v| {
                     let v = v as usize;
-                    has_face[v] && !mixed_at[v] && root[v] == r0
+                    let clear = denied.iter().all(|&(c, r2)| dist2(coords[v], c) > r2);
+                    has_face[v] && !mixed_at[v] && root[v] == r0 && clear
                 })
         };
         let hopts = HoleOptions {

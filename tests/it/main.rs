@@ -48,6 +48,7 @@ mod run_points;
 mod spill_owner;
 mod stream_ownership;
 mod tiling_cli;
+mod tiling_orientation;
 mod tiling_resume;
 mod tiling_seams;
 mod tiling_steps;
