@@ -158,9 +158,11 @@ impl Fragments {
     }
 
     /// Ties the fragments of faces that share an edge (hole fills join components): their
-    /// windings agree when they traverse the edge in opposite directions.
-    pub fn join_shared_edges(&mut self, faces: &[[u32; 3]], frag: &[u32]) {
+    /// windings agree when they traverse the edge in opposite directions. Returns the edges
+    /// `(x, y)` whose tie contradicted earlier ones (each counted in `conflicts`).
+    pub fn join_shared_edges(&mut self, faces: &[[u32; 3]], frag: &[u32]) -> Vec<(u32, u32)> {
         let mut first: FxMap<u64, (u32, bool)> = fx_map_with_capacity(faces.len() * 2);
+        let mut contradicted = Vec::new();
         for (f, t) in faces.iter().enumerate() {
             for i in 0..3 {
                 let (x, y) = (t[i], t[(i + 1) % 3]);
@@ -171,13 +173,18 @@ impl Fragments {
                     std::collections::hash_map::Entry::Occupied(e) => {
                         let (g, fwd) = *e.get();
                         let (a, b) = (frag[f], frag[g as usize]);
+                        let before = self.conflicts;
                         if a != b {
                             self.union(a, b, fwd == (x < y));
+                        }
+                        if self.conflicts > before {
+                            contradicted.push((x, y));
                         }
                     }
                 }
             }
         }
+        contradicted
     }
 }
 
@@ -196,32 +203,8 @@ pub fn join_conflicts(kept: &[[u32; 3]], root: &[u32], new: &[[u32; 3]]) -> Vec<
     for _ in new {
         frag.push(trial.add());
     }
-    let faces = kept.iter().chain(new);
-    // as `join_shared_edges`, noting the edges that conflict
-    let mut first: FxMap<u64, (u32, bool)> = fx_map_with_capacity((kept.len() + new.len()) * 2);
-    let mut out = Vec::new();
-    for (f, t) in faces.enumerate() {
-        for i in 0..3 {
-            let (x, y) = (t[i], t[(i + 1) % 3]);
-            match first.entry(ekey(x, y)) {
-                std::collections::hash_map::Entry::Vacant(e) => {
-                    e.insert((f as u32, x < y));
-                }
-                std::collections::hash_map::Entry::Occupied(e) => {
-                    let (g, fwd) = *e.get();
-                    let (a, b) = (frag[f], frag[g as usize]);
-                    let before = trial.conflicts;
-                    if a != b {
-                        trial.union(a, b, fwd == (x < y));
-                    }
-                    if trial.conflicts > before {
-                        out.push((x, y));
-                    }
-                }
-            }
-        }
-    }
-    out
+    let faces: Vec<[u32; 3]> = kept.iter().chain(new).copied().collect();
+    trial.join_shared_edges(&faces, &frag)
 }
 
 /// Winds the faces `faces[from..]` (hole fills) consistently with their already wound
