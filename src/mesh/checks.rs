@@ -6,6 +6,9 @@
 use super::topo::{ekey, fans, UnionFind};
 use super::Mesh;
 use rayon::prelude::*;
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::Path;
 
 /// Topological summary of a triangle mesh.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -69,34 +72,57 @@ pub fn check_faces(n_vertices: usize, faces: &[[u32; 3]]) -> MeshReport {
 }
 
 /// [`check_faces`] over faces read from a stream, holding about `faces_per_pass` faces in
-/// memory at once: the vertices are split into ranges, and each pass re-reads the faces and
-/// keeps those touching its range. `read(sink)` must feed every face to `sink`, the same way
-/// each time. Used for meshes too large to check in memory (tiled runs).
-pub fn check_faces_streamed<E>(
+/// memory at once. The vertices are split into ranges; one read of the stream sorts every face
+/// into a bucket file (in `scratch`, removed on drop) per range it touches, and each bucket is
+/// then checked alone. `read(sink)` must feed every face to `sink`; it is called once, so the
+/// cost stays linear in the faces (re-reading the stream once per range was quadratic: 30
+/// reads of 40M faces at 20M points). Used for meshes too large to check in memory.
+pub fn check_faces_streamed<E: From<std::io::Error>>(
     n_vertices: usize,
     n_faces: usize,
     faces_per_pass: usize,
+    scratch: &Path,
     mut read: impl FnMut(&mut dyn FnMut([u32; 3])) -> Result<(), E>,
 ) -> Result<MeshReport, E> {
     let passes = (3 * n_faces).div_ceil(faces_per_pass.max(1)).max(1);
     let step = n_vertices.div_ceil(passes).max(1);
+    let n_buckets = n_vertices.div_ceil(step).max(1);
+    let mut buckets = FaceBuckets::new(n_buckets, scratch)?;
+    let mut comps = Components::new(n_vertices);
+    let mut nf = 0usize;
+    let mut failed: Option<std::io::Error> = None;
+    read(&mut |t| {
+        nf += 1;
+        comps.add(t);
+        // an invalid face is counted once, with the first range
+        let mut seen = [usize::MAX; 3];
+        match valid(&t, n_vertices) {
+            true => seen = t.map(|v| v as usize / step),
+            false => seen[0] = 0,
+        }
+        for (k, &b) in seen.iter().enumerate() {
+            if b != usize::MAX && !seen[..k].contains(&b) {
+                if let Err(e) = buckets.push(b, t) {
+                    failed.get_or_insert(e);
+                }
+            }
+        }
+    })?;
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
     let mut total = MeshReport {
         vertices: n_vertices,
+        faces: nf,
+        components: comps.count(),
         ..Default::default()
     };
     let mut bad: Vec<u32> = Vec::new();
-    let mut lo = 0usize;
-    let mut first = true;
-    while lo < n_vertices || first {
-        let hi = (lo + step).min(n_vertices);
-        let range = lo as u32..hi as u32;
-        let mut sub: Vec<[u32; 3]> = Vec::new();
-        read(&mut |t| {
-            if t.iter().any(|v| range.contains(v)) || (first && !valid(&t, n_vertices)) {
-                sub.push(t);
-            }
-        })?;
-        let part = check_range(n_vertices, &sub, range, first);
+    for b in 0..n_buckets {
+        let lo = (b * step).min(n_vertices) as u32;
+        let hi = ((b + 1) * step).min(n_vertices) as u32;
+        let sub = buckets.take(b)?;
+        let part = check_range(n_vertices, &sub, lo..hi, b == 0);
         let r = part.report;
         total.degenerate_faces += r.degenerate_faces;
         total.duplicate_faces += r.duplicate_faces;
@@ -106,21 +132,68 @@ pub fn check_faces_streamed<E>(
         total.inconsistent_edges += r.inconsistent_edges;
         total.unused_vertices += r.unused_vertices;
         bad.extend(part.bad_vertices);
-        first = false;
-        lo = hi;
     }
     bad.sort_unstable();
     bad.dedup();
     total.non_manifold_vertices = bad.len();
-    let mut comps = Components::new(n_vertices);
-    let mut nf = 0usize;
-    read(&mut |t| {
-        nf += 1;
-        comps.add(t);
-    })?;
-    total.faces = nf;
-    total.components = comps.count();
     Ok(total)
+}
+
+/// The faces of each vertex range of [`check_faces_streamed`]: in memory when there is one
+/// range, else in anonymous temporary files (gone when closed, even after a crash).
+enum FaceBuckets {
+    Memory(Vec<[u32; 3]>),
+    Files(Vec<Option<BufWriter<File>>>),
+}
+
+impl FaceBuckets {
+    fn new(n: usize, scratch: &Path) -> std::io::Result<Self> {
+        if n == 1 {
+            return Ok(FaceBuckets::Memory(Vec::new()));
+        }
+        let files = (0..n)
+            .map(|_| {
+                Ok(Some(BufWriter::with_capacity(
+                    1 << 16,
+                    tempfile::tempfile_in(scratch)?,
+                )))
+            })
+            .collect::<std::io::Result<_>>()?;
+        Ok(FaceBuckets::Files(files))
+    }
+
+    fn push(&mut self, b: usize, t: [u32; 3]) -> std::io::Result<()> {
+        match self {
+            FaceBuckets::Memory(v) => {
+                v.push(t);
+                Ok(())
+            }
+            FaceBuckets::Files(w) => match &mut w[b] {
+                Some(w) => w.write_all(bytemuck::cast_slice(&t)),
+                None => Err(std::io::Error::other("face bucket already read")),
+            },
+        }
+    }
+
+    /// Bucket `b`'s faces, in the order they were pushed; its file is closed.
+    fn take(&mut self, b: usize) -> std::io::Result<Vec<[u32; 3]>> {
+        match self {
+            FaceBuckets::Memory(v) => Ok(std::mem::take(v)),
+            FaceBuckets::Files(w) => {
+                let Some(writer) = w[b].take() else {
+                    return Err(std::io::Error::other("face bucket already read"));
+                };
+                let mut file = writer.into_inner().map_err(|e| e.into_error())?;
+                file.seek(SeekFrom::Start(0))?;
+                let mut bytes = Vec::new();
+                file.read_to_end(&mut bytes)?;
+                Ok(bytes
+                    .chunks_exact(12)
+                    .map(bytemuck::pod_read_unaligned::<[u32; 3]>)
+                    .collect())
+            }
+        }
+    }
 }
 
 /// Counts the components of valid faces (connected through shared vertices), face by face.

@@ -80,6 +80,11 @@ impl FacesFile {
         Ok(())
     }
 
+    /// The directory the faces file lies in (scratch space of the same run).
+    pub fn dir(&self) -> &Path {
+        self.file.path().parent().unwrap_or(Path::new("."))
+    }
+
     /// Calls `f` with every face of the output: the edits applied, each face wound by its
     /// fragment's final flip.
     pub fn for_each_output(

@@ -160,7 +160,8 @@ pub(crate) fn check_output_faces(
     (finals, edits, flips): OutputFaces,
 ) -> std::io::Result<MeshReport> {
     let n_faces = edits.faces_after(finals.len()) as usize;
-    check_faces_streamed(n_points, n_faces, CHECK_FACES_PER_PASS, |sink| {
+    let scratch = finals.dir().to_path_buf();
+    check_faces_streamed(n_points, n_faces, CHECK_FACES_PER_PASS, &scratch, |sink| {
         finals.for_each_output(edits, flips, &mut |f| {
             sink(f);
             Ok(())

@@ -27,7 +27,7 @@ use super::finalise::{sorted, survivors};
 use super::fragments::{join_conflicts, orient_added, Fragments};
 use super::options::EngineOptions;
 use super::plan::TilePlan;
-use super::seam_boundary::{SeamBatch, SeamBoundary};
+use super::seam_boundary::{cell_counts, SeamBatch, SeamBoundary};
 use super::seam_points::Vertices;
 use super::source::TileSource;
 use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope};
@@ -186,7 +186,9 @@ pub(crate) fn seam_pass(
         true => sweep_shadows(boundary, faces, eo)?,
         false => Vec::new(),
     };
-    let (batches, n_boundary) = boundary.batches(plan, short_max, &shadows);
+    let counts = cell_counts(plan, source).map_err(read_err)?;
+    let (batches, n_boundary) = boundary.batches(plan, &counts, short_max, &shadows);
+    drop(counts);
     stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();

@@ -11,6 +11,7 @@
 //! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points.
 
 use super::plan::TilePlan;
+use super::source::TileSource;
 use crate::mesh::holes::loops_from_boundary_edges;
 use crate::mesh::topo::ekey;
 
@@ -39,8 +40,27 @@ fn diameter(pts: &[[f64; 3]]) -> f64 {
     d2.sqrt()
 }
 /// A batch holds about as many points as this many of the largest tiles (one component larger
-/// than that is a batch of its own).
-pub const SEAM_BATCH_TILES: usize = 2;
+/// than that is a batch of its own). A batch point costs ~0.4 KB, a tile point ~4 KB of the
+/// sweep (`budget`), so 4 tiles' points stay below the sweep's peak. Fewer, larger batches
+/// close more loops (a loop next to another batch's cells is not core there): on the 2M scene
+/// 2 tiles gave 7 batches and 10 % more boundary edges, 3 to 6 tiles within 4 % of one batch.
+pub const SEAM_BATCH_TILES: usize = 4;
+
+/// Points per grid cell, from one read of each tile's own cells. Batches are sized by them:
+/// a tile's points per cell of its box undercounts a scan, whose surface fills few of the
+/// box's cells (the 2M scene's largest batch held 1.24M points against a cap of 400k).
+pub(crate) fn cell_counts(
+    plan: &TilePlan,
+    source: &mut dyn TileSource,
+) -> std::io::Result<Vec<u32>> {
+    let mut counts = vec![0u32; plan.grid.n_cells()];
+    for t in &plan.tiles {
+        for p in &source.gather(&plan.grid, &t.cells)?.pts {
+            counts[plan.grid.cell_index(p)] += 1;
+        }
+    }
+    Ok(counts)
+}
 
 /// The once-used edges of every final tile (see the module docs).
 #[derive(Debug, Default)]
@@ -148,6 +168,7 @@ impl SeamBoundary {
     pub fn batches(
         &mut self,
         plan: &TilePlan,
+        counts: &[u32],
         short_max: usize,
         also: &[u32],
     ) -> (Vec<SeamBatch>, usize) {
@@ -185,21 +206,22 @@ impl SeamBoundary {
         // components ordered by their smallest vertex (each is sorted)
         comps.sort_unstable_by_key(|c| c[0]);
         let grid = &plan.grid;
-        let density: Vec<f64> = plan
-            .tiles
-            .iter()
-            .map(|t| t.points as f64 / t.cells.cells().max(1) as f64)
-            .collect();
-        let cell_points = |c: u32| -> f64 {
-            match plan.cell_tile[c as usize] {
-                u32::MAX => 0.0,
-                t => density[t as usize],
-            }
-        };
+        let cell_points = |c: u32| counts.get(c as usize).copied().unwrap_or(0) as f64;
         let cap =
             SEAM_BATCH_TILES as f64 * plan.tiles.iter().map(|t| t.points).max().unwrap_or(0) as f64;
         let mut batches: Vec<SeamBatch> = Vec::new();
         let mut current = SeamBatch::default();
+        // the current batch's cells (bit 0) and full cells (bit 1), and its points: each
+        // component adds only its new cells (a re-sort and re-count of the whole batch per
+        // component grew with the square of the loops)
+        let mut marks = vec![0u8; grid.n_cells()];
+        let mut points = 0.0;
+        let close = |current: &mut SeamBatch, marks: &mut [u8]| {
+            current.cells.iter().for_each(|&c| marks[c as usize] = 0);
+            current.cells.sort_unstable();
+            current.full.sort_unstable();
+            std::mem::take(current)
+        };
         for comp in comps {
             let mut tiles: Vec<u32> = comp
                 .iter()
@@ -219,7 +241,8 @@ impl SeamBoundary {
                 .collect();
             cells.sort_unstable();
             cells.dedup();
-            let cells = match tiles.len() < 2 && comp.len() <= short_max {
+            let short = tiles.len() < 2 && comp.len() <= short_max;
+            let cells = match short {
                 true => {
                     let at: Vec<[f64; 3]> = comp.iter().filter_map(|&v| coord(v)).collect();
                     let cap = SHORT_GROW_CELLS as f64 * grid.cell;
@@ -227,25 +250,27 @@ impl SeamBoundary {
                     current.centres.extend(at.iter().map(|&p| (p, reach)));
                     grow_cells(grid, &cells, SHORT_GROW_CELLS)
                 }
-                false => {
-                    let cells = grow_cells(grid, &cells, SEAM_GROW_CELLS);
-                    current.full.extend_from_slice(&cells);
-                    current.full.sort_unstable();
-                    current.full.dedup();
-                    cells
-                }
+                false => grow_cells(grid, &cells, SEAM_GROW_CELLS),
             };
-            current.cells.extend_from_slice(&cells);
-            current.cells.sort_unstable();
-            current.cells.dedup();
+            for &c in &cells {
+                let m = &mut marks[c as usize];
+                if *m & 1 == 0 {
+                    current.cells.push(c);
+                    points += cell_points(c);
+                }
+                if !short && *m & 2 == 0 {
+                    current.full.push(c);
+                }
+                *m |= if short { 1 } else { 3 };
+            }
             current.components += 1;
-            let points: f64 = current.cells.iter().map(|&c| cell_points(c)).sum();
             if points >= cap {
-                batches.push(std::mem::take(&mut current));
+                batches.push(close(&mut current, &mut marks));
+                points = 0.0;
             }
         }
         if current.components > 0 {
-            batches.push(current);
+            batches.push(close(&mut current, &mut marks));
         }
         (batches, boundary.len())
     }
@@ -319,7 +344,7 @@ mod tests {
         b.add_tile(0, &[[0, 1, 2]], &v);
         b.add_tile(1, &[[1, 3, 2]], &v);
         assert!(!b.boundary_edges().contains(&ekey(1, 2)));
-        let (batches, n) = b.batches(&plan, 0, &[]);
+        let (batches, n) = b.batches(&plan, &[], 0, &[]);
         assert_eq!(n, 4);
         assert_eq!(batches.len(), 1, "{batches:?}");
         assert_eq!(batches[0].components, 1);
@@ -332,7 +357,7 @@ mod tests {
             .collect();
         let mut b = SeamBoundary::default();
         b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
-        let (batches, n) = b.batches(&plan, 0, &[]);
+        let (batches, n) = b.batches(&plan, &[], 0, &[]);
         assert_eq!((batches.len(), n), (0, 4));
     }
 
@@ -353,7 +378,7 @@ mod tests {
         let mut b = SeamBoundary::default();
         let w = square(1.0, 1.0 + s);
         b.add_tile(0, &[[0, 1, 2], [1, 3, 2]], &w);
-        let (batches, _) = b.batches(&plan, 4, &[]);
+        let (batches, _) = b.batches(&plan, &[], 4, &[]);
         assert_eq!(batches.len(), 1, "{batches:?}");
         let want = SHORT_REACH * 2f64.sqrt() * s;
         assert!(batches[0].full.is_empty());
@@ -367,12 +392,45 @@ mod tests {
         let mut b = SeamBoundary::default();
         b.add_tile(0, &[[0, 1, 2]], &v);
         b.add_tile(1, &[[1, 3, 2]], &v);
-        let (batches, _) = b.batches(&plan, 4, &[]);
+        let (batches, _) = b.batches(&plan, &[], 4, &[]);
         assert_eq!(batches.len(), 1, "{batches:?}");
         assert!(batches[0].centres.is_empty());
         let cell = plan.grid.cell_index(&v[0].1) as u32;
         assert!(batches[0].full.binary_search(&cell).is_ok());
         assert_eq!(batches[0].full, batches[0].cells);
+    }
+
+    /// Batches are sized by the points their cells hold (`cell_counts`), not by the tiles' box
+    /// densities: three short loops far apart in one tile are one batch over empty cells and
+    /// three batches over cells that hold more than the cap (4 tiles of 100 points).
+    #[test]
+    fn batches_are_bounded_by_the_points_their_cells_hold() {
+        let plan = two_tiles();
+        let s = 0.05;
+        let mut b = SeamBoundary::default();
+        for (k, y) in [1.5, 4.5, 7.5].into_iter().enumerate() {
+            let i = 4 * k as u32;
+            let v: Vec<(u32, [f64; 3])> = vec![
+                (i, [1.0, y, 1.0]),
+                (i + 1, [1.0 + s, y, 1.0]),
+                (i + 2, [1.0, y + s, 1.0]),
+                (i + 3, [1.0 + s, y + s, 1.0]),
+            ];
+            b.add_tile(0, &[[i, i + 1, i + 2], [i + 1, i + 3, i + 2]], &v);
+        }
+        let empty = vec![0u32; plan.grid.n_cells()];
+        let (batches, _) = b.batches(&plan, &empty, 4, &[]);
+        assert_eq!(batches.len(), 1, "{batches:?}");
+        assert_eq!(batches[0].components, 3);
+        assert!(batches[0].cells.windows(2).all(|w| w[0] < w[1]));
+        // 18 or 27 grown cells of 30 points each: 540 points or more per loop, over the cap
+        let full = vec![30u32; plan.grid.n_cells()];
+        let (split, _) = b.batches(&plan, &full, 4, &[]);
+        assert_eq!(split.len(), 3, "{split:?}");
+        assert!(split.iter().all(|b| b.components == 1));
+        let mut union: Vec<u32> = split.iter().flat_map(|b| b.cells.clone()).collect();
+        union.sort_unstable();
+        assert_eq!(union, batches[0].cells);
     }
 
     #[test]

@@ -276,7 +276,7 @@ fn out_of_range_and_degenerate_candidates_are_ignored() {
     assert_eq!(faces.len(), 1);
 }
 
-/// The streamed check (vertex ranges, several passes over the faces) reports exactly what the
+/// The streamed check (vertex ranges, one read of the faces into buckets) reports exactly what the
 /// in-memory check reports, defects included, whatever the pass size.
 #[test]
 fn streamed_check_equals_in_memory_check() {
@@ -299,12 +299,19 @@ fn streamed_check_equals_in_memory_check() {
     faces.push([n * n + 1, n * n + 2, n * n + 3]); // separate component
     let want = check_faces(nv, &faces);
     assert!(want.non_manifold_edges > 0 && want.duplicate_faces == 1 && want.degenerate_faces == 2);
+    let scratch = tempfile::tempdir().unwrap();
     for per_pass in [1, 7, 50, 1000, 1 << 20] {
-        let got = check_faces_streamed(nv, faces.len(), per_pass, |sink| {
+        let mut reads = 0;
+        let got = check_faces_streamed(nv, faces.len(), per_pass, scratch.path(), |sink| {
+            reads += 1;
             faces.iter().for_each(|&f| sink(f));
-            Ok::<(), ()>(())
+            Ok::<(), std::io::Error>(())
         })
         .unwrap();
         assert_eq!(got, want, "faces per pass {per_pass}");
+        // one read of the stream whatever the number of ranges (it was one per range)
+        assert_eq!(reads, 1, "faces per pass {per_pass}");
     }
+    // the buckets are anonymous files: nothing is left in the scratch directory
+    assert_eq!(std::fs::read_dir(scratch.path()).unwrap().count(), 0);
 }
