@@ -170,7 +170,8 @@ impl AttributeSelection {
 /// Makes names usable as PLY property names, once each: whitespace becomes `_`, an empty
 /// name, a coordinate's (`x`, `y`, `z`) or a repeated one gets a suffix.
 pub(crate) fn unique_names(fields: &mut [AttributeField]) {
-    let mut seen: Vec<String> = ["x", "y", "z"].map(String::from).to_vec();
+    // a set, not a list: 40,000 properties took seconds of string compares
+    let mut seen: std::collections::HashSet<String> = ["x", "y", "z"].map(String::from).into();
     for f in fields {
         let mut base: String = f
             .name
@@ -186,7 +187,7 @@ pub(crate) fn unique_names(fields: &mut [AttributeField]) {
             name = format!("{base}_{k}");
             k += 1;
         }
-        seen.push(name.clone());
+        seen.insert(name.clone());
         f.name = name;
     }
 }
