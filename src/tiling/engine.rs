@@ -52,8 +52,10 @@ pub struct TilingStats {
     pub faces: usize,
     /// How many of `faces` came from each source (resumed tiles included).
     pub sources: FaceSources,
-    /// Most fixed faces held in memory at once.
+    /// Most fixed faces held in memory at once (only those later tiles can reach are kept).
     pub max_fixed_faces: usize,
+    /// Vertices whose fixed faces a tile read though some were not kept (expected 0).
+    pub fixed_missed: usize,
     /// New faces removed to keep vertices single-fanned at seams.
     pub seam_removed: usize,
     /// Triangles a tile lost to a later tile's competitor and handed on to that tile.
@@ -74,6 +76,7 @@ impl TilingStats {
     fn add_finalisation(&mut self, c: &FinaliseCounts) {
         self.soup_triangles += c.soup_triangles;
         self.fixed_refused += c.fixed_refused;
+        self.fixed_missed += c.fixed_missed;
         self.seam_removed += c.seam_removed;
         self.finalise_seconds.add(&c.seconds);
         self.complete.add(&c.complete);
@@ -281,7 +284,20 @@ impl<'a> Sweep<'a> {
         self.report(tf, &rec, resumed, hooks)?;
         times.add("write", t.elapsed().as_secs_f64());
         let vmap: FxMap<u32, [f64; 3]> = rec.vertices.iter().copied().collect();
-        self.fixed.add(tf, rec.faces, rec.frags, |v| vmap[&v]);
+        let (plan, rel, state, routing) = (self.plan, self.rel, &self.state, &self.routing);
+        // a vertex a later tile's soup may hold: a pending triangle's, or a point in the halo
+        // region of a tile not detected yet (its candidates)
+        let may_be_soup = |v: u32, p: &[f64; 3]| {
+            if routing.is_pending(v) || !p.iter().all(|x| x.is_finite()) {
+                return true;
+            }
+            let c = plan.grid.cell_of(p);
+            rel.reached_by[plan.tile_of(p) as usize].iter().any(|&d| {
+                state[d as usize] == TileState::Pending && rel.regions[d as usize].contains(c)
+            })
+        };
+        self.fixed
+            .add(tf, rec.faces, rec.frags, |v| vmap[&v], may_be_soup);
         self.stats.max_fixed_faces = self.stats.max_fixed_faces.max(self.fixed.live);
         Ok(())
     }

@@ -56,6 +56,9 @@ pub struct FinaliseCounts {
     pub soup_triangles: usize,
     /// Fixed faces the selection could not seed (expected 0).
     pub fixed_refused: usize,
+    /// Vertices whose fixed faces were read though some were not kept (`Fixed::missed`;
+    /// expected 0).
+    pub fixed_missed: usize,
     pub holes: HoleStats,
     /// Long crack loops closed by hole filling (after `holes`).
     pub crack_holes: HoleStats,
@@ -106,7 +109,7 @@ pub fn finalise_tile(
     };
     let soup = TileSoup::gather(routing, tf, ctx.eo.assemble.confident_threshold);
     counts.soup_triangles = soup.own.len() + soup.low.len();
-    let local = Local::new(&soup, ctx.fixed);
+    let local = Local::new(&soup, ctx.fixed, &mut counts);
     let gather = lap();
     let mut sel = select(&local, &soup, frags, ctx.eo, &mut counts);
     let select_s = lap();
@@ -144,7 +147,7 @@ struct Local {
 }
 
 impl Local {
-    fn new(soup: &TileSoup, fixed: &Fixed) -> Local {
+    fn new(soup: &TileSoup, fixed: &Fixed, counts: &mut FinaliseCounts) -> Local {
         let mut all = soup.all();
         let mut low = TriangleSoup {
             triangles: soup.low.clone(),
@@ -155,6 +158,8 @@ impl Local {
         soup_verts.sort_unstable();
         soup_verts.dedup();
         let (codes, ring1) = fixed_faces_around(fixed, &soup_verts);
+        counts.fixed_missed += fixed.missed(&soup_verts) + fixed.missed(&ring1);
+        debug_assert_eq!(counts.fixed_missed, 0, "fixed faces read where some were not kept");
         let fixed_global: Vec<[u32; 3]> = codes.iter().map(|&c| fixed.face(c)).collect();
         let fixed_frag: Vec<u32> = codes.iter().map(|&c| fixed.frag(c)).collect();
         let mut verts: Vec<u32> = soup_verts.clone();

@@ -30,6 +30,10 @@ impl CellBox {
         (0..3).all(|k| self.lo[k] < o.hi[k] && o.lo[k] < self.hi[k])
     }
 
+    pub fn contains(&self, c: [u32; 3]) -> bool {
+        (0..3).all(|k| self.lo[k] <= c[k] && c[k] < self.hi[k])
+    }
+
     /// Grown by `m` cells on every side, clamped to the grid.
     pub fn grown(&self, m: u32, dims: [u32; 3]) -> CellBox {
         CellBox {

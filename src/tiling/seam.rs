@@ -110,6 +110,24 @@ impl SeamEdits {
             .try_for_each(|a| f(a.face, a.frag, a.tag))
     }
 
+    /// [`Self::scan`] of only the faces `touches` accepts (tested before the removed ones are
+    /// looked up: the pass scans every face once per batch and keeps few).
+    pub fn scan_touching(
+        &self,
+        base: &mut dyn FinalFaces,
+        touches: &dyn Fn(&[u32; 3]) -> bool,
+        f: &mut dyn FnMut([u32; 3], u32, u8) -> io::Result<()>,
+    ) -> io::Result<()> {
+        base.scan(&mut |t, fr, tag| match touches(&t) && !self.is_removed(&t) {
+            true => f(t, fr, tag),
+            false => Ok(()),
+        })?;
+        self.added()
+            .iter()
+            .filter(|a| touches(&a.face))
+            .try_for_each(|a| f(a.face, a.frag, a.tag))
+    }
+
     fn remove(&mut self, face: [u32; 3]) {
         let k = sorted(face);
         if self.added.remove(&k).is_none() {
@@ -297,13 +315,12 @@ impl Batch<'_, '_> {
         let mut vs = Vertices::read(self.plan, source, b)?;
         // the faces at core vertices, as the sweep and the earlier batches left them
         let (mut stored, mut gfrag, mut gtag) = (Vec::new(), Vec::new(), Vec::new());
+        let touches = |t: &[u32; 3]| t.iter().any(|&g| vs.is_core(g));
         self.edits
-            .scan(faces, &mut |t, fr, tag| {
-                if t.iter().any(|&g| vs.is_core(g)) {
-                    stored.push(t);
-                    gfrag.push(fr);
-                    gtag.push(tag);
-                }
+            .scan_touching(faces, &touches, &mut |t, fr, tag| {
+                stored.push(t);
+                gfrag.push(fr);
+                gtag.push(tag);
                 Ok(())
             })
             .map_err(read_err)?;

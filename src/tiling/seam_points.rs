@@ -19,6 +19,9 @@ pub(super) struct Vertices {
     pub(super) core: Vec<bool>,
     pub(super) n_points: usize,
     pub(super) extra: FxMap<u32, u32>,
+    /// Bit per global index: a core point (the pass tests every final face against it, so a
+    /// lookup must not cost a search).
+    core_bits: Vec<u64>,
 }
 
 /// Whether a point lies within its distance of one of a batch's loop vertices (see
@@ -99,7 +102,13 @@ impl Vertices {
         }
         pts.sort_unstable_by_key(|p| p.0);
         pts.dedup_by_key(|p| p.0);
+        let top = pts.iter().filter(|p| p.2).map(|p| p.0 as usize + 1).max();
+        let mut core_bits = vec![0u64; top.unwrap_or(0).div_ceil(64)];
+        for p in pts.iter().filter(|p| p.2) {
+            core_bits[p.0 as usize / 64] |= 1 << (p.0 % 64);
+        }
         Ok(Vertices {
+            core_bits,
             global: pts.iter().map(|p| p.0).collect(),
             coords: pts.iter().map(|p| p.1).collect(),
             core: pts.iter().map(|p| p.2).collect(),
@@ -116,9 +125,9 @@ impl Vertices {
     }
 
     pub(super) fn is_core(&self, g: u32) -> bool {
-        self.global[..self.n_points]
-            .binary_search(&g)
-            .is_ok_and(|i| self.core[i])
+        self.core_bits
+            .get(g as usize / 64)
+            .is_some_and(|w| w & (1 << (g % 64)) != 0)
     }
 
     pub(super) fn local_or_add(&mut self, g: u32) -> u32 {

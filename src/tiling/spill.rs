@@ -160,8 +160,7 @@ impl TileSource for SpillSource {
                         f64::from_le_bytes(rec[4 + 8 * k..12 + 8 * k].try_into().expect("8"))
                     });
                     if !inside {
-                        let c = grid.cell_of(&p);
-                        if !(0..3).all(|k| b.lo[k] <= c[k] && c[k] < b.hi[k]) {
+                        if !b.contains(grid.cell_of(&p)) {
                             continue;
                         }
                     }

@@ -388,6 +388,7 @@ fn tiled_sphere_mesh_by(
     // windings tied across tiles are never contradicted (that is what leaves inconsistent
     // edges after the final flips)
     assert_eq!(ts.tiling.winding_conflicts, 0, "{:?}", ts.tiling);
+    assert_eq!(ts.tiling.fixed_missed, 0, "{:?}", ts.tiling);
     let s = &ts.tiling.sources;
     assert_eq!(
         s.confident + s.second_chance + s.geometric + s.hole_filling,
