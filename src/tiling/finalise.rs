@@ -159,7 +159,10 @@ impl Local {
         soup_verts.dedup();
         let (codes, ring1) = fixed_faces_around(fixed, &soup_verts);
         counts.fixed_missed += fixed.missed(&soup_verts) + fixed.missed(&ring1);
-        debug_assert_eq!(counts.fixed_missed, 0, "fixed faces read where some were not kept");
+        debug_assert_eq!(
+            counts.fixed_missed, 0,
+            "fixed faces read where some were not kept"
+        );
         let fixed_global: Vec<[u32; 3]> = codes.iter().map(|&c| fixed.face(c)).collect();
         let fixed_frag: Vec<u32> = codes.iter().map(|&c| fixed.frag(c)).collect();
         let mut verts: Vec<u32> = soup_verts.clone();

@@ -54,7 +54,11 @@ impl Fixed {
         for f in faces.iter().filter(|f| f.iter().any(|v| soup[v])) {
             f.iter().for_each(|&v| _ = reach.insert(v, ()));
         }
-        let rest: Vec<u32> = soup.keys().filter(|v| !reach.contains_key(v)).copied().collect();
+        let rest: Vec<u32> = soup
+            .keys()
+            .filter(|v| !reach.contains_key(v))
+            .copied()
+            .collect();
         for v in rest {
             let earlier = self.vfaces.get(&v).into_iter().flatten();
             let touches = |code: &u64| {
@@ -203,7 +207,12 @@ mod tests {
         let kept = &fixed.faces[1];
         assert_eq!(kept.len() + dropped, far.len());
         assert!(kept.iter().all(|f| f.iter().any(|&v| v / 3 == 17)));
-        assert_eq!(kept.len(), far.iter().filter(|f| f.iter().any(|&v| v / 3 == 17)).count());
+        assert_eq!(
+            kept.len(),
+            far.iter()
+                .filter(|f| f.iter().any(|&v| v / 3 == 17))
+                .count()
+        );
         assert!(dropped > 0);
     }
 }

@@ -101,13 +101,7 @@ impl SeamEdits {
         base: &mut dyn FinalFaces,
         f: &mut dyn FnMut([u32; 3], u32, u8) -> io::Result<()>,
     ) -> io::Result<()> {
-        base.scan(&mut |t, fr, tag| match self.is_removed(&t) {
-            true => Ok(()),
-            false => f(t, fr, tag),
-        })?;
-        self.added()
-            .iter()
-            .try_for_each(|a| f(a.face, a.frag, a.tag))
+        self.scan_touching(base, &|_| true, f)
     }
 
     /// [`Self::scan`] of only the faces `touches` accepts (tested before the removed ones are
@@ -118,10 +112,12 @@ impl SeamEdits {
         touches: &dyn Fn(&[u32; 3]) -> bool,
         f: &mut dyn FnMut([u32; 3], u32, u8) -> io::Result<()>,
     ) -> io::Result<()> {
-        base.scan(&mut |t, fr, tag| match touches(&t) && !self.is_removed(&t) {
-            true => f(t, fr, tag),
-            false => Ok(()),
-        })?;
+        base.scan(
+            &mut |t, fr, tag| match touches(&t) && !self.is_removed(&t) {
+                true => f(t, fr, tag),
+                false => Ok(()),
+            },
+        )?;
         self.added()
             .iter()
             .filter(|a| touches(&a.face))

@@ -185,7 +185,11 @@ fn tiled_matches_in_memory_on_kitten() {
     assert!(ts.tiling.tiles >= 4, "{:?}", ts.tiling);
     // only faces later tiles can reach are held, and no tile read where some were dropped
     assert_eq!(ts.tiling.fixed_missed, 0, "{:?}", ts.tiling);
-    assert!(ts.tiling.max_fixed_faces < tiled.faces.len(), "{:?}", ts.tiling);
+    assert!(
+        ts.tiling.max_fixed_faces < tiled.faces.len(),
+        "{:?}",
+        ts.tiling
+    );
     assert_eq!(tiled.vertices, cloud.points);
     let (a, b) = (keys(&whole.faces), keys(&tiled.faces));
     let common = a.intersection(&b).count();
