@@ -286,9 +286,12 @@ impl<'a> Sweep<'a> {
         let vmap: FxMap<u32, [f64; 3]> = rec.vertices.iter().copied().collect();
         let (plan, rel, state, routing) = (self.plan, self.rel, &self.state, &self.routing);
         // a vertex a later tile's soup may hold: a pending triangle's, or a point in the halo
-        // region of a tile not detected yet (its candidates)
+        // region of a tile not detected yet (its candidates). A replayed tile keeps every
+        // face: the later replayed records were made from soups a replay does not route
+        // again (the Dask steps and `--resume` pass over detections no computed tile needs),
+        // so their vertices need not look pending here, yet a computed tile may read there.
         let may_be_soup = |v: u32, p: &[f64; 3]| {
-            if routing.is_pending(v) || !p.iter().all(|x| x.is_finite()) {
+            if resumed || routing.is_pending(v) || !p.iter().all(|x| x.is_finite()) {
                 return true;
             }
             let c = plan.grid.cell_of(p);
