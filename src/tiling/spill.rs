@@ -159,10 +159,8 @@ impl TileSource for SpillSource {
                     let p: [f64; 3] = std::array::from_fn(|k| {
                         f64::from_le_bytes(rec[4 + 8 * k..12 + 8 * k].try_into().expect("8"))
                     });
-                    if !inside {
-                        if !b.contains(grid.cell_of(&p)) {
-                            continue;
-                        }
+                    if !inside && !b.contains(grid.cell_of(&p)) {
+                        continue;
                     }
                     out.idx.push(gid);
                     out.pts.push(p);
