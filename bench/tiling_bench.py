@@ -5,7 +5,8 @@ Generates a synthetic indoor scene (pure Python, no dependencies): a row of room
 four walls, with a door gap) each holding a few evaluation meshes (CGAL sample data), scaled and
 rotated, the whole surface sampled uniformly by area with a fixed seed. Then runs
 `circmesh mesh --tile-points N` on it under /usr/bin/time -v and prints points, tiles, seconds,
-microseconds per point and peak RSS.
+microseconds per point and peak RSS, with the resident size sampled every 2 s (the highest
+sample and when; the samples in WORK/rss-N.tsv) and -v's counters of fixed faces and seam batches.
 
     python3 bench/tiling_bench.py --points 2000000 20000000   # the issue-6 table (~40 min)
     python3 bench/tiling_bench.py --points 200000 --compare   # also in memory: face identity
@@ -24,6 +25,7 @@ import re
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -138,14 +140,48 @@ def sample(tris, n, path):
         f.write(buf)
 
 
-def run(cmd):
+def resident_kb(pid):
+    """The resident size of the process /usr/bin/time `pid` runs (0 while it has none)."""
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+        for line in Path(f"/proc/{kids[0]}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (OSError, IndexError):
+        pass
+    return 0
+
+
+def run(cmd, timeline=None):
+    """Runs `cmd` under /usr/bin/time -v; with `timeline` (a path), samples the resident size
+    every 2 s into it (seconds, MB) so that a peak can be placed among the stages."""
     t = time.time()
-    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True, check=False)
+    with tempfile.TemporaryFile("w+") as err:
+        p = subprocess.Popen(["/usr/bin/time", "-v"] + cmd, stdout=subprocess.DEVNULL, stderr=err,
+                             text=True)
+        samples = []
+        while p.poll() is None:
+            if timeline:
+                samples.append((time.time() - t, resident_kb(p.pid) / 1024))
+            time.sleep(2)
+        err.seek(0)
+        stderr = err.read()
     dt = time.time() - t
     if p.returncode != 0:
-        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-2000:]}")
-    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) * 1024
-    summary = [l for l in p.stderr.splitlines() if l.startswith("circmesh:")]
+        sys.exit(f"failed: {' '.join(cmd)}\n{stderr[-2000:]}")
+    if timeline:
+        Path(timeline).write_text("".join(f"{s:.0f}\t{m:.0f}\n" for s, m in samples))
+        top = max(samples, key=lambda x: x[1], default=(0, 0))
+        print(f"  resident size every 2 s -> {timeline}; highest {top[1]:.0f} MB at {top[0]:.0f} s "
+              f"of {dt:.0f} s", flush=True)
+    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", stderr).group(1)) * 1024
+    lines = stderr.splitlines()
+    summary = [l for l in lines if l.startswith("circmesh:")]
+    # -v's counters that place the memory: fixed faces held, the seam pass's batches
+    counters = re.findall(r"(max_fixed_faces|batches|max_batch_points|max_batch_faces|seam_seconds)"
+                          r": ([0-9.]+)", stderr)
+    if counters:
+        print("  " + ", ".join(f"{k} {v}" for k, v in counters), flush=True)
     return dt, rss, summary[-1] if summary else ""
 
 
@@ -191,7 +227,8 @@ def bench_size(a, work, points):
     model = ["--model", a.model] if a.model else []
     out = work / f"scene-{points}-tiled.ply"
     dt, rss, summary = run([a.bin, "mesh", str(cloud), "-o", str(out), "--tile-points",
-                            str(a.tile_points), "--backend", "cpu"] + model)
+                            str(a.tile_points), "--backend", "cpu", "-v"] + model,
+                           timeline=work / f"rss-{points}.tsv")
     tiles = re.search(r"(\d+) tiles", summary)
     print(f"tiled: {points} points, {tiles.group(1) if tiles else '?'} tiles of <= {a.tile_points}, "
           f"{dt:.1f} s, {1e6 * dt / points:.1f} us/point, peak RSS {rss / 1e6:.0f} MB", flush=True)
