@@ -3,6 +3,7 @@
 //! released when no tile that could still reach them is unfinished.
 
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
+use bit_set::BitSet;
 
 /// Final faces kept for the selections of later tiles.
 #[derive(Default)]
@@ -17,9 +18,9 @@ pub struct Fixed {
     pub coords: FxMap<u32, ([f64; 3], u32)>,
     /// Faces held now.
     pub live: usize,
-    /// Bit per global vertex: some face at it was not kept. A later tile reading the fixed
-    /// faces at such a vertex would miss faces (see [`Fixed::missed`]; never expected).
-    dropped: Vec<u64>,
+    /// Global vertices with a face that was not kept. A later tile reading the fixed faces at
+    /// such a vertex would miss faces (see [`Fixed::missed`]; never expected).
+    dropped: BitSet,
 }
 
 impl Fixed {
@@ -60,14 +61,13 @@ impl Fixed {
             .copied()
             .collect();
         for v in rest {
-            let earlier = self.vfaces.get(&v).into_iter().flatten();
             let touches = |code: &u64| {
                 self.face(*code).iter().any(|w| match soup.get(w) {
                     Some(&s) => s,
                     None => self.coords.get(w).is_none_or(|c| may_be_soup(*w, &c.0)),
                 })
             };
-            if earlier.clone().any(touches) {
+            if self.vfaces.get(&v).into_iter().flatten().any(touches) {
                 reach.insert(v, ());
             }
         }
@@ -75,7 +75,7 @@ impl Fixed {
         let mut kept_frags = Vec::with_capacity(reach.len() * 2);
         for (f, fr) in faces.iter().zip(&frags) {
             if !f.iter().any(|v| reach.contains_key(v)) {
-                f.iter().for_each(|&v| self.mark_dropped(v));
+                f.iter().for_each(|&v| _ = self.dropped.insert(v as usize));
                 continue;
             }
             let i = kept.len() as u64;
@@ -96,23 +96,13 @@ impl Fixed {
         dropped
     }
 
-    fn mark_dropped(&mut self, v: u32) {
-        let w = v as usize / 64;
-        if self.dropped.len() <= w {
-            self.dropped.resize(w + 1, 0);
-        }
-        self.dropped[w] |= 1 << (v % 64);
-    }
-
     /// How many of `verts` had a face that was not kept: a later tile reads the fixed faces
     /// there, so it would miss faces (the rule of [`Fixed::add`] broken; expected 0).
     pub fn missed(&self, verts: &[u32]) -> usize {
-        let dropped = |v: u32| {
-            self.dropped
-                .get(v as usize / 64)
-                .is_some_and(|w| w & (1 << (v % 64)) != 0)
-        };
-        verts.iter().filter(|&&v| dropped(v)).count()
+        verts
+            .iter()
+            .filter(|&&v| self.dropped.contains(v as usize))
+            .count()
     }
 
     pub fn release(&mut self, tile: usize) {

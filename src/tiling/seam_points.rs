@@ -8,6 +8,7 @@ use super::seam_boundary::{grow_cells, SeamBatch};
 use super::source::TileSource;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::pipeline::MeshError;
+use bit_set::BitSet;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 /// A batch's vertices: the points of its cells and one ring more, then the other vertices of
@@ -19,9 +20,9 @@ pub(super) struct Vertices {
     pub(super) core: Vec<bool>,
     pub(super) n_points: usize,
     pub(super) extra: FxMap<u32, u32>,
-    /// Bit per global index: a core point (the pass tests every final face against it, so a
+    /// The core points' global indices (the pass tests every final face against them, so a
     /// lookup must not cost a search).
-    core_bits: Vec<u64>,
+    core_set: BitSet,
 }
 
 /// Whether a point lies within its distance of one of a batch's loop vertices (see
@@ -103,12 +104,12 @@ impl Vertices {
         pts.sort_unstable_by_key(|p| p.0);
         pts.dedup_by_key(|p| p.0);
         let top = pts.iter().filter(|p| p.2).map(|p| p.0 as usize + 1).max();
-        let mut core_bits = vec![0u64; top.unwrap_or(0).div_ceil(64)];
-        for p in pts.iter().filter(|p| p.2) {
-            core_bits[p.0 as usize / 64] |= 1 << (p.0 % 64);
-        }
+        let mut core_set = BitSet::with_capacity(top.unwrap_or(0));
+        pts.iter()
+            .filter(|p| p.2)
+            .for_each(|p| _ = core_set.insert(p.0 as usize));
         Ok(Vertices {
-            core_bits,
+            core_set,
             global: pts.iter().map(|p| p.0).collect(),
             coords: pts.iter().map(|p| p.1).collect(),
             core: pts.iter().map(|p| p.2).collect(),
@@ -125,9 +126,7 @@ impl Vertices {
     }
 
     pub(super) fn is_core(&self, g: u32) -> bool {
-        self.core_bits
-            .get(g as usize / 64)
-            .is_some_and(|w| w & (1 << (g % 64)) != 0)
+        self.core_set.contains(g as usize)
     }
 
     pub(super) fn local_or_add(&mut self, g: u32) -> u32 {
