@@ -19,8 +19,8 @@
 //!   Every route applies the same edits to its output and to the stream's tile files.
 //!
 //! Memory: the once-used edges of all tiles, then one batch at a time (about
-//! `SEAM_BATCH_TILES` times the largest tile's points, or one whole component when a single
-//! loop's band is larger) and the edits.
+//! `SEAM_BATCH_TILES` times the largest tile's points and one tile's share of a component more;
+//! a component whose band is larger is cut by tile) and the edits.
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};

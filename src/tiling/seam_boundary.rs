@@ -8,7 +8,8 @@
 //! a component whose vertices lie in two tiles or more is one no tile saw whole (and a short
 //! one within a tile is one its hole filling could not close, to be reopened). Its vertices'
 //! cells, grown by [`SEAM_GROW_CELLS`], are the *core* cells of the pass around it; components
-//! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points.
+//! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points, and
+//! a component whose band alone holds more is cut by tile ([`band_pieces`]).
 
 use super::plan::TilePlan;
 use super::source::TileSource;
@@ -39,8 +40,8 @@ fn diameter(pts: &[[f64; 3]]) -> f64 {
     }
     d2.sqrt()
 }
-/// A batch holds about as many points as this many of the largest tiles (one component larger
-/// than that is a batch of its own). A batch point costs ~0.4 KB, a tile point ~4 KB of the
+/// A batch holds about as many points as this many of the largest tiles (a component larger
+/// than that is cut, [`band_pieces`]). A batch point costs ~0.4 KB, a tile point ~4 KB of the
 /// sweep (`budget`), so 4 tiles' points stay below the sweep's peak. Fewer, larger batches
 /// close more loops (a loop next to another batch's cells is not core there): on the 2M scene
 /// 2 tiles gave 7 batches and 10 % more boundary edges, 3 to 6 tiles within 4 % of one batch.
@@ -242,38 +243,88 @@ impl SeamBoundary {
             cells.sort_unstable();
             cells.dedup();
             let short = tiles.len() < 2 && comp.len() <= short_max;
-            let cells = match short {
+            let pieces = match short {
                 true => {
                     let at: Vec<[f64; 3]> = comp.iter().filter_map(|&v| coord(v)).collect();
                     let cap = SHORT_GROW_CELLS as f64 * grid.cell;
                     let reach = (SHORT_REACH * diameter(&at)).min(cap);
                     current.centres.extend(at.iter().map(|&p| (p, reach)));
-                    grow_cells(grid, &cells, SHORT_GROW_CELLS)
+                    vec![grow_cells(grid, &cells, SHORT_GROW_CELLS)]
                 }
-                false => grow_cells(grid, &cells, SEAM_GROW_CELLS),
+                false => band_pieces(plan, &cells, cap, cell_points),
             };
-            for &c in &cells {
-                let m = &mut marks[c as usize];
-                if *m & 1 == 0 {
-                    current.cells.push(c);
-                    points += cell_points(c);
-                }
-                if !short && *m & 2 == 0 {
-                    current.full.push(c);
-                }
-                *m |= if short { 1 } else { 3 };
-            }
             current.components += 1;
-            if points >= cap {
-                batches.push(close(&mut current, &mut marks));
-                points = 0.0;
+            for cells in pieces {
+                for &c in &cells {
+                    let m = &mut marks[c as usize];
+                    if *m & 1 == 0 {
+                        current.cells.push(c);
+                        points += cell_points(c);
+                    }
+                    if !short && *m & 2 == 0 {
+                        current.full.push(c);
+                    }
+                    *m |= if short { 1 } else { 3 };
+                }
+                if points >= cap {
+                    batches.push(close(&mut current, &mut marks));
+                    points = 0.0;
+                }
             }
         }
-        if current.components > 0 {
+        if !current.cells.is_empty() || current.components > 0 {
             batches.push(close(&mut current, &mut marks));
         }
         (batches, boundary.len())
     }
+}
+
+/// The band of a long or cross-tile component (its vertices' `cells`, ascending, grown by
+/// [`SEAM_GROW_CELLS`]) in pieces of about `cap` points each: the whole band when it holds no
+/// more, else the cells cut by the tile that holds them, whole tiles' shares in tile order. A
+/// component can run through every tile (the wall tops of a row of rooms without a ceiling,
+/// one boundary network), and one batch over all of its band held more than the sweep's peak.
+/// Pieces overlap by the growth; a loop that leaves a piece's core by more than that is not
+/// filled whole there (proposals still close what they reach).
+fn band_pieces(
+    plan: &TilePlan,
+    cells: &[u32],
+    cap: f64,
+    cell_points: impl Fn(u32) -> f64,
+) -> Vec<Vec<u32>> {
+    let grid = &plan.grid;
+    let band = grow_cells(grid, cells, SEAM_GROW_CELLS);
+    if band.iter().map(|&c| cell_points(c)).sum::<f64>() <= cap {
+        return vec![band];
+    }
+    let mut by_tile: Vec<(u32, u32)> = cells
+        .iter()
+        .map(|&c| (plan.cell_tile[c as usize], c))
+        .collect();
+    by_tile.sort_unstable();
+    // the current piece's cells, as a set over the grid's cells
+    let mut taken = bit_set::BitSet::with_capacity(grid.n_cells());
+    let (mut pieces, mut piece, mut points) = (Vec::new(), Vec::new(), 0.0);
+    for share in by_tile.chunk_by(|a, b| a.0 == b.0) {
+        let own: Vec<u32> = share.iter().map(|s| s.1).collect();
+        for c in grow_cells(grid, &own, SEAM_GROW_CELLS) {
+            if taken.insert(c as usize) {
+                piece.push(c);
+                points += cell_points(c);
+            }
+        }
+        if points >= cap {
+            piece.sort_unstable();
+            taken.make_empty();
+            pieces.push(std::mem::take(&mut piece));
+            points = 0.0;
+        }
+    }
+    if !piece.is_empty() {
+        piece.sort_unstable();
+        pieces.push(piece);
+    }
+    pieces
 }
 
 /// The cells within `m` cells (in each axis) of `cells` (linear indices, ascending), ascending.
@@ -431,6 +482,60 @@ mod tests {
         let mut union: Vec<u32> = split.iter().flat_map(|b| b.cells.clone()).collect();
         union.sort_unstable();
         assert_eq!(union, batches[0].cells);
+    }
+
+    /// A strip of triangles along x through both tiles: one loop whose band holds
+    /// more than the cap is cut into one piece per tile's share, each within its tile and two
+    /// cells beyond, together the whole band; over empty cells it stays one batch.
+    #[test]
+    fn a_band_over_the_cap_is_cut_by_tile() {
+        let plan = two_tiles();
+        let v: Vec<(u32, [f64; 3])> = (0..16u32)
+            .map(|i| (i, [0.5 + (i / 2) as f64, 1.5 + (i % 2) as f64, 1.5]))
+            .collect();
+        let mut b = SeamBoundary::default();
+        for k in 0..7u32 {
+            let (a, c) = (2 * k, 2 * k + 2);
+            let tile = plan.tile_of(&v[a as usize].1) as usize;
+            b.add_tile(tile, &[[a, c, a + 1], [c, c + 1, a + 1]], &v);
+        }
+        let empty = vec![0u32; plan.grid.n_cells()];
+        let (whole, n) = b.batches(&plan, &empty, 0, &[]);
+        assert_eq!((whole.len(), n), (1, 16), "{whole:?}");
+        let own: Vec<u32> = {
+            let mut c: Vec<u32> = v
+                .iter()
+                .map(|p| plan.grid.cell_index(&p.1) as u32)
+                .collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        };
+        assert_eq!(
+            whole[0].cells,
+            grow_cells(&plan.grid, &own, SEAM_GROW_CELLS)
+        );
+        let full = vec![30u32; plan.grid.n_cells()];
+        let (split, _) = b.batches(&plan, &full, 0, &[]);
+        assert_eq!(split.len(), 2, "{split:?}");
+        assert_eq!(split.iter().map(|b| b.components).sum::<usize>(), 1);
+        let x_of = |c: u32| c % plan.grid.dims[0];
+        for (k, piece) in split.iter().enumerate() {
+            assert_eq!(piece.full, piece.cells);
+            assert!(piece.cells.len() < whole[0].cells.len());
+            // tile 1 starts at this cell column; a piece reaches two columns past its tile
+            let split = plan.grid.dims[0] / 2;
+            let (lo, hi) = if k == 0 {
+                (0, split + 1)
+            } else {
+                (split - 2, u32::MAX)
+            };
+            assert!(piece.cells.iter().all(|&c| (lo..=hi).contains(&x_of(c))));
+        }
+        let mut union: Vec<u32> = split.iter().flat_map(|b| b.cells.clone()).collect();
+        union.sort_unstable();
+        union.dedup();
+        assert_eq!(union, whole[0].cells);
     }
 
     #[test]
