@@ -253,8 +253,22 @@ impl SeamBoundary {
                 }
                 false => band_pieces(plan, &cells, cap, cell_points),
             };
-            current.components += 1;
-            for cells in pieces {
+            let cut = pieces.len() > 1;
+            for (k, cells) in pieces.into_iter().enumerate() {
+                // a piece of a cut component starts a batch of its own unless it fits beside
+                // what the batch holds (one piece on a nearly full batch doubled it at 20M)
+                let more: f64 = cells
+                    .iter()
+                    .filter(|&&c| marks[c as usize] & 1 == 0)
+                    .map(|&c| cell_points(c))
+                    .sum();
+                if cut && !current.cells.is_empty() && points + more > cap {
+                    batches.push(close(&mut current, &mut marks));
+                    points = 0.0;
+                }
+                if k == 0 {
+                    current.components += 1;
+                }
                 for &c in &cells {
                     let m = &mut marks[c as usize];
                     if *m & 1 == 0 {
@@ -307,17 +321,24 @@ fn band_pieces(
     let (mut pieces, mut piece, mut points) = (Vec::new(), Vec::new(), 0.0);
     for share in by_tile.chunk_by(|a, b| a.0 == b.0) {
         let own: Vec<u32> = share.iter().map(|s| s.1).collect();
-        for c in grow_cells(grid, &own, SEAM_GROW_CELLS) {
-            if taken.insert(c as usize) {
-                piece.push(c);
-                points += cell_points(c);
-            }
-        }
-        if points >= cap {
+        let grown = grow_cells(grid, &own, SEAM_GROW_CELLS);
+        let more: f64 = grown
+            .iter()
+            .filter(|&&c| !taken.contains(c as usize))
+            .map(|&c| cell_points(c))
+            .sum();
+        // a piece ends before the share that would take it over the cap
+        if !piece.is_empty() && points + more > cap {
             piece.sort_unstable();
             taken.make_empty();
             pieces.push(std::mem::take(&mut piece));
             points = 0.0;
+        }
+        for c in grown {
+            if taken.insert(c as usize) {
+                piece.push(c);
+                points += cell_points(c);
+            }
         }
     }
     if !piece.is_empty() {
@@ -487,18 +508,25 @@ mod tests {
     /// A strip of triangles along x through both tiles: one loop whose band holds
     /// more than the cap is cut into one piece per tile's share, each within its tile and two
     /// cells beyond, together the whole band; over empty cells it stays one batch.
+    /// Adds a strip of 7 quads along x at height 1.5 (vertices `base..base + 16`), each quad
+    /// in the tile of its first vertex; returns its vertices.
+    fn add_strip(plan: &TilePlan, b: &mut SeamBoundary, base: u32) -> Vec<(u32, [f64; 3])> {
+        let v: Vec<(u32, [f64; 3])> = (0..16u32)
+            .map(|i| (base + i, [0.5 + (i / 2) as f64, 1.5 + (i % 2) as f64, 1.5]))
+            .collect();
+        for k in 0..7u32 {
+            let (a, c) = (base + 2 * k, base + 2 * k + 2);
+            let tile = plan.tile_of(&v[(a - base) as usize].1) as usize;
+            b.add_tile(tile, &[[a, c, a + 1], [c, c + 1, a + 1]], &v);
+        }
+        v
+    }
+
     #[test]
     fn a_band_over_the_cap_is_cut_by_tile() {
         let plan = two_tiles();
-        let v: Vec<(u32, [f64; 3])> = (0..16u32)
-            .map(|i| (i, [0.5 + (i / 2) as f64, 1.5 + (i % 2) as f64, 1.5]))
-            .collect();
         let mut b = SeamBoundary::default();
-        for k in 0..7u32 {
-            let (a, c) = (2 * k, 2 * k + 2);
-            let tile = plan.tile_of(&v[a as usize].1) as usize;
-            b.add_tile(tile, &[[a, c, a + 1], [c, c + 1, a + 1]], &v);
-        }
+        let v = add_strip(&plan, &mut b, 0);
         let empty = vec![0u32; plan.grid.n_cells()];
         let (whole, n) = b.batches(&plan, &empty, 0, &[]);
         assert_eq!((whole.len(), n), (1, 16), "{whole:?}");
@@ -536,6 +564,39 @@ mod tests {
         union.sort_unstable();
         union.dedup();
         assert_eq!(union, whole[0].cells);
+    }
+
+    /// A cut component's piece does not join a batch it would take over the cap: a loop across
+    /// the tiles whose band holds no points comes first (smaller vertices), then the strip's
+    /// two pieces; three batches, not the loop and the first piece together.
+    #[test]
+    fn a_cut_piece_starts_its_own_batch() {
+        let plan = two_tiles();
+        let mut b = SeamBoundary::default();
+        let high: Vec<(u32, [f64; 3])> = [[0.5, 5.0], [7.5, 5.0], [0.5, 6.0], [7.5, 6.0]]
+            .iter()
+            .enumerate()
+            .map(|(i, xy)| (i as u32, [xy[0], xy[1], 6.5]))
+            .collect();
+        b.add_tile(0, &[[0, 1, 2]], &high);
+        b.add_tile(1, &[[1, 3, 2]], &high);
+        add_strip(&plan, &mut b, 10);
+        // points only below z = 4, where the strip's band is; none around the high loop
+        let d = plan.grid.dims;
+        let counts: Vec<u32> = (0..plan.grid.n_cells() as u32)
+            .map(|c| if c / (d[0] * d[1]) < 4 { 30 } else { 0 })
+            .collect();
+        let (batches, _) = b.batches(&plan, &counts, 0, &[]);
+        assert_eq!(batches.len(), 3, "{batches:?}");
+        assert_eq!(
+            batches.iter().map(|b| b.components).collect::<Vec<_>>(),
+            [1, 1, 0]
+        );
+        let high_cell = plan.grid.cell_index(&high[0].1) as u32;
+        assert!(batches[0].cells.binary_search(&high_cell).is_ok());
+        assert!(batches[1..]
+            .iter()
+            .all(|b| b.cells.binary_search(&high_cell).is_err()));
     }
 
     #[test]
