@@ -42,6 +42,7 @@ mod run_hooks;
 pub mod schedule;
 pub mod seam;
 mod seam_boundary;
+mod seam_cells;
 mod seam_points;
 pub mod source;
 pub mod spill;

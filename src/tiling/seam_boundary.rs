@@ -12,6 +12,7 @@
 //! a component whose band alone holds more is cut by tile ([`band_pieces`]).
 
 use super::plan::TilePlan;
+use super::seam_cells::{band_pieces, grow_cells};
 use super::source::TileSource;
 use crate::mesh::holes::loops_from_boundary_edges;
 use crate::mesh::topo::ekey;
@@ -293,87 +294,6 @@ impl SeamBoundary {
     }
 }
 
-/// The band of a long or cross-tile component (its vertices' `cells`, ascending, grown by
-/// [`SEAM_GROW_CELLS`]) in pieces of about `cap` points each: the whole band when it holds no
-/// more, else the cells cut by the tile that holds them, whole tiles' shares in tile order. A
-/// component can run through every tile (the wall tops of a row of rooms without a ceiling,
-/// one boundary network), and one batch over all of its band held more than the sweep's peak.
-/// Pieces overlap by the growth; a loop that leaves a piece's core by more than that is not
-/// filled whole there (proposals still close what they reach).
-fn band_pieces(
-    plan: &TilePlan,
-    cells: &[u32],
-    cap: f64,
-    cell_points: impl Fn(u32) -> f64,
-) -> Vec<Vec<u32>> {
-    let grid = &plan.grid;
-    let band = grow_cells(grid, cells, SEAM_GROW_CELLS);
-    if band.iter().map(|&c| cell_points(c)).sum::<f64>() <= cap {
-        return vec![band];
-    }
-    let mut by_tile: Vec<(u32, u32)> = cells
-        .iter()
-        .map(|&c| (plan.cell_tile[c as usize], c))
-        .collect();
-    by_tile.sort_unstable();
-    // the current piece's cells, as a set over the grid's cells
-    let mut taken = bit_set::BitSet::with_capacity(grid.n_cells());
-    let (mut pieces, mut piece, mut points) = (Vec::new(), Vec::new(), 0.0);
-    for share in by_tile.chunk_by(|a, b| a.0 == b.0) {
-        let own: Vec<u32> = share.iter().map(|s| s.1).collect();
-        let grown = grow_cells(grid, &own, SEAM_GROW_CELLS);
-        let more: f64 = grown
-            .iter()
-            .filter(|&&c| !taken.contains(c as usize))
-            .map(|&c| cell_points(c))
-            .sum();
-        // a piece ends before the share that would take it over the cap
-        if !piece.is_empty() && points + more > cap {
-            piece.sort_unstable();
-            taken.make_empty();
-            pieces.push(std::mem::take(&mut piece));
-            points = 0.0;
-        }
-        for c in grown {
-            if taken.insert(c as usize) {
-                piece.push(c);
-                points += cell_points(c);
-            }
-        }
-    }
-    if !piece.is_empty() {
-        piece.sort_unstable();
-        pieces.push(piece);
-    }
-    pieces
-}
-
-/// The cells within `m` cells (in each axis) of `cells` (linear indices, ascending), ascending.
-pub fn grow_cells(grid: &super::grid::Grid, cells: &[u32], m: u32) -> Vec<u32> {
-    let d = grid.dims;
-    let mut out: Vec<u32> = Vec::with_capacity(cells.len() * 8);
-    for &c in cells {
-        let c = c as usize;
-        let (x, y, z) = (
-            (c % d[0] as usize) as u32,
-            ((c / d[0] as usize) % d[1] as usize) as u32,
-            (c / (d[0] as usize * d[1] as usize)) as u32,
-        );
-        let lo = |v: u32| v.saturating_sub(m);
-        let hi = |v: u32, k: usize| (v + m).min(d[k] - 1);
-        for zz in lo(z)..=hi(z, 2) {
-            for yy in lo(y)..=hi(y, 1) {
-                for xx in lo(x)..=hi(x, 0) {
-                    out.push(grid.index([xx, yy, zz]) as u32);
-                }
-            }
-        }
-    }
-    out.sort_unstable();
-    out.dedup();
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -597,18 +517,5 @@ mod tests {
         assert!(batches[1..]
             .iter()
             .all(|b| b.cells.binary_search(&high_cell).is_err()));
-    }
-
-    #[test]
-    fn grown_cells_stay_in_the_grid() {
-        let bbox = Bbox {
-            min: [0.0, 0.0, 0.0],
-            max: [10.0, 10.0, 10.0],
-        };
-        let grid = Grid::new(&bbox, 1000);
-        let grown = grow_cells(&grid, &[0], 1);
-        assert_eq!(grown.len(), 8);
-        let n = grid.n_cells() as u32;
-        assert!(grown.iter().all(|&c| c < n));
     }
 }

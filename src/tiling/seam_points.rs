@@ -4,7 +4,8 @@
 //! (see `seam_boundary::SeamBatch`).
 
 use super::plan::{gather, TilePlan};
-use super::seam_boundary::{grow_cells, SeamBatch};
+use super::seam_boundary::SeamBatch;
+use super::seam_cells::grow_cells;
 use super::source::TileSource;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::pipeline::MeshError;
