@@ -258,12 +258,14 @@ impl SeamBoundary {
             for (k, cells) in pieces.into_iter().enumerate() {
                 // a piece of a cut component starts a batch of its own unless it fits beside
                 // what the batch holds (one piece on a nearly full batch doubled it at 20M)
-                let more: f64 = cells
-                    .iter()
-                    .filter(|&&c| marks[c as usize] & 1 == 0)
-                    .map(|&c| cell_points(c))
-                    .sum();
-                if cut && !current.cells.is_empty() && points + more > cap {
+                let more = || -> f64 {
+                    cells
+                        .iter()
+                        .filter(|&&c| marks[c as usize] & 1 == 0)
+                        .map(|&c| cell_points(c))
+                        .sum()
+                };
+                if cut && !current.cells.is_empty() && points + more() > cap {
                     batches.push(close(&mut current, &mut marks));
                     points = 0.0;
                 }
