@@ -30,6 +30,7 @@ mod finalise;
 mod fixed;
 pub mod fragments;
 pub mod grid;
+mod heap;
 pub mod hooks;
 pub mod identity;
 mod ingest;

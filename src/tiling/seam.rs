@@ -18,13 +18,15 @@
 //!   each with its fragment, source and owner tile (the tile of its smallest vertex index).
 //!   Every route applies the same edits to its output and to the stream's tile files.
 //!
-//! Memory: the once-used edges of all tiles, then one batch at a time (about
-//! `SEAM_BATCH_TILES` times the largest tile's points and one tile's share of a component more;
-//! a component whose band is larger is cut by tile) and the edits.
+//! Memory: the once-used edges of all tiles, then one batch at a time (at most
+//! `SEAM_BATCH_TILES` times the largest tile's points in its core, and the ring of cells
+//! around it; a component whose band is larger is cut by tile) and the edits. The freed pages
+//! go back to the system between batches (`heap`).
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};
 use super::fragments::{join_conflicts, orient_added, Fragments};
+use super::heap::release_free_memory;
 use super::options::EngineOptions;
 use super::plan::TilePlan;
 use super::seam_boundary::{cell_counts, SeamBatch, SeamBoundary};
@@ -206,6 +208,8 @@ pub(crate) fn seam_pass(
     stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();
+    // the sweep's buffers are gone; each batch's are dropped before the next is read
+    release_free_memory();
     for b in &batches {
         if eo.cancelled() {
             return Err(MeshError::Cancelled);
@@ -220,6 +224,7 @@ pub(crate) fn seam_pass(
             sources,
         };
         ctx.run(source, faces, b)?;
+        release_free_memory();
     }
     frags.take_log();
     stats.removed = edits.removed();

@@ -8,8 +8,9 @@
 //! a component whose vertices lie in two tiles or more is one no tile saw whole (and a short
 //! one within a tile is one its hole filling could not close, to be reopened). Its vertices'
 //! cells, grown by [`SEAM_GROW_CELLS`], are the *core* cells of the pass around it; components
-//! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points, and
-//! a component whose band alone holds more is cut by tile ([`band_pieces`]).
+//! are packed into batches of at most [`SEAM_BATCH_TILES`] times the largest tile's points (a
+//! component that would take the current batch over starts the next one), and a component
+//! whose band alone holds more is cut by tile ([`band_pieces`]).
 
 use super::plan::TilePlan;
 use super::seam_cells::{band_pieces, grow_cells};
@@ -244,20 +245,22 @@ impl SeamBoundary {
             cells.sort_unstable();
             cells.dedup();
             let short = tiles.len() < 2 && comp.len() <= short_max;
+            // a short loop's vertices with their reach, for the batch it joins
+            let mut centres: Vec<([f64; 3], f64)> = Vec::new();
             let pieces = match short {
                 true => {
                     let at: Vec<[f64; 3]> = comp.iter().filter_map(|&v| coord(v)).collect();
                     let cap = SHORT_GROW_CELLS as f64 * grid.cell;
                     let reach = (SHORT_REACH * diameter(&at)).min(cap);
-                    current.centres.extend(at.iter().map(|&p| (p, reach)));
+                    centres.extend(at.iter().map(|&p| (p, reach)));
                     vec![grow_cells(grid, &cells, SHORT_GROW_CELLS)]
                 }
                 false => band_pieces(plan, &cells, cap, cell_points),
             };
-            let cut = pieces.len() > 1;
             for (k, cells) in pieces.into_iter().enumerate() {
-                // a piece of a cut component starts a batch of its own unless it fits beside
-                // what the batch holds (one piece on a nearly full batch doubled it at 20M)
+                // a component (or a cut one's piece) starts a batch of its own unless it fits
+                // beside what the batch holds: one added to a nearly full batch took it to
+                // nearly twice the cap (1.41M points against 800k at 20M, session 16)
                 let more = || -> f64 {
                     cells
                         .iter()
@@ -265,12 +268,13 @@ impl SeamBoundary {
                         .map(|&c| cell_points(c))
                         .sum()
                 };
-                if cut && !current.cells.is_empty() && points + more() > cap {
+                if !current.cells.is_empty() && points + more() > cap {
                     batches.push(close(&mut current, &mut marks));
                     points = 0.0;
                 }
                 if k == 0 {
                     current.components += 1;
+                    current.centres.append(&mut centres);
                 }
                 for &c in &cells {
                     let m = &mut marks[c as usize];
@@ -425,6 +429,35 @@ mod tests {
         let mut union: Vec<u32> = split.iter().flat_map(|b| b.cells.clone()).collect();
         union.sort_unstable();
         assert_eq!(union, batches[0].cells);
+    }
+
+    /// A component joins the current batch only if its band fits beside what the batch holds:
+    /// three short loops whose bands hold 216 or 324 points each (cap 400) make three batches,
+    /// each within the cap and with its own loop's centres (two side by side were 540+).
+    #[test]
+    fn a_component_does_not_take_a_batch_over_the_cap() {
+        let plan = two_tiles();
+        let s = 0.05;
+        let mut b = SeamBoundary::default();
+        for (k, y) in [1.5, 4.5, 7.5].into_iter().enumerate() {
+            let i = 4 * k as u32;
+            let v: Vec<(u32, [f64; 3])> = vec![
+                (i, [1.0, y, 1.0]),
+                (i + 1, [1.0 + s, y, 1.0]),
+                (i + 2, [1.0, y + s, 1.0]),
+                (i + 3, [1.0 + s, y + s, 1.0]),
+            ];
+            b.add_tile(0, &[[i, i + 1, i + 2], [i + 1, i + 3, i + 2]], &v);
+        }
+        let counts = vec![12u32; plan.grid.n_cells()];
+        let (batches, _) = b.batches(&plan, &counts, 4, &[]);
+        assert_eq!(batches.len(), 3, "{batches:?}");
+        for (bt, y) in batches.iter().zip([1.5, 4.5, 7.5]) {
+            assert!(bt.cells.len() * 12 <= 400, "{} cells", bt.cells.len());
+            assert_eq!(bt.components, 1);
+            assert_eq!(bt.centres.len(), 4);
+            assert!(bt.centres.iter().all(|c| (c.0[1] - y).abs() <= 1.5 * s));
+        }
     }
 
     /// A strip of triangles along x through both tiles: one loop whose band holds
