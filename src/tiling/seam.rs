@@ -19,9 +19,8 @@
 //!   Every route applies the same edits to its output and to the stream's tile files.
 //!
 //! Memory: the once-used edges of all tiles, then one batch at a time (at most
-//! `SEAM_BATCH_TILES` times the largest tile's points in its core, and the ring of cells
-//! around it; a component whose band is larger is cut by tile) and the edits. The freed pages
-//! go back to the system between batches (`heap`).
+//! `SEAM_BATCH_TILES` largest tiles' points in its core, and a ring of cells around it; a
+//! larger band is cut by tile) and the edits; freed pages go back between batches (`heap`).
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};
@@ -208,8 +207,7 @@ pub(crate) fn seam_pass(
     stats.boundary_before = n_boundary;
     stats.components = batches.iter().map(|b| b.components).sum();
     stats.batches = batches.len();
-    // the sweep's buffers are gone; each batch's are dropped before the next is read
-    release_free_memory();
+    release_free_memory(); // the sweep's buffers, then each batch's, are dropped by now
     for b in &batches {
         if eo.cancelled() {
             return Err(MeshError::Cancelled);

@@ -398,13 +398,8 @@ mod tests {
         assert_eq!(batches[0].full, batches[0].cells);
     }
 
-    /// Batches are sized by the points their cells hold (`cell_counts`), not by the tiles' box
-    /// densities: three short loops far apart in one tile are one batch over empty cells and
-    /// three batches over cells that hold more than the cap (4 tiles of 100 points).
-    #[test]
-    fn batches_are_bounded_by_the_points_their_cells_hold() {
-        let plan = two_tiles();
-        let s = 0.05;
+    /// Three squares of side `s` in the first tile, at y = 1.5, 4.5 and 7.5: short loops.
+    fn three_short_loops(s: f64) -> SeamBoundary {
         let mut b = SeamBoundary::default();
         for (k, y) in [1.5, 4.5, 7.5].into_iter().enumerate() {
             let i = 4 * k as u32;
@@ -416,6 +411,17 @@ mod tests {
             ];
             b.add_tile(0, &[[i, i + 1, i + 2], [i + 1, i + 3, i + 2]], &v);
         }
+        b
+    }
+
+    /// Batches are sized by the points their cells hold (`cell_counts`), not by the tiles' box
+    /// densities: three short loops far apart in one tile are one batch over empty cells and
+    /// three batches over cells that hold more than the cap (4 tiles of 100 points).
+    #[test]
+    fn batches_are_bounded_by_the_points_their_cells_hold() {
+        let plan = two_tiles();
+        let s = 0.05;
+        let mut b = three_short_loops(s);
         let empty = vec![0u32; plan.grid.n_cells()];
         let (batches, _) = b.batches(&plan, &empty, 4, &[]);
         assert_eq!(batches.len(), 1, "{batches:?}");
@@ -438,17 +444,7 @@ mod tests {
     fn a_component_does_not_take_a_batch_over_the_cap() {
         let plan = two_tiles();
         let s = 0.05;
-        let mut b = SeamBoundary::default();
-        for (k, y) in [1.5, 4.5, 7.5].into_iter().enumerate() {
-            let i = 4 * k as u32;
-            let v: Vec<(u32, [f64; 3])> = vec![
-                (i, [1.0, y, 1.0]),
-                (i + 1, [1.0 + s, y, 1.0]),
-                (i + 2, [1.0, y + s, 1.0]),
-                (i + 3, [1.0 + s, y + s, 1.0]),
-            ];
-            b.add_tile(0, &[[i, i + 1, i + 2], [i + 1, i + 3, i + 2]], &v);
-        }
+        let mut b = three_short_loops(s);
         let counts = vec![12u32; plan.grid.n_cells()];
         let (batches, _) = b.batches(&plan, &counts, 4, &[]);
         assert_eq!(batches.len(), 3, "{batches:?}");
