@@ -4,10 +4,10 @@
 //! measure it, cut it, erode it or fill it; here each is seen whole with the points around it.
 //!
 //! * **Where** (`seam_boundary`): the loops come from the tiles' once-used edges; a batch is the
-//!   core cells around some of them. Its points are read back tile by tile (only the tiles
-//!   whose cells it meets, one cell more than the core so that the faces at the core have
-//!   their coordinates), its faces are the final faces with a vertex in the core (one pass
-//!   over the final faces, [`FinalFaces`], with the earlier batches' edits applied).
+//!   core cells around some of them. Its points are read back tile by tile (the tiles whose
+//!   cells it meets, one cell more than the core; of that ring only the vertices of the core's
+//!   faces are kept), its faces are the final faces with a vertex in the core (one pass over
+//!   the final faces, [`FinalFaces`], with the earlier batches' edits applied).
 //! * **Rules**: a core vertex has all its faces here; only triangles of core vertices are
 //!   added, only faces of core vertices are removed (erosion), only loops of core vertices
 //!   are measured and filled, as a tile works within its settled vertices. Windings are each
@@ -18,9 +18,8 @@
 //!   each with its fragment, source and owner tile (the tile of its smallest vertex index).
 //!   Every route applies the same edits to its output and to the stream's tile files.
 //!
-//! Memory: the once-used edges of all tiles, then one batch at a time (at most
-//! `SEAM_BATCH_TILES` largest tiles' points in its core, and a ring of cells around it; a
-//! larger band is cut by tile) and the edits; freed pages go back between batches (`heap`).
+//! Memory: the once-used edges, then one batch at a time (a core within `seam_boundary`'s cap,
+//! the ring only as its faces' vertices) and the edits; freed pages go back between batches.
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};
@@ -323,6 +322,7 @@ impl Batch<'_, '_> {
                 Ok(())
             })
             .map_err(read_err)?;
+        vs.keep_referenced(&stored);
         let st = &mut *self.stats;
         st.max_batch_points = st.max_batch_points.max(vs.n_points);
         st.max_batch_faces = st.max_batch_faces.max(stored.len());

@@ -1,7 +1,8 @@
 //! The points of a seam batch (`seam`): those of its cells and one ring more, read from the
 //! tiles that hold them, and which of them are *core* (the pass may change their faces): every
 //! point of the cells around long and cross-tile loops, and the points near the short loops
-//! (see `seam_boundary::SeamBatch`).
+//! (see `seam_boundary::SeamBatch`). Of the points read, a batch keeps the core and the other
+//! vertices of the faces at the core ([`Vertices::keep_referenced`]).
 
 use super::plan::{gather, TilePlan};
 use super::seam_boundary::SeamBatch;
@@ -119,6 +120,24 @@ impl Vertices {
         })
     }
 
+    /// Keeps only the points that are core or a vertex of `faces` (the faces at core
+    /// vertices, before any [`Vertices::local_or_add`]): no stage adds a face on any other
+    /// point, and the ring read for the faces' coordinates held a third of a batch's points at
+    /// 20M (1.23M read for a core of at most 800k), each costing the stages ~0.4 KB.
+    pub(super) fn keep_referenced(&mut self, faces: &[[u32; 3]]) {
+        debug_assert!(self.extra.is_empty());
+        let mut keep = self.core.clone();
+        for &g in faces.iter().flatten() {
+            if let Ok(i) = self.global.binary_search(&g) {
+                keep[i] = true;
+            }
+        }
+        retain_marked(&mut self.global, &keep);
+        retain_marked(&mut self.coords, &keep);
+        retain_marked(&mut self.core, &keep);
+        self.n_points = self.global.len();
+    }
+
     pub(super) fn local(&self, g: u32) -> Option<u32> {
         match self.global[..self.n_points].binary_search(&g) {
             Ok(i) => Some(i as u32),
@@ -140,5 +159,48 @@ impl Vertices {
         self.core.push(false);
         self.extra.insert(g, l);
         l
+    }
+}
+
+/// Keeps the elements of `v` whose mark is set, in order, and frees the rest of its buffer.
+fn retain_marked<T>(v: &mut Vec<T>, keep: &[bool]) {
+    let mut k = keep.iter();
+    v.retain(|_| *k.next().unwrap_or(&false));
+    v.shrink_to_fit();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Five points, 20 and 30 core; faces at the core reach 10 and 50 but not 40: the batch
+    /// keeps 10, 20, 30, 50 in order, and every kept global index maps back to its coordinates.
+    #[test]
+    fn only_core_points_and_the_vertices_of_their_faces_are_kept() {
+        let global = vec![10, 20, 30, 40, 50];
+        let core = vec![false, true, true, false, false];
+        let mut core_set = BitSet::new();
+        core_set.insert(20);
+        core_set.insert(30);
+        let mut vs = Vertices {
+            coords: global.iter().map(|&g| [g as f64, 0.0, 0.0]).collect(),
+            n_points: global.len(),
+            global,
+            core,
+            extra: fx_map_with_capacity(4),
+            core_set,
+        };
+        // 99 is a vertex no cell of the batch holds: it stays outside the points
+        vs.keep_referenced(&[[10, 20, 30], [30, 50, 99]]);
+        assert_eq!(vs.global, vec![10, 20, 30, 50]);
+        assert_eq!(vs.core, vec![false, true, true, false]);
+        assert_eq!(vs.n_points, 4);
+        for g in [10, 20, 30, 50] {
+            let l = vs.local(g).unwrap() as usize;
+            assert_eq!(vs.coords[l][0], g as f64);
+        }
+        assert_eq!(vs.local(40), None);
+        assert!(vs.is_core(20) && !vs.is_core(50));
+        assert_eq!(vs.local_or_add(99), 4);
     }
 }
