@@ -13,8 +13,9 @@ use crate::pipeline::MeshError;
 use bit_set::BitSet;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
-/// A batch's vertices: the points of its cells and one ring more, then the other vertices of
-/// its faces (coordinates unknown: NaN, never core).
+/// A batch's vertices: the points read from its cells and one ring more (after
+/// [`Vertices::keep_referenced`], the core and its faces' vertices among them), then the other
+/// vertices of its faces (coordinates unknown: NaN, never core).
 pub(super) struct Vertices {
     /// Global index of each local vertex (the points first, ascending).
     pub(super) global: Vec<u32>,
@@ -123,7 +124,7 @@ impl Vertices {
     /// Keeps only the points that are core or a vertex of `faces` (the faces at core
     /// vertices, before any [`Vertices::local_or_add`]): no stage adds a face on any other
     /// point, and the ring read for the faces' coordinates held a third of a batch's points at
-    /// 20M (1.23M read for a core of at most 800k), each costing the stages ~0.4 KB.
+    /// 20M (1.23M read for a core of at most 800k), each costing the stages ~0.8 KiB.
     pub(super) fn keep_referenced(&mut self, faces: &[[u32; 3]]) {
         debug_assert!(self.extra.is_empty());
         let mut keep = self.core.clone();
