@@ -43,10 +43,11 @@ fn diameter(pts: &[[f64; 3]]) -> f64 {
     d2.sqrt()
 }
 /// A batch holds about as many points as this many of the largest tiles (a component larger
-/// than that is cut, [`band_pieces`]). A batch point costs ~0.4 KB, a tile point ~4 KB of the
-/// sweep (`budget`), so 4 tiles' points stay below the sweep's peak. Fewer, larger batches
-/// close more loops (a loop next to another batch's cells is not core there): on the 2M scene
-/// 2 tiles gave 7 batches and 10 % more boundary edges, 3 to 6 tiles within 4 % of one batch.
+/// than that is cut, [`band_pieces`]). A batch point costs ~0.8 KiB above the pass's base
+/// (at 20M: 815k points, peak 978 MiB over a base of ~330 MiB; the sweep's peak was 532 MiB),
+/// so the seam pass, not the sweep, sets the run's peak. Fewer, larger batches close more
+/// loops (a loop next to another batch's cells is not core there): on the 2M scene 2 tiles
+/// gave 7 batches and 10 % more boundary edges, 3 tiles 3.4 % more than 4 (session 17).
 pub const SEAM_BATCH_TILES: usize = 4;
 
 /// Points per grid cell, from one read of each tile's own cells. Batches are sized by them:
