@@ -65,9 +65,18 @@ impl FaceEdges {
         self.len = faces.len();
     }
 
-    /// Indexes `faces` from scratch (after removals).
+    /// Indexes `faces` from scratch (after removals), in the map's allocation: a new index
+    /// beside the old one would hold two maps of a seam batch's edges at once.
     pub fn rebuild(&mut self, faces: &[[u32; 3]]) {
-        *self = FaceEdges::new(self.n_vertices, faces);
+        self.edges.clear();
+        self.components = UnionFind::new(0);
+        self.len = 0;
+        self.append(faces);
+    }
+
+    /// Whether an edge of the indexed faces has more than two faces.
+    pub fn has_crowded_edge(&self) -> bool {
+        self.edges.values().any(|e| e.n > 2)
     }
 
     /// Faces indexed.

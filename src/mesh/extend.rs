@@ -12,7 +12,7 @@
 
 use super::edges::FaceEdges;
 use super::manifold::{select_manifold_free_winding, ManifoldOptions, ManifoldStats};
-use super::soup::TriangleSoup;
+use super::soup::{SoupTriangle, TriangleSoup};
 use rayon::prelude::*;
 
 /// `true` for every vertex that can still take a face: it has no face, or one of its edges has
@@ -126,8 +126,16 @@ pub(crate) fn extend_manifold_indexed(
         .collect();
     let fixed: Vec<[u32; 3]> = touching.iter().map(|&f| faces[f as usize]).collect();
     let group: Vec<u32> = touching.iter().map(|&f| uf.find(f)).collect();
-    let frozen: Vec<bool> = in_soup.iter().map(|&s| !s).collect();
-    let (sel, stats) = select_manifold_free_winding(vertices, extra, &fixed, &group, &frozen, opts);
+    let local = LocalVertices::new(vertices, extra, &fixed);
+    let frozen: Vec<bool> = local.global.iter().map(|&g| !in_soup[g as usize]).collect();
+    drop(in_soup);
+    let soup = local.soup(extra);
+    let fixed_local: Vec<[u32; 3]> = fixed.iter().map(|t| t.map(|v| local.of(v))).collect();
+    let (mut sel, stats) =
+        select_manifold_free_winding(&local.coords, &soup, &fixed_local, &group, &frozen, opts);
+    for f in sel.faces.iter_mut().filter(|f| f.fixed.is_none()) {
+        f.tri = f.tri.map(|l| local.global[l as usize]);
+    }
     // components whose fixed faces came back reversed are flipped as a whole
     let mut flip_root = vec![false; 0];
     for f in &sel.faces {
@@ -155,10 +163,63 @@ pub(crate) fn extend_manifold_indexed(
     stats
 }
 
+/// The vertices of a selection's soup and fixed faces, renumbered in ascending order: the
+/// selection holds ~40 bytes per vertex it is given, and each completion round selects a few
+/// thousand triangles among a seam batch's (or a cloud's) million vertices. The order is kept,
+/// so ties broken by index break the same way and the selection is the same.
+struct LocalVertices {
+    /// Global index of each local vertex, ascending.
+    global: Vec<u32>,
+    coords: Vec<[f64; 3]>,
+    /// Global vertices in range (an index beyond stays beyond: invalid either way).
+    n_global: u32,
+}
+
+impl LocalVertices {
+    fn new(vertices: &[[f64; 3]], extra: &TriangleSoup, fixed: &[[u32; 3]]) -> Self {
+        let n_global = vertices.len() as u32;
+        let soup = extra.triangles.iter().flat_map(|t| t.key);
+        let mut global: Vec<u32> = soup
+            .chain(fixed.iter().flatten().copied())
+            .filter(|&v| v < n_global)
+            .collect();
+        global.sort_unstable();
+        global.dedup();
+        let coords = global.iter().map(|&g| vertices[g as usize]).collect();
+        LocalVertices {
+            global,
+            coords,
+            n_global,
+        }
+    }
+
+    /// The local index of global vertex `v` (one of those given, or out of range).
+    fn of(&self, v: u32) -> u32 {
+        match self.global.binary_search(&v) {
+            Ok(l) => l as u32,
+            Err(_) => self.global.len() as u32 + v.saturating_sub(self.n_global),
+        }
+    }
+
+    /// `extra` in local indices (still sorted keys, in the same order).
+    fn soup(&self, extra: &TriangleSoup) -> TriangleSoup {
+        TriangleSoup {
+            triangles: extra
+                .triangles
+                .iter()
+                .map(|t| SoupTriangle {
+                    key: t.key.map(|v| self.of(v)),
+                    ..*t
+                })
+                .collect(),
+            dropped: extra.dropped,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::SoupTriangle;
 
     /// A strip of four triangles; the two end ones are given, the two middle ones offered.
     /// The ends are wound against each other: unrelated, the middle joins them (one end is
@@ -197,5 +258,100 @@ mod tests {
         assert_eq!(tied.len(), 2, "{tied:?}");
         assert!(st.refused_orientation >= 1, "{st:?}");
         assert_eq!(&tied[..2], &ends[..], "a tied group is not flipped apart");
+    }
+
+    /// Random candidates among near vertices of a jittered 10 x 10 grid, sorted and distinct.
+    fn random_soup(rng: &mut rand_pcg::Pcg64, n: usize, count: usize) -> TriangleSoup {
+        use rand::Rng;
+        let mut keys = std::collections::BTreeMap::new();
+        for _ in 0..count {
+            let a = rng.random_range(0..n * n);
+            let mut near = || {
+                let (x, y) = ((a % n) as i64, (a / n) as i64);
+                let nx = (x + rng.random_range(-2..=2)).clamp(0, n as i64 - 1);
+                let ny = (y + rng.random_range(-2..=2)).clamp(0, n as i64 - 1);
+                (ny * n as i64 + nx) as u32
+            };
+            let mut key = [a as u32, near(), near()];
+            key.sort_unstable();
+            if key[0] != key[1] && key[1] != key[2] {
+                let votes = rng.random_range(1..=3u8);
+                keys.insert(key, (votes, rng.random_range(0.0..1.0f32)));
+            }
+        }
+        TriangleSoup {
+            triangles: keys
+                .into_iter()
+                .map(|(key, (votes, confidence))| SoupTriangle {
+                    key,
+                    votes,
+                    confidence,
+                })
+                .collect(),
+            dropped: 0,
+        }
+    }
+
+    /// What `LocalVertices` relies on: the selection around fixed faces is the same when the
+    /// vertices are renumbered in the same order with unused ones between them (ties broken by
+    /// index break the same way), faces, windings, labels and counters alike.
+    #[test]
+    fn selection_is_the_same_on_vertices_renumbered_in_order() {
+        use crate::mesh::LabelledFace;
+        use rand::{Rng, SeedableRng};
+        let (n, mut added) = (10usize, 0);
+        for seed in 0..30u64 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let verts: Vec<[f64; 3]> = (0..n * n)
+                .map(|i| {
+                    let j = |rng: &mut rand_pcg::Pcg64| rng.random_range(-0.3..0.3);
+                    [
+                        (i % n) as f64 + j(&mut rng),
+                        (i / n) as f64 + j(&mut rng),
+                        0.0,
+                    ]
+                })
+                .collect();
+            let opts = ManifoldOptions::default();
+            let (given, _) =
+                crate::mesh::select_manifold(&verts, &random_soup(&mut rng, n, 150), &opts);
+            let extra = random_soup(&mut rng, n, 250);
+            let groups: Vec<u32> = (0..given.len() as u32).map(|f| f % 3).collect();
+            let frozen: Vec<bool> = (0..n * n).map(|v| v % 7 == 0).collect();
+            // vertex i becomes 3i + i % 3; the others lie far away and take no face
+            let wide = |v: u32| 3 * v + v % 3;
+            let mut wide_verts = vec![[1e3, 1e3, 1e3]; 3 * n * n];
+            let mut wide_frozen = vec![false; 3 * n * n];
+            for v in 0..n * n {
+                wide_verts[wide(v as u32) as usize] = verts[v];
+                wide_frozen[wide(v as u32) as usize] = frozen[v];
+            }
+            let wide_given: Vec<[u32; 3]> = given.iter().map(|t| t.map(wide)).collect();
+            let mut wide_extra = extra.clone();
+            for t in &mut wide_extra.triangles {
+                t.key = t.key.map(wide);
+            }
+            let (a, sa) =
+                select_manifold_free_winding(&verts, &extra, &given, &groups, &frozen, &opts);
+            let (b, sb) = select_manifold_free_winding(
+                &wide_verts,
+                &wide_extra,
+                &wide_given,
+                &groups,
+                &wide_frozen,
+                &opts,
+            );
+            let widened: Vec<LabelledFace> = a
+                .faces
+                .iter()
+                .map(|f| LabelledFace {
+                    tri: f.tri.map(wide),
+                    ..*f
+                })
+                .collect();
+            assert_eq!((widened, sa), (b.faces, sb), "seed {seed}");
+            added += a.faces.iter().filter(|f| f.fixed.is_none()).count();
+        }
+        assert!(added > 100, "{added} faces added");
     }
 }

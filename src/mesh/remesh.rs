@@ -16,12 +16,13 @@ pub struct Marks {
 }
 
 /// What a trial re-meshing (crack erosion, reopening) undoes when the boundary did not
-/// shrink: the faces, their tags, the counters, the edge index and the marks.
+/// shrink: the faces, their tags, the counters and the marks. The edge index is rebuilt from
+/// the faces on restore rather than copied: a copy of a seam batch's is ~40 bytes per face,
+/// held through every trial, and most trials are kept.
 pub(crate) struct Snapshot {
     faces: Vec<[u32; 3]>,
     tags: Vec<u8>,
     stats: CompleteStats,
-    edges: FaceEdges,
     marks: Option<Marks>,
 }
 
@@ -33,11 +34,12 @@ impl Snapshot {
         edges: &FaceEdges,
         marks: Option<&Marks>,
     ) -> Snapshot {
+        // restore rebuilds the index from all of `faces`
+        debug_assert_eq!(edges.len(), faces.len(), "the edge index lags the faces");
         Snapshot {
             faces: faces.to_vec(),
             tags: tags.to_vec(),
             stats: stats.clone(),
-            edges: edges.clone(),
             marks: marks.cloned(),
         }
     }
@@ -50,7 +52,13 @@ impl Snapshot {
         edges: &mut FaceEdges,
         marks: Option<&mut Marks>,
     ) {
-        (*faces, *tags, *stats, *edges) = (self.faces, self.tags, self.stats, self.edges);
+        // into the lists' own allocations, which keep their room to grow
+        faces.clear();
+        faces.extend_from_slice(&self.faces);
+        tags.clear();
+        tags.extend_from_slice(&self.tags);
+        *stats = self.stats;
+        edges.rebuild(faces);
         if let (Some(m), Some(s)) = (marks, self.marks) {
             *m = s;
         }
@@ -77,28 +85,35 @@ pub(crate) fn remesh_around(
 ) -> usize {
     let nv = vertices.len();
     let n_before = faces.len();
-    let kept: Vec<bool> = (0..n_before)
-        .map(|f| {
-            marks
-                .as_deref()
-                .and_then(|m| m.keep.get(f))
-                .copied()
-                .unwrap_or(false)
-        })
-        .collect();
-    let mut alive: Vec<bool> = faces
-        .iter()
-        .zip(&kept)
-        .map(|(t, &k)| k || !t.iter().any(|&v| on[v as usize]))
-        .collect();
-    // removing faces can pinch a vertex: keep its largest fan (and the faces that must stay)
-    let rank: Vec<u32> = (0..n_before as u32).collect();
-    let dead: Vec<[u32; 3]> = faces
-        .iter()
-        .zip(&alive)
-        .map(|(t, &a)| if a { *t } else { [0, 0, 0] })
-        .collect();
-    super::manifold::enforce_manifold_keep(nv, &dead, &rank, &mut alive, &kept);
+    // the face marks live only as long as the removal: the proposal rounds below hold the
+    // largest allocations of a seam batch
+    let alive = {
+        let kept: Vec<bool> = (0..n_before)
+            .map(|f| {
+                marks
+                    .as_deref()
+                    .and_then(|m| m.keep.get(f))
+                    .copied()
+                    .unwrap_or(false)
+            })
+            .collect();
+        let mut alive: Vec<bool> = faces
+            .iter()
+            .zip(&kept)
+            .map(|(t, &k)| k || !t.iter().any(|&v| on[v as usize]))
+            .collect();
+        // removing faces can pinch a vertex: keep its largest fan (and the faces that must
+        // stay); the repair reads only the faces still alive
+        let rank: Vec<u32> = (0..n_before as u32).collect();
+        // removing faces adds no face to an edge: the edge sort is needed only if one was
+        // crowded
+        if edges.len() == n_before && !edges.has_crowded_edge() {
+            super::manifold::enforce_manifold_uncrowded(nv, faces, &rank, &mut alive, &kept);
+        } else {
+            super::manifold::enforce_manifold_keep(nv, faces, &rank, &mut alive, &kept);
+        }
+        alive
+    };
     if let Some(m) = marks.as_deref_mut() {
         m.groups.resize(n_before, u32::MAX);
         m.keep.resize(n_before, false);

@@ -14,12 +14,11 @@
 //!   face's fragment root's (`fragments`) and the roots are the orientation groups; added
 //!   faces start fragments tied to their neighbours', removed faces take their volume out,
 //!   so the final flips stay outward and consistent.
-//! * **Result** ([`SeamEdits`]): the faces removed (by their sorted key) and the faces added,
-//!   each with its fragment, source and owner tile (the tile of its smallest vertex index).
-//!   Every route applies the same edits to its output and to the stream's tile files.
+//! * **Result** ([`SeamEdits`]): the faces removed (by sorted key) and added, each with its
+//!   fragment, source and owner tile (of its smallest vertex), applied by every route.
 //!
-//! Memory: the once-used edges, then one batch at a time (a core within `seam_boundary`'s cap,
-//! the ring only as its faces' vertices) and the edits; freed pages go back between batches.
+//! Memory: the once-used edges, one batch at a time (a core within `seam_boundary`'s cap, the
+//! ring only as its faces' vertices), the edits; freed pages go back between batches.
 
 use super::engine::TilingStats;
 use super::finalise::{sorted, survivors};
@@ -137,8 +136,7 @@ impl SeamEdits {
     }
 }
 
-/// Times a batch's reopening is done again without the loops near the odd winding cycles it
-/// made, before it is given up.
+/// Times a batch's reopening is redone without the loops near the odd winding cycles it made.
 const REOPEN_RETRIES: usize = 3;
 /// Loops with a vertex within this many times a conflicting edge's length of its ends are left
 /// alone by the next try (reopening re-meshes a few spacings around a loop).
@@ -355,7 +353,9 @@ impl Batch<'_, '_> {
         let c = &a.complete;
         let mopts = a.manifold_options();
         let index = PointIndex::new(coords);
-        let mut work = given.clone();
+        // with room for the faces the stages add: grown by doubling, it held twice the faces
+        let mut work = Vec::with_capacity(given.len() + given.len() / 8);
+        work.extend_from_slice(&given);
         // the source of each face of `work` (given faces: 0, never recorded)
         let mut tags = vec![0u8; work.len()];
         let mut cs = CompleteStats::default();

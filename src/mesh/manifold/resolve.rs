@@ -34,6 +34,22 @@ pub fn enforce_manifold_keep(
     removed + resolve_fans(n_vertices, faces, rank, alive, keep, None)
 }
 
+/// [`enforce_manifold_keep`] on faces that the caller knows to have no edge with more than two
+/// faces (its edge index says so; removing faces never makes one): the edge sort, 24 bytes per
+/// face corner and the largest allocation of a seam batch's re-meshing, is skipped. Removes
+/// the same faces.
+pub fn enforce_manifold_uncrowded(
+    n_vertices: usize,
+    faces: &[[u32; 3]],
+    rank: &[u32],
+    alive: &mut [bool],
+    keep: &[bool],
+) -> usize {
+    let nf = faces.len().min(alive.len());
+    remove_bad_faces(n_vertices, faces, alive, nf)
+        + resolve_fans(n_vertices, faces, rank, alive, keep, None)
+}
+
 /// [`enforce_manifold_keep`] on the faces of a selection, which has no edge with more than two
 /// faces: only the vertices marked in `pinched` (those with several fans) and the vertices of
 /// removed faces are examined, the others hold a single fan and need no work. Removes the same
@@ -224,11 +240,11 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// Random selections with pinched vertices (lenient greedy adds on a jittered grid): the
-    /// repair that visits only the pinched vertices removes exactly the faces that the whole
-    /// repair removes, with and without kept faces.
+    /// repair that visits only the pinched vertices, and the one that skips the edge sort,
+    /// remove exactly the faces that the whole repair removes, with and without kept faces.
     #[test]
-    fn pinched_only_repair_matches_the_whole_repair() {
-        let (mut pinched_runs, mut removed_total) = (0, 0);
+    fn pinched_only_and_uncrowded_repairs_match_the_whole_repair() {
+        let (mut pinched_runs, mut removed_total, mut removed_after_removal) = (0, 0, 0);
         for seed in 0..40u64 {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
             let n = 10;
@@ -282,11 +298,20 @@ mod tests {
                     "seed {seed}, keep every {keep_every}"
                 );
                 removed_total += r1;
+                // and with some faces already removed (as re-meshing removes them)
+                let dead_at = |f: usize| f % 5 == 3;
+                let mut whole: Vec<bool> = (0..b.faces.len()).map(|f| !dead_at(f)).collect();
+                let mut uncrowded = whole.clone();
+                let r1 = enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep);
+                let r3 =
+                    enforce_manifold_uncrowded(n * n, &b.faces, &b.rank, &mut uncrowded, &keep);
+                assert_eq!((r1, &whole), (r3, &uncrowded), "seed {seed}, some removed");
+                removed_after_removal += r1;
             }
         }
         assert!(
-            pinched_runs > 20 && removed_total > 50,
-            "{pinched_runs} {removed_total}"
+            pinched_runs > 20 && removed_total > 50 && removed_after_removal > 50,
+            "{pinched_runs} {removed_total} {removed_after_removal}"
         );
     }
 }
