@@ -39,7 +39,8 @@ pub use complete::{CompleteOptions, CompleteStats};
 pub use holes::{boundary_loops, fill_holes, fill_holes_where, HoleOptions, HoleStats};
 pub use manifold::{
     enforce_manifold, enforce_manifold_keep, select_manifold, select_manifold_free_winding,
-    select_manifold_with_fixed, FreeWinding, LabelledFace, ManifoldOptions, ManifoldStats,
+    select_manifold_with_fixed, Crowding, FreeWinding, LabelledFace, ManifoldOptions,
+    ManifoldStats,
 };
 pub use orient::{orient_faces, OrientStats};
 pub use soup::{SoupTriangle, TriangleSoup};

@@ -4,7 +4,7 @@
 use super::complete::GEOMETRIC;
 use super::complete::{proposal_round, retain_alive, CompleteOptions, CompleteStats, Scope};
 use super::edges::FaceEdges;
-use super::manifold::ManifoldOptions;
+use super::manifold::{enforce_manifold_keep, Crowding, ManifoldOptions};
 use super::proposals::PointIndex;
 
 /// Marks on the faces given to the completion (see [`Scope::groups`] and [`Scope::keep`]),
@@ -107,11 +107,12 @@ pub(crate) fn remesh_around(
         let rank: Vec<u32> = (0..n_before as u32).collect();
         // removing faces adds no face to an edge: the edge sort is needed only if one was
         // crowded
-        if edges.len() == n_before && !edges.has_crowded_edge() {
-            super::manifold::enforce_manifold_uncrowded(nv, faces, &rank, &mut alive, &kept);
+        let crowding = if edges.len() == n_before && !edges.has_crowded_edge() {
+            Crowding::Absent
         } else {
-            super::manifold::enforce_manifold_keep(nv, faces, &rank, &mut alive, &kept);
-        }
+            Crowding::Possible
+        };
+        enforce_manifold_keep(nv, faces, &rank, &mut alive, &kept, crowding);
         alive
     };
     if let Some(m) = marks.as_deref_mut() {

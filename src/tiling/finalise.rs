@@ -35,8 +35,8 @@ use crate::mesh::cracks::fill_crack_holes;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
-    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, HoleOptions, HoleStats,
-    ManifoldOptions, TriangleSoup,
+    enforce_manifold_keep, fill_holes_where, select_manifold_free_winding, Crowding, HoleOptions,
+    HoleStats, ManifoldOptions, TriangleSoup,
 };
 use std::time::Instant;
 
@@ -533,8 +533,14 @@ fn keep_single_fans(local: &Local, sel: &Selection, counts: &mut FinaliseCounts)
     let keep: Vec<bool> = (0..n).map(|f| f < sel.n_fixed).collect();
     let rank: Vec<u32> = (0..n as u32).collect();
     let mut alive = vec![true; n];
-    counts.seam_removed +=
-        enforce_manifold_keep(local.coords.len(), &sel.faces, &rank, &mut alive, &keep);
+    counts.seam_removed += enforce_manifold_keep(
+        local.coords.len(),
+        &sel.faces,
+        &rank,
+        &mut alive,
+        &keep,
+        Crowding::Possible,
+    );
     alive
 }
 

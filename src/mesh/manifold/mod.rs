@@ -36,7 +36,7 @@ mod resolve;
 mod winding;
 
 use resolve::enforce_manifold_pinched;
-pub use resolve::{enforce_manifold, enforce_manifold_keep, enforce_manifold_uncrowded};
+pub use resolve::{enforce_manifold, enforce_manifold_keep, Crowding};
 
 use super::geom::{cos_limit_from_deg, point, triangle_quality};
 use super::soup::TriangleSoup;

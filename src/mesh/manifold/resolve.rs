@@ -15,7 +15,17 @@ pub fn enforce_manifold(
     rank: &[u32],
     alive: &mut [bool],
 ) -> usize {
-    enforce_manifold_keep(n_vertices, faces, rank, alive, &[])
+    enforce_manifold_keep(n_vertices, faces, rank, alive, &[], Crowding::Possible)
+}
+
+/// Whether an edge of the faces may hold more than two of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Crowding {
+    Possible,
+    /// The caller knows none does (its edge index says so; removing faces never makes one):
+    /// the edge sort, 24 bytes per face corner and the largest allocation of a seam batch's
+    /// re-meshing, is skipped. The same faces are removed.
+    Absent,
 }
 
 /// [`enforce_manifold`] where the faces with `keep[f]` rank before all others, and at a vertex
@@ -27,27 +37,14 @@ pub fn enforce_manifold_keep(
     rank: &[u32],
     alive: &mut [bool],
     keep: &[bool],
+    crowding: Crowding,
 ) -> usize {
     let nf = faces.len().min(alive.len());
     let mut removed = remove_bad_faces(n_vertices, faces, alive, nf);
-    removed += remove_crowded_edges(faces, rank, alive, keep, nf);
+    if crowding == Crowding::Possible {
+        removed += remove_crowded_edges(faces, rank, alive, keep, nf);
+    }
     removed + resolve_fans(n_vertices, faces, rank, alive, keep, None)
-}
-
-/// [`enforce_manifold_keep`] on faces that the caller knows to have no edge with more than two
-/// faces (its edge index says so; removing faces never makes one): the edge sort, 24 bytes per
-/// face corner and the largest allocation of a seam batch's re-meshing, is skipped. Removes
-/// the same faces.
-pub fn enforce_manifold_uncrowded(
-    n_vertices: usize,
-    faces: &[[u32; 3]],
-    rank: &[u32],
-    alive: &mut [bool],
-    keep: &[bool],
-) -> usize {
-    let nf = faces.len().min(alive.len());
-    remove_bad_faces(n_vertices, faces, alive, nf)
-        + resolve_fans(n_vertices, faces, rank, alive, keep, None)
 }
 
 /// [`enforce_manifold_keep`] on the faces of a selection, which has no edge with more than two
@@ -65,7 +62,7 @@ pub(super) fn enforce_manifold_pinched(
     let nf = faces.len().min(alive.len());
     let bad = faces.iter().take(nf).any(|t| bad_face(n_vertices, t));
     if bad || pinched.len() != n_vertices {
-        return enforce_manifold_keep(n_vertices, faces, rank, alive, keep);
+        return enforce_manifold_keep(n_vertices, faces, rank, alive, keep, Crowding::Possible);
     }
     resolve_fans(n_vertices, faces, rank, alive, keep, Some(pinched))
 }
@@ -238,6 +235,7 @@ mod tests {
     use super::super::builder::{Builder, Mode};
     use super::*;
     use rand::{Rng, SeedableRng};
+    use Crowding::{Absent, Possible};
 
     /// Random selections with pinched vertices (lenient greedy adds on a jittered grid): the
     /// repair that visits only the pinched vertices, and the one that skips the edge sort,
@@ -283,7 +281,8 @@ mod tests {
                     .collect();
                 let mut whole = vec![true; b.faces.len()];
                 let mut fast = whole.clone();
-                let r1 = enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep);
+                let r1 =
+                    enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep, Possible);
                 let r2 = enforce_manifold_pinched(
                     n * n,
                     &b.faces,
@@ -302,9 +301,10 @@ mod tests {
                 let dead_at = |f: usize| f % 5 == 3;
                 let mut whole: Vec<bool> = (0..b.faces.len()).map(|f| !dead_at(f)).collect();
                 let mut uncrowded = whole.clone();
-                let r1 = enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep);
+                let r1 =
+                    enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut whole, &keep, Possible);
                 let r3 =
-                    enforce_manifold_uncrowded(n * n, &b.faces, &b.rank, &mut uncrowded, &keep);
+                    enforce_manifold_keep(n * n, &b.faces, &b.rank, &mut uncrowded, &keep, Absent);
                 assert_eq!((r1, &whole), (r3, &uncrowded), "seed {seed}, some removed");
                 removed_after_removal += r1;
             }
