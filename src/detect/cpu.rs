@@ -236,15 +236,73 @@ fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], beta:
 /// sin/cos of `x_c` are computed in f64 and doubled up the levels in f64 (error ~1e-11).
 pub fn encode(rows: &[f32], levels: usize, pe: &mut [f32]) {
     let width = 3 + 6 * levels;
-    for (x, out) in rows.chunks_exact(3).zip(pe.chunks_exact_mut(width)) {
-        out[..3].copy_from_slice(x);
-        for c in 0..3 {
-            let (mut s, mut co) = (x[c] as f64).sin_cos();
-            for i in 0..levels {
-                out[3 + c * levels + i] = s as f32;
-                out[3 + 3 * levels + c * levels + i] = co as f32;
-                (s, co) = (2.0 * s * co, (co - s) * (co + s));
+    let n_rows = rows.len() / 3;
+    assert!(pe.len() >= n_rows * width);
+    if levels <= MAX_ENCODE_LEVELS {
+        // The doubling is a chain of dependent multiplies per coordinate: ENCODE_LANES rows
+        // at once run 3 * ENCODE_LANES chains side by side (one SIMD loop per level), each
+        // value computed by the same operations as one row at a time, so the same bits.
+        let mut ts = [[0f32; ENCODE_CHAINS]; MAX_ENCODE_LEVELS];
+        let mut tc = [[0f32; ENCODE_CHAINS]; MAX_ENCODE_LEVELS];
+        let groups = rows.chunks_exact(ENCODE_CHAINS);
+        for (x, out) in groups.zip(pe.chunks_exact_mut(width * ENCODE_LANES)) {
+            let mut s = [0f64; ENCODE_CHAINS];
+            let mut co = [0f64; ENCODE_CHAINS];
+            for ((sv, cv), &xv) in s.iter_mut().zip(co.iter_mut()).zip(x) {
+                (*sv, *cv) = (xv as f64).sin_cos();
             }
+            for (ts_i, tc_i) in ts.iter_mut().zip(tc.iter_mut()).take(levels) {
+                for j in 0..ENCODE_CHAINS {
+                    let (a, b) = (s[j], co[j]);
+                    ts_i[j] = a as f32;
+                    tc_i[j] = b as f32;
+                    (s[j], co[j]) = (2.0 * a * b, (b - a) * (b + a));
+                }
+            }
+            for (lane, o) in out.chunks_exact_mut(width).enumerate() {
+                o[..3].copy_from_slice(&x[3 * lane..3 * lane + 3]);
+                for c in 0..3 {
+                    let j = 3 * lane + c;
+                    let sin_out = &mut o[3 + c * levels..3 + (c + 1) * levels];
+                    for (v, t) in sin_out.iter_mut().zip(&ts) {
+                        *v = t[j];
+                    }
+                    let cos_out = &mut o[3 + (3 + c) * levels..3 + (4 + c) * levels];
+                    for (v, t) in cos_out.iter_mut().zip(&tc) {
+                        *v = t[j];
+                    }
+                }
+            }
+        }
+    }
+    let done = if levels <= MAX_ENCODE_LEVELS {
+        n_rows / ENCODE_LANES * ENCODE_LANES
+    } else {
+        0
+    };
+    for (x, out) in rows[3 * done..3 * n_rows]
+        .chunks_exact(3)
+        .zip(pe[done * width..].chunks_exact_mut(width))
+    {
+        encode_row(x, levels, out);
+    }
+}
+
+/// Rows encoded together by [`encode`], their coordinates, and the most levels it keeps
+/// on the stack for them (more levels go one row at a time).
+const ENCODE_LANES: usize = 4;
+const ENCODE_CHAINS: usize = 3 * ENCODE_LANES;
+const MAX_ENCODE_LEVELS: usize = 24;
+
+/// [`encode`] of one row.
+fn encode_row(x: &[f32], levels: usize, out: &mut [f32]) {
+    out[..3].copy_from_slice(x);
+    for c in 0..3 {
+        let (mut s, mut co) = (x[c] as f64).sin_cos();
+        for i in 0..levels {
+            out[3 + c * levels + i] = s as f32;
+            out[3 + 3 * levels + c * levels + i] = co as f32;
+            (s, co) = (2.0 * s * co, (co - s) * (co + s));
         }
     }
 }
@@ -417,4 +475,37 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         sum += x * y;
     }
     sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_encoded_together_match_rows_encoded_alone() {
+        // 11 rows: two groups of ENCODE_LANES and a remainder; values of every sign and size
+        let rows: Vec<f32> = (0..33)
+            .map(|i| {
+                ((i * 7919 % 201) as f32 - 100.0) * 0.0137 * if i % 5 == 0 { 40.0 } else { 1.0 }
+            })
+            .collect();
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        for levels in [1, 16, MAX_ENCODE_LEVELS, MAX_ENCODE_LEVELS + 1] {
+            let width = 3 + 6 * levels;
+            let mut together = vec![f32::NAN; 11 * width];
+            encode(&rows, levels, &mut together);
+            for (x, got) in rows.chunks_exact(3).zip(together.chunks_exact(width)) {
+                let mut alone = vec![f32::NAN; width];
+                encode_row(x, levels, &mut alone);
+                assert_eq!(bits(got), bits(&alone), "levels {levels}, row {x:?}");
+            }
+        }
+        let (levels, width) = (16, 99);
+        let mut together = vec![f32::NAN; 11 * width];
+        encode(&rows, levels, &mut together);
+        // the last level doubles the first: sin(2^15 x) from the recurrence tracks libm's
+        let x = rows[4] as f64;
+        let s15 = together[width + 3 + levels + 15] as f64;
+        assert!((s15 - (x * 32768.0).sin()).abs() < 1e-3, "{s15}");
+    }
 }

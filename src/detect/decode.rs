@@ -167,23 +167,30 @@ fn decode_rows_with(
     }
     let m = rule.candidates.clamp(2, MAX_CANDIDATES);
     let (ranked, n) = ranked_rows(rows, c, r, m);
-    // Pairs within the tolerance, in rank order (fixed arrays: this runs for every centre).
-    let mut pairs = [(0.0, 0, 0, [0.0; 3]); MAX_PAIRS];
-    let mut np = 0;
-    let mut all_degenerate = true;
+    // The non-degenerate pairs, in rank order (fixed arrays: this runs for every centre).
+    let mut found = [(0, 0, [0.0; 3]); MAX_PAIRS];
+    let mut nf = 0;
     for i in 0..n {
         for j in i + 1..n {
             let (u, v) = (ranked[i], ranked[j]);
-            let Some(cc) = cache.circumcentre(rows, u, v) else {
-                continue;
-            };
-            all_degenerate = false;
-            let d = dot(sub(cc, c), sub(cc, c)).sqrt() / r;
-            if d <= rule.centre_tol {
-                pairs[np] = (d, u, v, cc);
-                np += 1;
+            if let Some(cc) = cache.circumcentre(rows, u, v) {
+                found[nf] = (u, v, cc);
+                nf += 1;
             }
         }
+    }
+    let all_degenerate = nf == 0;
+    // Their distances to c, then those within the tolerance: apart, so that no branch waits
+    // for a square root and a division (the test's outcome is not predictable).
+    let mut dist = [0.0f64; MAX_PAIRS];
+    for (d, &(_, _, cc)) in dist.iter_mut().zip(&found[..nf]) {
+        *d = dot(sub(cc, c), sub(cc, c)).sqrt() / r;
+    }
+    let mut pairs = [(0.0, 0, 0, [0.0; 3]); MAX_PAIRS];
+    let mut np = 0;
+    for (&d, &(u, v, cc)) in dist.iter().zip(&found[..nf]) {
+        pairs[np] = (d, u, v, cc);
+        np += usize::from(d <= rule.centre_tol);
     }
     if n >= 2 && all_degenerate {
         return Err(Reject::Degenerate);
