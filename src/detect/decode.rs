@@ -202,14 +202,21 @@ fn decode_rows_with(
     };
     // The nearest empty pair (the emptiness test, K rows each, runs in order of distance only
     // until one passes) ...
-    let mut by_distance: [usize; MAX_PAIRS] = std::array::from_fn(|q| q);
-    let by_distance = &mut by_distance[..np];
-    by_distance.sort_unstable_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0).then(a.cmp(&b)));
-    let nearest = by_distance
-        .iter()
-        .copied()
-        .find(|&q| empty(q))
-        .ok_or(Reject::BadFit)?;
+    // Each round takes the nearest pair not tested yet (ties: rank order), the order a sort
+    // by (distance, rank) gives; the first pair tested is usually empty, so no sort is needed.
+    let mut untested = [true; MAX_PAIRS];
+    let nearest = loop {
+        let next = (0..np)
+            .filter(|&q| untested[q])
+            .min_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0).then(a.cmp(&b)));
+        let Some(q) = next else {
+            return Err(Reject::BadFit);
+        };
+        if empty(q) {
+            break q;
+        }
+        untested[q] = false;
+    };
     // ... then the first pair in rank order within TIE_TOL of it: cocircular rows (regular
     // grids, CAD faces) give several pairs with the same circumcentre, and rounding alone
     // must not choose among them.
