@@ -8,6 +8,7 @@
 use std::time::Instant;
 
 use circmesh::detect::cpu::{cell_logits, dense, encode, offsets, select, star_conv};
+use circmesh::detect::fused::{self, point_mlp_fused, star_conv_fused};
 use circmesh::detect::{logit_threshold, CpuDetector, DetectOptions, Detector};
 use circmesh::knn::{KnnIndex, PatchParams, Patches};
 use circmesh::model::Model;
@@ -84,18 +85,30 @@ fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
     let w = &model.weights;
     let (k, g, t_cells, s3) = (cfg.k, cfg.global_width(), cfg.n_cells(), cfg.s * 3);
     let np_all = patches.len().min(8192);
+    let fused = fused::star_available(w.star.n_out, cfg.widths.star_beta);
+    let fused_point = fused::point_mlp_available(&w.point);
     let names = [
         "encode",
-        "point MLP",
-        "star conv",
+        if fused_point {
+            "point MLP (fused AVX2/FMA kernel)"
+        } else {
+            "point MLP"
+        },
+        if fused {
+            "star conv (fused AVX2/FMA kernel)"
+        } else {
+            "star conv"
+        },
         "global MLP",
         "cell logits",
         "select",
         "offsets",
         "(star conv's weight GEMM alone, as a dense layer)",
+        "(star conv, portable path: GEMM, then the reduction)",
+        "(point MLP, portable path: one GEMM per layer)",
     ];
-    let mut ns = [0u64; 8];
-    let mut flops = [0f64; 8];
+    let mut ns = [0u64; 10];
+    let mut flops = [0f64; 10];
     let lt = logit_threshold(threshold);
     let mut timed = |i: usize, f: &mut dyn FnMut()| {
         let t = thread_cpu_ns();
@@ -113,26 +126,31 @@ fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
             let r = nb * k;
             let mut h = vec![0f32; r * cfg.pe_width()];
             timed(0, &mut || encode(rows, cfg.pe_levels, &mut h));
+            let (pe, mut portable) = (h.clone(), h);
             for layer in &w.point {
                 let mut out = vec![0f32; r * layer.n_out];
-                timed(1, &mut || dense(&h, r, layer, &mut out, true));
-                h = out;
+                let at = if fused_point { 9 } else { 1 };
+                timed(at, &mut || dense(&portable, r, layer, &mut out, true));
+                portable = out;
+            }
+            let mut h = portable;
+            if fused_point {
+                timed(1, &mut || point_mlp_fused(&pe, r, &w.point, &mut h));
             }
             let mut gbuf = vec![0f32; r * w.star.n_out];
             timed(7, &mut || dense(&h, r, &w.star, &mut gbuf, true));
             let s_block = &mut s[p0 * w.star.n_out..(p0 + nb) * w.star.n_out];
-            timed(2, &mut || {
-                star_conv(
-                    &h,
-                    nb,
-                    k,
-                    &w.star,
-                    cfg.widths.star_beta,
-                    4,
-                    &mut gbuf,
-                    s_block,
-                )
-            });
+            let beta = cfg.widths.star_beta;
+            let mut portable =
+                |s_block: &mut [f32]| star_conv(&h, nb, k, &w.star, beta, 4, &mut gbuf, s_block);
+            if fused {
+                timed(8, &mut || portable(&mut *s_block));
+                timed(2, &mut || {
+                    star_conv_fused(&h, k, &w.star.w, &w.star.b, beta, &mut *s_block)
+                });
+            } else {
+                timed(2, &mut || portable(&mut *s_block));
+            }
         }
         let mut z = s;
         for layer in &w.global {
@@ -159,11 +177,17 @@ fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
     flops[4] = 2.0 * np * mac(std::slice::from_ref(&w.logit));
     flops[6] = 2.0 * (n_sel * s3 * g) as f64;
     flops[7] = 2.0 * np * k as f64 * mac(std::slice::from_ref(&w.star));
+    flops[8] = flops[2];
+    flops[9] = flops[1];
     let total_s: f64 = ns[..7].iter().map(|&n| n as f64 * 1e-9).sum();
     println!("\nper stage, one thread, {np_all} patches ({n_sel} selected cells):");
     println!("| stage | CPU s | share | patches per CPU s | GFLOP/s |");
     println!("|---|---:|---:|---:|---:|");
-    for ((name, &n), &fl) in names.iter().zip(&ns).zip(&flops) {
+    let shown = |i: usize| i < 8 || (i == 8 && fused) || (i == 9 && fused_point);
+    for (i, ((name, &n), &fl)) in names.iter().zip(&ns).zip(&flops).enumerate() {
+        if !shown(i) {
+            continue;
+        }
         let sec = n as f64 * 1e-9;
         let gf = if fl > 0.0 {
             format!("{:.1}", fl / sec.max(1e-12) / 1e9)
@@ -177,7 +201,7 @@ fn stage_table(model: &Model, patches: &Patches, threshold: f32) {
         );
     }
     println!(
-        "| all (without the last row) | {total_s:.3} | 100% | {:.0} | {:.1} |",
+        "| all (without the rows in brackets) | {total_s:.3} | 100% | {:.0} | {:.1} |",
         np / total_s,
         flops[..7].iter().sum::<f64>() / total_s / 1e9
     );

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
+use super::fused::{self, point_mlp_fused, star_conv_fused};
 use super::{
     check_call, logit_threshold, sigmoid, DetectError, DetectOptions, Detections, Detector,
     Selected,
@@ -29,6 +30,10 @@ pub struct CpuDetector {
     chunk: usize,
     neighbour_block: usize,
     star_block: usize,
+    /// The point MLP and the star convolution run as [`point_mlp_fused`] and
+    /// [`star_conv_fused`] (AVX2/FMA, checked at run time).
+    fused_point: bool,
+    fused_star: bool,
 }
 
 /// Per-thread buffers, grown on demand and reused across chunks and calls.
@@ -78,12 +83,16 @@ impl CpuDetector {
                 }
             }
         }
+        let fused_point = fused::point_mlp_available(&model.weights.point);
+        let fused_star = fused::star_available(model.weights.star.n_out, cfg.widths.star_beta);
         CpuDetector {
             model,
             offset_t,
             chunk: DEFAULT_CHUNK,
             neighbour_block: DEFAULT_NEIGHBOUR_BLOCK,
             star_block: DEFAULT_STAR_BLOCK,
+            fused_point,
+            fused_star,
         }
     }
 
@@ -123,19 +132,21 @@ impl CpuDetector {
                 let pe = grow(&mut sc.pe, r * cfg.pe_width());
                 encode(block, cfg.pe_levels, pe);
                 // point MLP
-                let h = mlp(pe, r, &w.point, &mut sc.ha, &mut sc.hb);
+                let h: &[f32] = if self.fused_point {
+                    let h = grow(&mut sc.ha, r * w.star.n_in);
+                    point_mlp_fused(pe, r, &w.point, h);
+                    h
+                } else {
+                    mlp(pe, r, &w.point, &mut sc.ha, &mut sc.hb)
+                };
                 // star conv
                 let s_block = &mut s[p0 * w.star.n_out..(p0 + nb) * w.star.n_out];
-                star_conv(
-                    h,
-                    nb,
-                    k,
-                    &w.star,
-                    cfg.widths.star_beta,
-                    self.star_block,
-                    &mut sc.g,
-                    s_block,
-                );
+                let beta = cfg.widths.star_beta;
+                if self.fused_star {
+                    star_conv_fused(h, k, &w.star.w, &w.star.b, beta, s_block);
+                } else {
+                    star_conv(h, nb, k, &w.star, beta, self.star_block, &mut sc.g, s_block);
+                }
             }
 
             // global MLP

@@ -11,6 +11,7 @@ pub mod backend;
 pub mod cpu;
 pub mod decode;
 pub mod fallback;
+pub mod fused;
 pub mod gpu;
 
 pub use cpu::CpuDetector;
