@@ -77,7 +77,7 @@ def table(main: dict, tagged: dict[str, dict], kinds: list[str], closed: bool = 
         meshes = None
         if closed:
             meshes = {m for (k, m, meth) in main if k == kind and is_closed(m)}
-        for name, rows in [("v1 (shipped)", main), *tagged.items()]:
+        for name, rows in [("shipped", main), *tagged.items()]:
             s = summary(rows, main, kind, meshes)
             if s is None:
                 continue
@@ -94,7 +94,7 @@ def main() -> None:
     ap.add_argument("--kinds", default="clean,uniform,ramp,range,indoor")
     ap.add_argument("--closed", action="store_true", help="closed reference meshes only")
     args = ap.parse_args()
-    shipped = hashlib.sha256((BENCH.parent / "models" / "circmesh-v1.onnx").read_bytes()).hexdigest()[:12]
+    shipped = hashlib.sha256((BENCH.parent / "models" / "circmesh-v2.onnx").read_bytes()).hexdigest()[:12]
     main_rows = newest(MAIN_ROWS, shipped)
     tagged = {t: newest(WORK / f"rows-{t}.jsonl") for t in args.tags.split(",")}
     print("\n".join(table(main_rows, tagged, args.kinds.split(","), args.closed)))

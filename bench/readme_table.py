@@ -23,7 +23,7 @@ import speed as speed_bench
 ROOT = Path(__file__).resolve().parent.parent
 ROWS = ROOT / "bench" / "results" / "rows.jsonl"
 README = ROOT / "README.md"
-SHIPPED_MODEL = ROOT / "models" / "circmesh-v1.onnx"
+SHIPPED_MODEL = ROOT / "models" / "circmesh-v2.onnx"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 # (kind, what the cloud is); the table keeps this order and shows the kinds that were measured
@@ -136,10 +136,9 @@ def weak_spots(stats: list[dict]) -> list[str]:
     if whole:
         out.append("**Boundary edges** (holes left open) above 2 × AFSR's on "
                    + ", ".join(f"{s['kind']} ({s['bnd']:.2f} % vs {s['bnd_afsr']:.2f} %)" for s in whole)
-                   + ": the shipped detector (v1) was trained on evenly spaced vertex sets, and where "
-                   "its triangles disagree between neighbouring points the manifold selection leaves "
-                   "holes that the completion stages close only in part (v2 training: issue 11, "
-                   "training/REPORT.md).")
+                   + ": where the detector's triangles disagree between neighbouring points the "
+                   "manifold selection leaves holes that the completion stages close only in part "
+                   "(detector training: issue 11, training/REPORT.md).")
     if tiled:
         out.append("**Boundary edges of large clouds**: "
                    + ", ".join(f"{s['kind']} {s['bnd']:.2f} % vs AFSR {s['bnd_afsr']:.2f} %" for s in tiled)
@@ -190,7 +189,7 @@ def region(latest: dict, info: dict) -> str:
     rows = [r for r in latest.values() if r["method"] == "circmesh" and r["status"] == "ok"]
     batches = sorted({r["batch"] for r in latest.values() if r["kind"] in {s["kind"] for s in stats}})
     machines = sorted({r.get("machine", "?") for r in rows})
-    model = "the shipped model `models/circmesh-v1.onnx`" if info["model_sha"] == info["shipped_sha"] else \
+    model = "the shipped model `models/circmesh-v2.onnx`" if info["model_sha"] == info["shipped_sha"] else \
         f"the development model {info['model']} (sha {info['model_sha']})"
     binaries = ", ".join(info["binaries"])
     lines = [
@@ -226,7 +225,7 @@ def region(latest: dict, info: dict) -> str:
     if speed:
         lines += ["", speed]
     lines += ["",
-              ("Per-patch detector quality of the shipped model and of the v2 training in progress: "
+              ("Per-patch detector quality of the shipped model and of the training in progress: "
               "`training/REPORT.md`. Rerun: `python bench/run.py` (or `--kinds ...`), then "
               "`python bench/readme_table.py`."), "",
               "![fandisk: circmesh, AFSR, ball pivoting; boundary edges in red](bench/results/renders.png)"]

@@ -1,7 +1,7 @@
 """Tables and plots of the circmesh benchmark from the rows that bench/run.py appended.
 
 Uses the newest row of each (kind, mesh, method); circmesh rows only from the shipped model
-(models/circmesh-v1.onnx, matched by SHA-256) unless none exist, in which case RESULTS.md says
+(models/circmesh-v2.onnx, matched by SHA-256) unless none exist, in which case RESULTS.md says
 that a development model was used. Writes bench/RESULTS.md and bench/results/{quality,scaling,
 renders}.png from bench/results/rows.jsonl; appends bench/results/notes.md (hand-written analysis), dask.md and assembly.md (other benchmarks' hand-written sections)
 when present.
@@ -435,7 +435,7 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
                 f"(sha {info['shipped_sha']}) exists; circmesh rows use {info['model']} "
                 f"(sha {info['model_sha']})."), ""]
     else:
-        out += [(f"circmesh model: `models/circmesh-v1.onnx` (sha256 {info['shipped_sha']}…), "
+        out += [(f"circmesh model: `models/circmesh-v2.onnx` (sha256 {info['shipped_sha']}…), "
                 f"extra arguments: `{info['circmesh_args'] or 'none'}`, CPU backend (no GPU here), "
                 f"all cores; circmesh binary sha256 {', '.join(info['binaries'])} (the rows do not record the "
                 f"commit it was built from: see the notes; this report was written at main {git_head()})."), ""]
@@ -488,4 +488,4 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
 
 if __name__ == "__main__":
     write(ROOT / "bench" / "results" / "rows.jsonl", ROOT / "bench" / "RESULTS.md", ROOT / "bench" / "results",
-          ROOT / "models" / "circmesh-v1.onnx")
+          ROOT / "models" / "circmesh-v2.onnx")

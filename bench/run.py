@@ -44,7 +44,7 @@ ROWS = BENCH / "results" / "rows.jsonl"
 CIRCMESH = ROOT / "target" / "release" / "circmesh"
 AFSR = BENCH / "peers" / "build" / "afsr"
 O3D_PEER = BENCH / "peers" / "o3d_peer.py"
-SHIPPED_MODEL = ROOT / "models" / "circmesh-v1.onnx"
+SHIPPED_MODEL = ROOT / "models" / "circmesh-v2.onnx"
 
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
 ALL_KINDS = ["clean", "noise0.1", "noise0.2", "noise0.3", "nonuniform", "uniform", "ramp", "range", "indoor",

@@ -223,9 +223,9 @@ fn transposed_offsets(model: &Model) -> Vec<f32> {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let model_path = args.get(1).cloned().unwrap_or_else(|| {
-        let v1 = "models/circmesh-v1.onnx";
-        if std::path::Path::new(v1).exists() {
-            v1.into()
+        let shipped = "models/circmesh-v2.onnx";
+        if std::path::Path::new(shipped).exists() {
+            shipped.into()
         } else {
             "tests/data/random-model.onnx".into()
         }

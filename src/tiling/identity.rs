@@ -91,9 +91,11 @@ pub(crate) fn run_key_of(
     opts: &MeshOptions,
     topts: &TileOptions,
 ) -> String {
+    // every option that changes a tile's detections or faces: a saved detection of another
+    // scope would otherwise be reused by a resumed run
     let text = format!(
         "points {} model {} threshold {:?} second_chance {:?} assemble {:?} drop_invalid {} \
-         drop_outliers {} tile_points {}",
+         drop_outliers {} tile_points {} detect {:?}",
         points,
         model_digest(detector.model()).to_hex(),
         opts.threshold,
@@ -102,6 +104,7 @@ pub(crate) fn run_key_of(
         opts.drop_invalid,
         opts.drop_outliers,
         topts.tile_points,
+        opts.detect,
     );
     blake3::hash(text.as_bytes()).to_hex().to_string()
 }
@@ -136,4 +139,27 @@ pub(crate) fn check_unchanged_summary(
         before: points,
         after: again.points(),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::CpuDetector;
+    use crate::model::shipped::shipped_model;
+    use crate::pipeline::DetectScope;
+
+    #[test]
+    fn runs_of_another_detect_scope_have_another_key() {
+        let det = CpuDetector::new(shipped_model().unwrap());
+        let topts = TileOptions::default();
+        let key = |detect| {
+            let opts = MeshOptions {
+                detect,
+                ..MeshOptions::default()
+            };
+            run_key_of("100 points", &det, &opts, &topts)
+        };
+        assert_ne!(key(DetectScope::All), key(DetectScope::Needed));
+        assert_eq!(key(DetectScope::All), key(DetectScope::All));
+    }
 }

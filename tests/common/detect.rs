@@ -65,3 +65,13 @@ pub fn read_ply_xyz(path: &Path) -> Vec<[f64; 3]> {
 pub fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * b.abs().max(1.0)
 }
+
+/// The first shipped model, `models/circmesh-v1.onnx`. It leaves the holes, cracks and
+/// mis-wound fragments that the assembly's completion stages are tested on; the shipped v2
+/// leaves far fewer of them, too few for those tests to exercise the stages.
+pub fn hole_leaving_model() -> circmesh::model::Model {
+    circmesh::model::Model::load(repo(HOLE_LEAVING_MODEL)).unwrap()
+}
+
+/// [`hole_leaving_model`]'s file, relative to the repository (for `--model`).
+pub const HOLE_LEAVING_MODEL: &str = "models/circmesh-v1.onnx";

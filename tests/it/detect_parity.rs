@@ -259,6 +259,19 @@ fn parity_v1_model() {
     assert!(p > 0 && s > 0 && t > 0);
 }
 
+/// The shipped model (embedded in the binary) against onnxruntime's outputs on its golden file.
+#[test]
+fn parity_shipped_v2_model() {
+    let model = repo("models/circmesh-v2.onnx");
+    assert_eq!(
+        std::fs::read(&model).unwrap(),
+        circmesh::model::shipped::SHIPPED_MODEL,
+        "the embedded model is models/circmesh-v2.onnx"
+    );
+    let (p, s, t) = parity(&model, &data("golden-v2.json"));
+    assert!(p > 0 && s > 0 && t > 0);
+}
+
 /// Development hook: `CIRCMESH_PARITY_MODEL=m.onnx CIRCMESH_PARITY_GOLDEN=g.json cargo test`.
 #[test]
 fn parity_env_model() {

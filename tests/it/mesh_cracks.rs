@@ -215,11 +215,11 @@ fn v1_options(complete: bool) -> MeshOptions {
     o
 }
 
-/// A sphere sampled by white noise (uniform random points): the shipped detector leaves holes
+/// A sphere sampled by white noise (uniform random points): the first model (v1) leaves holes
 /// and cracks; finishing the surface leaves far fewer boundary edges.
 #[test]
 fn white_noise_sphere_ends_with_far_fewer_boundary_edges() {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let cloud = sphere_white_noise(4000, 21);
     let hidden = Progress::hidden();
     let (m0, s0) = mesh_cloud(&cloud, &det, &v1_options(false), &hidden).unwrap();
@@ -247,7 +247,7 @@ fn white_noise_sphere_ends_with_far_fewer_boundary_edges() {
 /// one long boundary loop remains, near the rim, and no face leaves the cap.
 #[test]
 fn open_cap_keeps_its_rim() {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let mut r = rng(33);
     let zmin = (PI / 3.0).cos();
     let points: Vec<[f64; 3]> = (0..3000)
@@ -345,11 +345,11 @@ fn tiled_sphere_of(
     (rt, ts)
 }
 
-/// The shipped model decoding as the contract's first rule did: the two rows that best fit
+/// The v1 model decoding as the contract's first rule did: the two rows that best fit
 /// the predicted sphere, with no emptiness test. Its triangles disagree more between
 /// neighbouring points, which leaves the cracks that the erosion rounds exist for.
 fn first_rule_detector() -> CpuDetector {
-    let mut model = circmesh::model::shipped::shipped_model().unwrap();
+    let mut model = crate::common::detect::hole_leaving_model();
     model.config.decode.candidates = 2;
     model.config.decode.centre_tol = 1e3;
     model.config.decode.empty_margin = 0.999;
@@ -362,7 +362,7 @@ fn tiled_sphere_mesh(
     n: usize,
     tile_points: usize,
 ) -> (Mesh, circmesh::mesh::MeshReport, circmesh::TiledSummary) {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     tiled_sphere_mesh_by(&det, opts, n, tile_points)
 }
 
@@ -416,7 +416,7 @@ fn tiled_sphere_mesh_by(
 /// own new faces are removed and the region meshed again. A triangle removed and meshed
 /// again winds with its new neighbours, so windings tied across tiles are never contradicted
 /// (`tiled_sphere_of` asserts no conflict and no inconsistent edge: this sphere in eight
-/// tiles left 8 inconsistent edges when such a triangle kept its old winding). The shipped
+/// tiles left 8 inconsistent edges when such a triangle kept its old winding). The v1
 /// decoding and the vote on joins through folds leave this sphere no crack worth eroding, so
 /// the detector decodes as the first rule did and the selection joins components at once.
 #[test]
@@ -438,7 +438,7 @@ fn tiles_erode_cracks_and_keep_windings() {
 /// gave before: the stages did not run there), manifold, each face once.
 #[test]
 fn tiled_white_noise_sphere_is_finished() {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let cloud = sphere_white_noise(4000, 21);
     let (whole, _) = mesh_cloud(&cloud, &det, &v1_options(true), &Progress::hidden()).unwrap();
     let rw = assert_manifold("in memory", &whole);
@@ -465,7 +465,7 @@ fn tiled_white_noise_sphere_is_finished() {
 /// them.
 #[test]
 fn tiled_white_noise_sphere_matches_in_memory() {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let cloud = sphere_white_noise(4000, 21);
     let opts = v1_options(true);
     let (whole, _) = mesh_cloud(&cloud, &det, &opts, &Progress::hidden()).unwrap();
@@ -497,7 +497,7 @@ fn tiled_white_noise_sphere_matches_in_memory() {
 /// of the sweep".
 #[test]
 fn tiled_white_noise_spheres_are_wound_one_way_and_match_in_memory() {
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let opts = v1_options(true);
     for (n, tile_points) in [(8000, 1000), (12_000, 2400)] {
         let cloud = sphere_white_noise(n, 21);

@@ -18,7 +18,7 @@ fn short_unfillable_holes_are_reopened_and_closed() {
     let Some(anchor) = load("anchor.off") else {
         return;
     };
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let hidden = Progress::hidden();
     let mut without = MeshOptions::default();
     without.assemble.complete.reopen_rounds = 0;

@@ -20,7 +20,7 @@ fn assert_manifold(name: &str, mesh: &Mesh) -> circmesh::mesh::MeshReport {
 }
 
 fn detector() -> CpuDetector {
-    CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap())
+    CpuDetector::new(crate::common::detect::hole_leaving_model())
 }
 
 /// Unit-sphere directions of the two unsampled caps: 20 degrees around +z, 15 around -x.
@@ -192,7 +192,9 @@ fn cli_keeps_shadows_only_when_asked() {
     std::fs::write(&input, text).unwrap();
     let long_loops_of = |extra: &[&str]| {
         let out = dir.path().join("out.ply");
-        let run = crate::common::cli::mesh_cpu(&input, &out, extra);
+        let model = crate::common::detect::repo(crate::common::detect::HOLE_LEAVING_MODEL);
+        let with_model = [extra, &["--model", model.to_str().unwrap()]].concat();
+        let run = crate::common::cli::mesh_cpu(&input, &out, &with_model);
         assert!(
             run.status.success(),
             "{}",

@@ -82,7 +82,7 @@ fn white_noise_anchor_is_wound_one_way() {
     let Some(anchor) = load("anchor.off") else {
         return;
     };
-    let det = CpuDetector::new(circmesh::model::shipped::shipped_model().unwrap());
+    let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let hidden = Progress::hidden();
     // shadow closing off on both sides: it would close the cracks the wrong windings leave
     let mut smooth_first = MeshOptions::default();

@@ -11,6 +11,13 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 
+/// `--model` of the first model: the tiles of its kitten hold faces of several sources (the
+/// shipped v2 closes the kitten with confident faces alone).
+fn several_sources_model() -> String {
+    let m = crate::common::detect::repo(crate::common::detect::HOLE_LEAVING_MODEL);
+    m.to_str().unwrap().to_owned()
+}
+
 fn kitten() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kitten.ply")
 }
@@ -161,6 +168,7 @@ fn tile_buffers_count_faces_by_the_source_the_run_reported() {
             out.to_str().unwrap(),
         ])
         .args(["--backend", "cpu", "-v", "--tile-points", "700"])
+        .args(["--model", &several_sources_model()])
         .args(["--stream", stream.to_str().unwrap()])
         .output()
         .unwrap();
@@ -358,7 +366,15 @@ fn headless_chromium_shows_tiles_as_the_run_adds_them() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out.ply");
     let stream = tmp.path().join("stream");
-    let args = ["--tile-points", "700", "--stream", stream.to_str().unwrap()];
+    let model = several_sources_model();
+    let args = [
+        "--tile-points",
+        "700",
+        "--stream",
+        stream.to_str().unwrap(),
+        "--model",
+        &model,
+    ];
     // the run stops after 3 tiles (as if killed), the page shows those three
     let killed = command()
         .args([
