@@ -81,8 +81,9 @@ pub struct MeshArgs {
     /// Detector backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
-    /// Which points are detected.
-    #[arg(long, value_enum, default_value_t = DetectArg::All)]
+    /// Which points are detected (default `needed`: the same quality with less detection;
+    /// `all` is the reference run).
+    #[arg(long, value_enum, default_value_t = DetectArg::Needed)]
     pub detect: DetectArg,
     /// Cell confidence threshold in (0, 1); defaults to the model's.
     #[arg(long, value_parser = parse_threshold)]

@@ -47,7 +47,7 @@ impl Default for MeshOptions {
             threshold: None,
             second_chance: Some(Self::DEFAULT_SECOND_CHANCE),
             batch_points: Self::DEFAULT_BATCH_POINTS,
-            detect: DetectScope::All,
+            detect: DetectScope::Needed,
             drop_invalid: false,
             drop_outliers: false,
             assemble: AssembleOptions::default(),

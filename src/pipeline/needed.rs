@@ -32,9 +32,11 @@ pub const ROUNDS: usize = 3;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DetectScope {
     /// Every usable point (the reference).
-    #[default]
     All,
-    /// Only points whose fan is not already closed by confident triangles (module docs).
+    /// Only points whose fan is not already closed by confident triangles (module docs): the
+    /// default since the v2 model, whose confident triangles close most fans (F1 within 0.1 %
+    /// of `All` on every benchmark kind: bench/results/detect-needed.md).
+    #[default]
     Needed,
 }
 

@@ -81,7 +81,10 @@ fn needed_keeps_the_mesh_in_memory_and_tiled() {
     let cloud = kitten();
     let det = detector();
     let hidden = Progress::hidden();
-    let all = MeshOptions::default();
+    let all = MeshOptions {
+        detect: DetectScope::All,
+        ..MeshOptions::default()
+    };
     let needed = MeshOptions {
         detect: DetectScope::Needed,
         ..MeshOptions::default()

@@ -249,9 +249,22 @@ fn circmesh(args: &[String], env: &[(&str, &str)]) -> Output {
 fn mesh_args(out: &Path, backend: &str) -> Vec<String> {
     let input = example().to_str().unwrap().to_string();
     let out = out.to_str().unwrap().to_string();
-    ["mesh", &input, "-o", &out, "--backend", backend, "-q"]
-        .map(String::from)
-        .to_vec()
+    // every point detected: with `--detect needed` the rounds detected before a device loss
+    // keep their GPU results, so the faces would equal a CPU run's only up to the backends'
+    // f32 rounding
+    [
+        "mesh",
+        &input,
+        "-o",
+        &out,
+        "--backend",
+        backend,
+        "-q",
+        "--detect",
+        "all",
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 #[test]

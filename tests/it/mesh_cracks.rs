@@ -207,7 +207,11 @@ fn sphere_white_noise(n: usize, seed: u64) -> PointCloud {
 }
 
 fn v1_options(complete: bool) -> MeshOptions {
-    let mut o = MeshOptions::default();
+    // every point detected, as the v1 runs these tests were written on
+    let mut o = MeshOptions {
+        detect: circmesh::pipeline::DetectScope::All,
+        ..MeshOptions::default()
+    };
     if !complete {
         o.second_chance = None;
         o.assemble = without_completion();

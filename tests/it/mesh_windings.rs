@@ -85,7 +85,10 @@ fn white_noise_anchor_is_wound_one_way() {
     let det = CpuDetector::new(crate::common::detect::hole_leaving_model());
     let hidden = Progress::hidden();
     // shadow closing off on both sides: it would close the cracks the wrong windings leave
-    let mut smooth_first = MeshOptions::default();
+    let mut smooth_first = MeshOptions {
+        detect: circmesh::pipeline::DetectScope::All,
+        ..MeshOptions::default()
+    };
     smooth_first.assemble.complete.close_shadows = false;
     let mut in_order = smooth_first.clone();
     in_order.assemble.defer_dihedral_deg = 0.0;
