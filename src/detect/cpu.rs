@@ -133,7 +133,7 @@ impl CpuDetector {
                 encode(block, cfg.pe_levels, pe);
                 // point MLP
                 let h: &[f32] = if self.fused_point {
-                    let h = grow(&mut sc.ha, r * w.star.n_in);
+                    let h = grow(&mut sc.ha, r * w.star.n_in); // the last point layer's width
                     point_mlp_fused(pe, r, &w.point, h);
                     h
                 } else {

@@ -78,17 +78,7 @@ unsafe fn mlp_kernel(input: &[f32], rows: usize, layers: &[Dense], out: &mut [f3
             } else {
                 (buf[0].as_ptr(), buf[1].as_ptr())
             };
-            let b: [__m256; 4] = std::array::from_fn(|i| _mm256_loadu_ps(l.b.as_ptr().add(8 * i)));
-            let (mut g0, mut g1) = (b, b);
-            let wp = l.w.as_ptr();
-            for c in 0..l.n_in {
-                let (v0, v1) = (_mm256_set1_ps(*s0.add(c)), _mm256_set1_ps(*s1.add(c)));
-                for i in 0..4 {
-                    let wv = _mm256_loadu_ps(wp.add(c * COLS + 8 * i));
-                    g0[i] = _mm256_fmadd_ps(v0, wv, g0[i]);
-                    g1[i] = _mm256_fmadd_ps(v1, wv, g1[i]);
-                }
-            }
+            let (g0, g1) = two_rows(s0, s1, l.n_in, l.w.as_ptr(), COLS, l.b.as_ptr());
             let last = li + 1 == layers.len();
             let (d0, d1) = if last {
                 let d0 = out.as_mut_ptr().add(r * COLS);
@@ -110,6 +100,34 @@ unsafe fn mlp_kernel(input: &[f32], rows: usize, layers: &[Dense], out: &mut [f3
         }
         r += 2;
     }
+}
+
+/// `x W + b` of two rows `x0`, `x1` (`n_in` values each) for one block of `COLS` columns: `w`
+/// points at the block's first column of a row-major `[n_in, stride]` matrix, `b` at its
+/// first bias. Both rows share every load of W.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn two_rows(
+    x0: *const f32,
+    x1: *const f32,
+    n_in: usize,
+    w: *const f32,
+    stride: usize,
+    b: *const f32,
+) -> ([__m256; 4], [__m256; 4]) {
+    let b: [__m256; 4] = std::array::from_fn(|i| _mm256_loadu_ps(b.add(8 * i)));
+    let (mut g0, mut g1) = (b, b);
+    for c in 0..n_in {
+        let wrow = w.add(c * stride);
+        let (v0, v1) = (_mm256_set1_ps(*x0.add(c)), _mm256_set1_ps(*x1.add(c)));
+        for i in 0..4 {
+            let wv = _mm256_loadu_ps(wrow.add(8 * i));
+            g0[i] = _mm256_fmadd_ps(v0, wv, g0[i]);
+            g1[i] = _mm256_fmadd_ps(v1, wv, g1[i]);
+        }
+    }
+    (g0, g1)
 }
 
 /// `s[q, c*beta + j] = sum_k relu(h[q*K + k] W + b)[c*beta + j] * h[q*K + k, c]` for the `np`
@@ -148,27 +166,16 @@ unsafe fn kernel(
     for (q, sq) in s.chunks_exact_mut(cb).enumerate() {
         let hq = hp.add(q * k * c_in);
         for c0 in (0..cb).step_by(COLS) {
-            let b: [__m256; 4] =
-                std::array::from_fn(|i| _mm256_loadu_ps(bias.as_ptr().add(c0 + 8 * i)));
             // channel of each 8-column group (beta is a multiple of 8)
             let ch: [usize; 4] = std::array::from_fn(|i| (c0 + 8 * i) / beta);
             let mut acc = [zero; 4];
-            // two neighbour rows at a time share every load of W
+            // two neighbour rows at a time (`two_rows`)
             let mut kk = 0;
             while kk < k {
                 let two = kk + 1 < k;
                 let r0 = hq.add(kk * c_in);
                 let r1 = if two { r0.add(c_in) } else { r0 };
-                let (mut g0, mut g1) = (b, b);
-                for c in 0..c_in {
-                    let wrow = wp.add(c * cb + c0);
-                    let (x0, x1) = (_mm256_set1_ps(*r0.add(c)), _mm256_set1_ps(*r1.add(c)));
-                    for i in 0..4 {
-                        let wv = _mm256_loadu_ps(wrow.add(8 * i));
-                        g0[i] = _mm256_fmadd_ps(x0, wv, g0[i]);
-                        g1[i] = _mm256_fmadd_ps(x1, wv, g1[i]);
-                    }
-                }
+                let (g0, g1) = two_rows(r0, r1, c_in, wp.add(c0), cb, bias.as_ptr().add(c0));
                 for i in 0..4 {
                     let e0 = _mm256_set1_ps(*r0.add(ch[i]));
                     acc[i] = _mm256_fmadd_ps(_mm256_max_ps(g0[i], zero), e0, acc[i]);
