@@ -21,6 +21,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from run import SHIPPED_MODEL
 
 BENCH = Path(__file__).resolve().parent
 MAIN_ROWS = BENCH / "results" / "rows.jsonl"
@@ -94,7 +95,7 @@ def main() -> None:
     ap.add_argument("--kinds", default="clean,uniform,ramp,range,indoor")
     ap.add_argument("--closed", action="store_true", help="closed reference meshes only")
     args = ap.parse_args()
-    shipped = hashlib.sha256((BENCH.parent / "models" / "circmesh-v2.onnx").read_bytes()).hexdigest()[:12]
+    shipped = hashlib.sha256(SHIPPED_MODEL.read_bytes()).hexdigest()[:12]
     main_rows = newest(MAIN_ROWS, shipped)
     tagged = {t: newest(WORK / f"rows-{t}.jsonl") for t in args.tags.split(",")}
     print("\n".join(table(main_rows, tagged, args.kinds.split(","), args.closed)))

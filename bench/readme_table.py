@@ -23,7 +23,7 @@ import speed as speed_bench
 ROOT = Path(__file__).resolve().parent.parent
 ROWS = ROOT / "bench" / "results" / "rows.jsonl"
 README = ROOT / "README.md"
-SHIPPED_MODEL = ROOT / "models" / "circmesh-v2.onnx"
+SHIPPED_MODEL = report.SHIPPED_MODEL  # bench/run.py's
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 # (kind, what the cloud is); the table keeps this order and shows the kinds that were measured
@@ -189,7 +189,7 @@ def region(latest: dict, info: dict) -> str:
     rows = [r for r in latest.values() if r["method"] == "circmesh" and r["status"] == "ok"]
     batches = sorted({r["batch"] for r in latest.values() if r["kind"] in {s["kind"] for s in stats}})
     machines = sorted({r.get("machine", "?") for r in rows})
-    model = "the shipped model `models/circmesh-v2.onnx`" if info["model_sha"] == info["shipped_sha"] else \
+    model = f"the shipped model `models/{SHIPPED_MODEL.name}`" if info["model_sha"] == info["shipped_sha"] else \
         f"the development model {info['model']} (sha {info['model_sha']})"
     binaries = ", ".join(info["binaries"])
     lines = [

@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import SHIPPED_MODEL
+
 ROOT = Path(__file__).resolve().parent.parent
 WORK = ROOT / "bench" / "work" / "bench"
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]
@@ -435,7 +438,7 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
                 f"(sha {info['shipped_sha']}) exists; circmesh rows use {info['model']} "
                 f"(sha {info['model_sha']})."), ""]
     else:
-        out += [(f"circmesh model: `models/circmesh-v2.onnx` (sha256 {info['shipped_sha']}…), "
+        out += [(f"circmesh model: `models/{SHIPPED_MODEL.name}` (sha256 {info['shipped_sha']}…), "
                 f"extra arguments: `{info['circmesh_args'] or 'none'}`, CPU backend (no GPU here), "
                 f"all cores; circmesh binary sha256 {', '.join(info['binaries'])} (the rows do not record the "
                 f"commit it was built from: see the notes; this report was written at main {git_head()})."), ""]
@@ -488,4 +491,4 @@ def write(rows_path: Path, md_path: Path, plots: Path, shipped: Path) -> None:
 
 if __name__ == "__main__":
     write(ROOT / "bench" / "results" / "rows.jsonl", ROOT / "bench" / "RESULTS.md", ROOT / "bench" / "results",
-          ROOT / "models" / "circmesh-v2.onnx")
+          SHIPPED_MODEL)

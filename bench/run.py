@@ -44,6 +44,7 @@ ROWS = BENCH / "results" / "rows.jsonl"
 CIRCMESH = ROOT / "target" / "release" / "circmesh"
 AFSR = BENCH / "peers" / "build" / "afsr"
 O3D_PEER = BENCH / "peers" / "o3d_peer.py"
+# the embedded default model: the circmesh rows of RESULTS.md and the README are of this file
 SHIPPED_MODEL = ROOT / "models" / "circmesh-v2.onnx"
 
 METHODS = ["circmesh", "afsr", "bpa", "alpha3", "alpha5", "poisson9"]

@@ -223,7 +223,7 @@ def measure(args) -> None:
               f"stages {row.get('stages_s', {})}", file=sys.stderr, flush=True)
         rows.append(row)
     if args.detector_bench:
-        res = subprocess.run([str(args.detector_bench), str(ROOT / "models" / "circmesh-v2.onnx"), "20000"],
+        res = subprocess.run([str(args.detector_bench), str(bench_run.SHIPPED_MODEL), "20000"],
                              check=False, capture_output=True, text=True, cwd=ROOT)
         rows[-1]["detector_bench"] = res.stdout if res.returncode == 0 else res.stderr[-800:]
     with ROWS.open("a") as f:
