@@ -3,24 +3,11 @@
 //! when the mesh stays edge-manifold, fold-free, orientable and within the fan rule of its
 //! [`Mode`].
 
+use super::edge_table::{prefetch_item, EdgeTable};
 use super::fans::VertexFans;
 use super::winding::WindingForest;
 use crate::mesh::geom::{fold_ok, opening_cos, point, triangle_quality};
-use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
-
-/// The faces on one edge (at most two are ever accepted; `u32::MAX`: none yet), in 8 bytes:
-/// the edge table is looked up for every edge of every face offered.
-#[derive(Clone, Copy)]
-struct EdgeSlot {
-    f: [u32; 2],
-}
-
-impl EdgeSlot {
-    /// Faces on the edge.
-    fn n(&self) -> u8 {
-        (self.f[0] != u32::MAX) as u8 + (self.f[1] != u32::MAX) as u8
-    }
-}
+use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 
 /// Which fans a new face may create.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -53,18 +40,13 @@ fn has_directed(t: [u32; 3], x: u32, y: u32) -> bool {
     (t[0] == x && t[1] == y) || (t[1] == x && t[2] == y) || (t[2] == x && t[0] == y)
 }
 
-#[inline]
-fn third(f: [u32; 3], x: u32, y: u32) -> u32 {
-    f[0] ^ f[1] ^ f[2] ^ x ^ y
-}
-
 #[derive(Clone)]
 pub(super) struct Builder<'a> {
     verts: &'a [[f64; 3]],
     pub(super) faces: Vec<[u32; 3]>,
     /// Priority rank of each face (`u32::MAX` for pinch repairs).
     pub(super) rank: Vec<u32>,
-    edges: FxMap<u64, EdgeSlot>,
+    edges: EdgeTable,
     pub(super) fans: Vec<VertexFans>,
     cos_fold: Option<f64>,
     /// A face whose opening angle against an accepted neighbour is sharper than this is
@@ -72,8 +54,6 @@ pub(super) struct Builder<'a> {
     /// `deferred`); `None`: no such rule.
     pub(super) cos_defer: Option<f64>,
     winding: WindingForest,
-    /// Most votes among the faces at each vertex (drives the second-fan rule).
-    vmax: Vec<u8>,
     /// Faces that were given as fixed (never removed, never re-wound).
     pub(super) is_fixed: Vec<bool>,
     /// Vertices that take no new face (their star is not fully known); empty: none.
@@ -89,15 +69,29 @@ impl<'a> Builder<'a> {
             verts,
             faces: Vec::with_capacity(cap),
             rank: Vec::with_capacity(cap),
-            edges: fx_map_with_capacity(cap * 2 + 16),
+            edges: EdgeTable::with_capacity(cap * 2 + 16),
             fans: vec![VertexFans::default(); verts.len()],
             cos_fold,
             cos_defer: None,
             winding: WindingForest::with_capacity(cap),
-            vmax: vec![0; verts.len()],
             is_fixed: Vec::with_capacity(cap),
             frozen: &[],
             free_fixed: false,
+        }
+    }
+
+    /// Asks the CPU to fetch what offering `tri` will read (the slots of its edges, the fans
+    /// and coordinates of its vertices). Faces are offered in priority order, which jumps
+    /// all over the vertex set: without this the selection waits on these reads.
+    #[inline]
+    pub(super) fn prefetch(&self, tri: [u32; 3]) {
+        let [a, b, c] = tri;
+        self.edges.prefetch(a, b);
+        self.edges.prefetch(b, c);
+        self.edges.prefetch(c, a);
+        for v in tri {
+            prefetch_item(&self.fans, v as usize);
+            prefetch_item(self.verts, v as usize);
         }
     }
 
@@ -124,7 +118,7 @@ impl<'a> Builder<'a> {
             // A triangle predicted by a single vertex may not start a second fan at a vertex
             // that already has a face confirmed by several of its vertices: that is the
             // signature of noise overlapping a surface (it would pinch it).
-            Mode::Lenient => votes >= 2 || self.vmax[v as usize] <= 1,
+            Mode::Lenient => votes >= 2 || self.fans[v as usize].max_votes <= 1,
             Mode::Force => true,
         }
     }
@@ -162,16 +156,18 @@ impl<'a> Builder<'a> {
         let mut cnt = [0u8; 3];
         // the face on each edge that has one (looked up once)
         let mut on_edge = [u32::MAX; 3];
+        // whether that face traverses the edge as (x, y)
+        let mut first_runs = [false; 3];
         // cosine of the sharpest opening angle against a neighbour (for `cos_defer`)
         let mut sharpest = f64::NEG_INFINITY;
         for (i, &(x, y, z)) in es.iter().enumerate() {
-            if let Some(s) = self.edges.get(&ekey(x, y)) {
+            if let Some(s) = self.edges.get(x, y) {
                 let n = s.n();
                 if n >= 2 {
                     return Err(Refusal::Edge);
                 }
                 if n == 1 {
-                    let w = third(self.faces[s.f[0] as usize], x, y);
+                    let w = s.w;
                     if w == z {
                         return Err(Refusal::Duplicate);
                     }
@@ -188,6 +184,7 @@ impl<'a> Builder<'a> {
                 }
                 cnt[i] = n;
                 on_edge[i] = s.f[0];
+                first_runs[i] = s.first_runs(x, y);
             }
         }
         // orientation: the new face must traverse each shared edge opposite to its neighbour
@@ -199,7 +196,7 @@ impl<'a> Builder<'a> {
             }
             let g = on_edge[i];
             let (root, pg) = self.winding.find(g);
-            let s_fwd = has_directed(self.faces[g as usize], x, y) ^ pg;
+            let s_fwd = first_runs[i] ^ pg;
             let d = has_directed(tri, x, y);
             let q = d ^ !s_fwd;
             if let Some(&(_, q0)) = joins[..nj].iter().find(|j| j.0 == root) {
@@ -244,7 +241,7 @@ impl<'a> Builder<'a> {
         self.fans[b as usize].apply(pb);
         self.fans[c as usize].apply(pc);
         for v in tri {
-            let m = &mut self.vmax[v as usize];
+            let m = &mut self.fans[v as usize].max_votes;
             *m = (*m).max(votes);
         }
         let fid = self.faces.len() as u32;
@@ -253,12 +250,8 @@ impl<'a> Builder<'a> {
         self.is_fixed.push(fixed);
         self.winding
             .push(&joins[..nj], fb.map_or(0, |b| 1 + b as u8));
-        for &(x, y, _) in &es {
-            let s = self
-                .edges
-                .entry(ekey(x, y))
-                .or_insert(EdgeSlot { f: [u32::MAX; 2] });
-            s.f[s.n() as usize] = fid;
+        for &(x, y, z) in &es {
+            self.edges.add(x, y, z, fid);
         }
         Ok(())
     }
@@ -270,7 +263,7 @@ impl<'a> Builder<'a> {
         let [a, b, c] = tri;
         let mut first: Option<(u32, bool)> = None;
         for (x, y) in [(a, b), (b, c), (c, a)] {
-            let Some(s) = self.edges.get(&ekey(x, y)) else {
+            let Some(s) = self.edges.get(x, y) else {
                 continue;
             };
             if s.n() != 1 {
@@ -279,7 +272,7 @@ impl<'a> Builder<'a> {
             let g = s.f[0];
             let (root, pg) = self.winding.find(g);
             // as in `try_add_fixed`: parity of the new face to the root through this edge
-            let q = has_directed(tri, x, y) ^ !(has_directed(self.faces[g as usize], x, y) ^ pg);
+            let q = has_directed(tri, x, y) ^ !(s.first_runs(x, y) ^ pg);
             match first {
                 None => first = Some((root, q)),
                 Some((r0, q0)) if r0 != root => {

@@ -2,13 +2,18 @@
 //! opposite it in its faces) must stay a disjoint union of paths or one single cycle; a path
 //! is kept as its two end vertices, which is all a new face needs to know.
 
-/// The fans around one vertex.
+use smallvec::SmallVec;
+
+/// The fans around one vertex, and the most votes among its faces, in 32 bytes and no
+/// allocation for up to two fans: the selection reads three of these for every face offered.
 #[derive(Default, Clone)]
 pub(super) struct VertexFans {
     /// Open fans as (end, end) link vertices.
-    pub(super) paths: Vec<[u32; 2]>,
+    pub(super) paths: SmallVec<[[u32; 2]; 2]>,
     /// One closed fan (the link is a cycle): the vertex takes no more faces.
     pub(super) closed: bool,
+    /// Most votes among the faces at the vertex (drives the second-fan rule).
+    pub(super) max_votes: u8,
 }
 
 /// How a new face with link edge (x, y) changes the fans at its vertex.
@@ -108,6 +113,12 @@ impl VertexFans {
 mod tests {
     use super::*;
 
+    /// The layout the selection relies on: one vertex's state fits half a cache line.
+    #[test]
+    fn vertex_state_is_32_bytes() {
+        assert_eq!(std::mem::size_of::<VertexFans>(), 32);
+    }
+
     /// Walks one vertex through the four plans: two fans, a merge, then a closing face.
     #[test]
     fn fans_grow_merge_and_close() {
@@ -123,10 +134,10 @@ mod tests {
             .plan(2, 5, 1, 0, false)
             .expect("extends the first fan at 2");
         v.apply(extend);
-        assert_eq!(v.paths, vec![[1, 5], [3, 4]]);
+        assert_eq!(v.paths.as_slice(), [[1, 5], [3, 4]]);
         let merge = v.plan(5, 3, 1, 1, false).expect("joins the fans");
         v.apply(merge);
-        assert_eq!((v.paths.clone(), v.is_pinched()), (vec![[1, 4]], false));
+        assert_eq!((v.paths.to_vec(), v.is_pinched()), (vec![[1, 4]], false));
         let close = v.plan(4, 1, 1, 1, false).expect("closes the only fan");
         v.apply(close);
         assert!(v.closed && v.paths.is_empty());

@@ -31,6 +31,7 @@
 
 mod builder;
 mod deferred;
+mod edge_table;
 mod fans;
 mod resolve;
 mod winding;
@@ -39,7 +40,7 @@ use resolve::enforce_manifold_pinched;
 pub use resolve::{enforce_manifold, enforce_manifold_keep, Crowding};
 
 use super::geom::{cos_limit_from_deg, point, triangle_quality};
-use super::soup::TriangleSoup;
+use super::soup::{SoupTriangle, TriangleSoup};
 use builder::{Builder, Mode, Refusal};
 use rayon::prelude::*;
 
@@ -278,6 +279,7 @@ fn select_core(
     b.cos_defer = cos_defer;
     let mut deferred: Vec<u32> = Vec::new();
     for (r, &i) in order.iter().enumerate() {
+        prefetch_offer(&b, &order, tris, r);
         let t = &tris[i as usize];
         match b.try_add(t.key, r as u32, t.votes, Mode::Lenient) {
             Ok(()) => stats.accepted_greedy += 1,
@@ -345,6 +347,7 @@ fn select_core(
         if opts.refill {
             let mut deferred: Vec<u32> = Vec::new();
             for (r, &i) in order.iter().enumerate() {
+                prefetch_offer(&b2, &order, tris, r);
                 let t = &tris[i as usize];
                 if used[r] {
                     continue;
@@ -367,6 +370,21 @@ fn select_core(
     }
     stats.faces = out.faces.iter().filter(|f| f.fixed.is_none()).count();
     (out, stats)
+}
+
+/// How many offers ahead the greedy loops prefetch a triangle's state (and twice as far the
+/// triangle itself): enough to cover a memory latency, few enough to stay in the L1 cache.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Prefetches for the offer `PREFETCH_AHEAD` after `r` in `order` (see [`Builder::prefetch`]).
+#[inline]
+fn prefetch_offer(b: &Builder, order: &[u32], tris: &[SoupTriangle], r: usize) {
+    if let Some(&j) = order.get(r + 2 * PREFETCH_AHEAD) {
+        edge_table::prefetch_item(tris, j as usize);
+    }
+    if let Some(&j) = order.get(r + PREFETCH_AHEAD) {
+        b.prefetch(tris[j as usize].key);
+    }
 }
 
 /// The faces of `b` with their orientation components; `fixed_of[i]` is the fixed index of
