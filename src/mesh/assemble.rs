@@ -14,6 +14,7 @@ use super::reopen::{reopen_holes, Part};
 use super::shadows::fill_shadows;
 use super::soup::TriangleSoup;
 use super::{Candidate, Mesh};
+use crate::mesh::edges::FaceEdges;
 use std::time::Instant;
 
 /// Options of [`assemble`].
@@ -229,10 +230,13 @@ pub fn assemble(
     let mut tags = vec![CONFIDENT; faces.len()];
     let t2 = Instant::now();
     let c = &opts.complete;
+    // one edge index for the completion stages (each appends the faces added before it)
+    let mut edges = FaceEdges::new(vertices.len(), &faces);
     if let Some(low) = low {
         second_chance(
             vertices,
             &mut faces,
+            &mut edges,
             low,
             &mopts,
             &mut stats.complete,
@@ -246,6 +250,7 @@ pub fn assemble(
         geometric(
             vertices,
             &mut faces,
+            &mut edges,
             index,
             opts.max_hole,
             c,
@@ -260,6 +265,7 @@ pub fn assemble(
         cut_cracks(
             vertices,
             &mut faces,
+            &mut edges,
             &mut tags,
             index,
             opts.max_hole,

@@ -177,22 +177,26 @@ impl CompleteStats {
 }
 
 /// Second-chance stage: `second` (triangles below the threshold) offered where the mesh is
-/// open. Returns faces added.
-pub fn second_chance(
+/// open. Returns faces added. `edges` indexes `faces` or a prefix of them (faces are only
+/// appended between the stages; each stage indexes the rest first), so that the stages share
+/// one index instead of building one each.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn second_chance(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     mut second: TriangleSoup,
     mopts: &ManifoldOptions,
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
-    let mut edges = FaceEdges::new(vertices.len(), faces);
+    edges.append(faces);
     let open = edges.open_vertices(faces);
     retain_open(&mut second, &open);
     scope.retain_accepted(&mut second);
     stats.second_offered = second.len();
     let before = faces.len();
-    let m = scope.extend(vertices, faces, &mut edges, &second, mopts);
+    let m = scope.extend(vertices, faces, edges, &second, mopts);
     stats.count(&m);
     stats.second_faces = faces.len() - before;
 }
@@ -257,11 +261,12 @@ fn max_angle_cos(vertices: &[[f64; 3]], t: [u32; 3]) -> f64 {
 /// Geometric stage: proposal rounds around every open vertex. Proposals that only shave the
 /// rim of a loop longer than `max_hole` (all three vertices within a few steps along it, an
 /// angle over 100 degrees) are left out: that is where openings would be eaten one sliver at
-/// a time; cracks are closed by the crack stage instead.
+/// a time; cracks are closed by the crack stage instead. `edges`: as in [`second_chance`].
 #[allow(clippy::too_many_arguments)]
-pub fn geometric(
+pub(crate) fn geometric(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     index: &PointIndex,
     max_hole: usize,
     opts: &CompleteOptions,
@@ -269,7 +274,7 @@ pub fn geometric(
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
-    let mut edges = FaceEdges::new(vertices.len(), faces);
+    edges.append(faces);
     for _ in 0..opts.rounds {
         let open = edges.open_vertices(faces);
         let seeds: Vec<u32> = (0..vertices.len() as u32)
@@ -284,7 +289,7 @@ pub fn geometric(
         let added = proposal_round(
             vertices,
             faces,
-            &mut edges,
+            edges,
             index,
             &open,
             &seeds,
@@ -303,11 +308,13 @@ pub fn geometric(
 /// Crack stage, first half: the cracks zipped, then proposals across them (wider radius: up
 /// to the crack width) seeded at their vertices and the open points around them; in up to
 /// `crack_rounds` rounds (what one round leaves is measured again). `stats.long_loops` and
-/// `stats.crack_loops` describe the loops before the first round.
+/// `stats.crack_loops` describe the loops before the first round. `edges`: as in
+/// [`second_chance`]; it indexes the faces left at the end (erosion removes some).
 #[allow(clippy::too_many_arguments)]
-pub fn cut_cracks(
+pub(crate) fn cut_cracks(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
+    edges: &mut FaceEdges,
     tags: &mut Vec<u8>,
     index: &PointIndex,
     max_hole: usize,
@@ -316,10 +323,10 @@ pub fn cut_cracks(
     stats: &mut CompleteStats,
     scope: Scope,
 ) {
-    let mut edges = FaceEdges::new(vertices.len(), faces);
+    edges.append(faces);
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let e = &mut edges;
+        let e = &mut *edges;
         let cracks = cut_cracks_once(
             vertices, faces, e, index, max_hole, opts, mopts, stats, scope,
         );
@@ -343,7 +350,7 @@ pub fn cut_cracks(
         if !erode_cracks(
             vertices,
             faces,
-            &mut edges,
+            edges,
             tags,
             index,
             max_hole,
@@ -538,7 +545,9 @@ mod tests {
             };
             let (opts, mopts) = (CompleteOptions::default(), ManifoldOptions::default());
             let index = PointIndex::new(&v);
-            geometric(&v, &mut faces, &index, 12, &opts, &mopts, &mut st, scope);
+            let mut edges = FaceEdges::new(v.len(), &faces);
+            let e = &mut edges;
+            geometric(&v, &mut faces, e, &index, 12, &opts, &mopts, &mut st, scope);
             (faces, st.geometric_offered)
         };
         let (all, offered_all) = run(None);

@@ -32,6 +32,7 @@ use super::tile_soup::TileSoup;
 use crate::mesh::complete::{cut_cracks, geometric, second_chance, CompleteStats, Scope};
 use crate::mesh::complete::{CONFIDENT, GEOMETRIC, HOLE_FILLING, SECOND_CHANCE};
 use crate::mesh::cracks::fill_crack_holes;
+use crate::mesh::edges::FaceEdges;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{
@@ -400,20 +401,24 @@ fn complete_owned(
         seedable: Some(&seedable),
     };
     let st = &mut counts.complete;
+    // one edge index for the completion stages (each appends the faces added before it)
+    let mut edges = FaceEdges::new(lv.len(), &faces);
     if !local.low.is_empty() {
-        second_chance(lv, &mut faces, local.low.clone(), &mopts, st, scope);
+        let low = local.low.clone();
+        second_chance(lv, &mut faces, &mut edges, low, &mopts, st, scope);
     }
     let mut second: Vec<[u32; 3]> = faces[n0..].iter().map(|&t| sorted(t)).collect();
     second.sort_unstable();
     if c.proposals || c.close_cracks {
         let index = PointIndex::new(lv);
         if c.proposals {
-            geometric(lv, &mut faces, &index, a.max_hole, c, &mopts, st, scope);
+            let e = &mut edges;
+            geometric(lv, &mut faces, e, &index, a.max_hole, c, &mopts, st, scope);
         }
         if c.close_cracks {
             let mut tags = vec![0u8; faces.len()];
             cut_cracks(
-                lv, &mut faces, &mut tags, &index, a.max_hole, c, &mopts, st, scope,
+                lv, &mut faces, &mut edges, &mut tags, &index, a.max_hole, c, &mopts, st, scope,
             );
         }
     }

@@ -32,6 +32,7 @@ use super::source::TileSource;
 use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope};
 use crate::mesh::complete::{GEOMETRIC, HOLE_FILLING};
 use crate::mesh::cracks::fill_crack_holes;
+use crate::mesh::edges::FaceEdges;
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::remesh::Marks;
 use crate::mesh::reopen::{reopen_holes, Part};
@@ -359,15 +360,17 @@ impl Batch<'_, '_> {
         // the source of each face of `work` (given faces: 0, never recorded)
         let mut tags = vec![0u8; work.len()];
         let mut cs = CompleteStats::default();
+        let mut edges = FaceEdges::new(coords.len(), &work);
         if c.proposals {
             geometric(
-                coords, &mut work, &index, a.max_hole, c, &mopts, &mut cs, scope,
+                coords, &mut work, &mut edges, &index, a.max_hole, c, &mopts, &mut cs, scope,
             );
             tags.resize(work.len(), GEOMETRIC);
         }
         if c.close_cracks {
             cut_cracks(
-                coords, &mut work, &mut tags, &index, a.max_hole, c, &mopts, &mut cs, scope,
+                coords, &mut work, &mut edges, &mut tags, &index, a.max_hole, c, &mopts, &mut cs,
+                scope,
             );
         }
         let hopts = HoleOptions {
