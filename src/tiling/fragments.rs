@@ -213,8 +213,15 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
     if from >= faces.len() {
         return;
     }
-    let mut dir: FxMap<u64, bool> = fx_map_with_capacity(faces.len() * 3);
     let directed = |t: &[u32; 3], i: usize| (t[i], t[(i + 1) % 3]);
+    // only the edges of the added faces are ever asked: the wound faces' other edges (most of
+    // a tile) stay out of the map
+    let asked: FxMap<u64, ()> = faces[from..]
+        .iter()
+        .flat_map(|t| (0..3).map(move |i| directed(t, i)))
+        .map(|(x, y)| (ekey(x, y), ()))
+        .collect();
+    let mut dir: FxMap<u64, bool> = fx_map_with_capacity(asked.len());
     let put = |dir: &mut FxMap<u64, bool>, t: &[u32; 3]| {
         for i in 0..3 {
             let (x, y) = directed(t, i);
@@ -222,7 +229,13 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
         }
     };
     for t in &faces[..from] {
-        put(&mut dir, t);
+        for i in 0..3 {
+            let (x, y) = directed(t, i);
+            let k = ekey(x, y);
+            if asked.contains_key(&k) {
+                dir.insert(k, x < y);
+            }
+        }
     }
     let mut todo: Vec<usize> = (from..faces.len()).collect();
     loop {
@@ -254,6 +267,35 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Added faces take the winding of the wound faces they touch, also through other added
+    /// faces (the last added face touches only added ones), and wound faces keep theirs: a
+    /// closed fan of six comes out with every edge traversed once each way.
+    #[test]
+    fn added_faces_follow_their_wound_neighbours() {
+        // fan around vertex 0 over the rim 1..=6, wound (0, i, i+1)
+        let fan: Vec<[u32; 3]> = (1..=6u32).map(|i| [0, i, i % 6 + 1]).collect();
+        // faces 0..2 wound; the others added flipped or not, farthest first
+        let mut faces = vec![fan[0], fan[1], fan[2], [0, 6, 5], fan[3], [0, 1, 6]];
+        orient_added(&mut faces, 3);
+        assert_eq!(&faces[..3], &fan[..3], "wound faces keep their winding");
+        let mut directed: Vec<(u32, u32)> = faces
+            .iter()
+            .flat_map(|t| (0..3).map(move |i| (t[i], t[(i + 1) % 3])))
+            .collect();
+        directed.sort_unstable();
+        let n = directed.len();
+        directed.dedup();
+        assert_eq!(directed.len(), n, "no edge traversed twice the same way");
+        for &(x, y) in &directed {
+            if x == 0 || y == 0 {
+                assert!(
+                    directed.contains(&(y, x)),
+                    "spoke ({x}, {y}) used one way only"
+                );
+            }
+        }
+    }
 
     /// A strip of four triangles whose two end faces are kept, of one root, and the middle two
     /// new: the root ties the ends, so the strip is a cycle. Wound consistently it has no
