@@ -6,7 +6,6 @@ use super::checkpoint::{Carried, DetectedTile};
 use super::plan::TilePlan;
 use crate::mesh::topo::{fx_map_with_capacity, FxMap};
 use crate::mesh::{Candidate, SoupTriangle};
-use std::collections::HashSet;
 
 fn coord_of(det: &DetectedTile, v: u32) -> [f64; 3] {
     det.coords
@@ -22,6 +21,48 @@ pub fn owner(plan: &TilePlan, det: &DetectedTile, c: &Candidate) -> Option<usize
     p.iter()
         .all(|x| x.is_finite())
         .then(|| plan.tile_of(&p) as usize)
+}
+
+/// Slots of [`CornerCounts`]: a patch's candidates share a few dozen vertices.
+const CORNER_SLOTS: usize = 1024;
+
+/// Counts of (tile, vertex) corners summed before they reach the hash maps: consecutive
+/// candidates come from one patch and repeat its vertices, so one map update per run of a
+/// vertex replaces one per corner. Direct-mapped; an evicted or flushed slot is handed to
+/// the caller's `apply(tile, vertex, count)`. The maps end the same whatever the slots do.
+struct CornerCounts {
+    slots: Vec<(u32, u32, u32)>,
+}
+
+impl Default for CornerCounts {
+    fn default() -> Self {
+        Self {
+            slots: vec![(u32::MAX, u32::MAX, 0); CORNER_SLOTS],
+        }
+    }
+}
+
+impl CornerCounts {
+    #[inline]
+    fn add(&mut self, tile: u32, v: u32, n: u32, mut apply: impl FnMut(u32, u32, u32)) {
+        let s = &mut self.slots[v as usize % CORNER_SLOTS];
+        if (s.0, s.1) == (tile, v) {
+            s.2 += n;
+            return;
+        }
+        let old = std::mem::replace(s, (tile, v, n));
+        if old.2 > 0 {
+            apply(old.0, old.1, old.2);
+        }
+    }
+
+    fn flush(self, mut apply: impl FnMut(u32, u32, u32)) {
+        for (t, v, n) in self.slots {
+            if n > 0 {
+                apply(t, v, n);
+            }
+        }
+    }
 }
 
 /// The triangles one tile owns that wait for its finalisation.
@@ -63,30 +104,43 @@ impl Routing {
 
     /// Routes a tile's candidates to the tiles that own them, in detection order.
     pub fn route(&mut self, plan: &TilePlan, det: &DetectedTile) {
-        let coord = |v: u32| coord_of(det, v);
+        let mut counts = CornerCounts::default();
         for c in &det.cands {
-            let Some(q) = owner(plan, det, c).and_then(|o| self.tiles.get_mut(o)) else {
+            let Some(o) = owner(plan, det, c).filter(|&o| o < self.tiles.len()) else {
                 continue;
             };
             for &v in &c.tri {
-                q.coords.entry(v).or_insert_with(|| coord(v));
-                *self.uses.entry(v).or_insert(0) += 1;
+                counts.add(o as u32, v, 1, |o, v, n| self.count(o, v, n, det));
             }
-            q.cands.push(*c);
+            self.tiles[o].cands.push(*c);
         }
+        counts.flush(|o, v, n| self.count(o, v, n, det));
+    }
+
+    /// `n` more corners of tile `o`'s pending triangles at vertex `v` (its coordinates from
+    /// `det` when the tile has none yet).
+    fn count(&mut self, o: u32, v: u32, n: u32, det: &DetectedTile) {
+        let q = &mut self.tiles[o as usize];
+        q.coords.entry(v).or_insert_with(|| coord_of(det, v));
+        *self.uses.entry(v).or_insert(0) += n;
     }
 
     /// Takes a tile's pending triangles out, and out of the vertex counts.
     pub fn take(&mut self, tile: usize) -> Pending {
         let p = std::mem::take(&mut self.tiles[tile]);
-        for v in p.keys().flatten() {
-            if let Some(n) = self.uses.get_mut(&v) {
-                *n -= 1;
-                if *n == 0 {
+        let mut counts = CornerCounts::default();
+        let mut release = |_: u32, v: u32, n: u32| {
+            if let Some(c) = self.uses.get_mut(&v) {
+                *c = c.saturating_sub(n);
+                if *c == 0 {
                     self.uses.remove(&v);
                 }
             }
+        };
+        for v in p.keys().flatten() {
+            counts.add(0, v, 1, &mut release);
         }
+        counts.flush(&mut release);
         p
     }
 
@@ -151,16 +205,16 @@ pub fn carry_lost(
             *d = (*d).min(o);
         }
     }
-    let kept: HashSet<[u32; 3]> = out
+    let kept: FxMap<[u32; 3], ()> = out
         .iter()
         .map(|f| {
             let mut k = *f;
             k.sort_unstable();
-            k
+            (k, ())
         })
         .collect();
     for t in own {
-        if kept.contains(&t.key) {
+        if kept.contains_key(&t.key) {
             continue;
         }
         let Some(o) = t.key.iter().filter_map(|v| dest.get(v)).min().copied() else {
@@ -175,4 +229,32 @@ pub fn carry_lost(
         });
     }
     items
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whatever evicts whom, the counts handed on sum to the corners added, per (tile,
+    /// vertex): runs, vertices that share a slot, and the same vertex in two tiles.
+    #[test]
+    fn corner_counts_sum_to_the_corners_added() {
+        let mut want: FxMap<(u32, u32), u32> = fx_map_with_capacity(64);
+        let mut got: FxMap<(u32, u32), u32> = fx_map_with_capacity(64);
+        let mut counts = CornerCounts::default();
+        let slots = CORNER_SLOTS as u32;
+        let mut x = 12345u64;
+        for _ in 0..20_000 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // few vertices, many of them on one slot, in two tiles
+            let v = ((x >> 33) % 7) as u32 * slots + ((x >> 20) % 3) as u32;
+            let tile = ((x >> 40) % 2) as u32;
+            *want.entry((tile, v)).or_insert(0) += 1;
+            counts.add(tile, v, 1, |t, v, n| *got.entry((t, v)).or_insert(0) += n);
+        }
+        counts.flush(|t, v, n| *got.entry((t, v)).or_insert(0) += n);
+        assert_eq!(got, want);
+    }
 }
