@@ -69,7 +69,8 @@ impl<'a> Builder<'a> {
             verts,
             faces: Vec::with_capacity(cap),
             rank: Vec::with_capacity(cap),
-            edges: EdgeTable::with_capacity(cap * 2 + 16),
+            // `cap` bounds the faces; about half of them are accepted, with 1.5 edges each
+            edges: EdgeTable::with_capacity(cap + 16),
             fans: vec![VertexFans::default(); verts.len()],
             cos_fold,
             cos_defer: None,
@@ -183,7 +184,7 @@ impl<'a> Builder<'a> {
                     }
                 }
                 cnt[i] = n;
-                on_edge[i] = s.f[0];
+                on_edge[i] = s.first();
                 first_runs[i] = s.first_runs(x, y);
             }
         }
@@ -269,7 +270,7 @@ impl<'a> Builder<'a> {
             if s.n() != 1 {
                 return None;
             }
-            let g = s.f[0];
+            let g = s.first();
             let (root, pg) = self.winding.find(g);
             // as in `try_add_fixed`: parity of the new face to the root through this edge
             let q = has_directed(tri, x, y) ^ !(s.first_runs(x, y) ^ pg);

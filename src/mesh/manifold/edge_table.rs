@@ -7,37 +7,56 @@
 
 use crate::mesh::topo::ekey;
 
-/// The faces on one undirected edge `(lo, hi)`, `lo < hi`.
+/// One edge with one or two faces, in 16 bytes (four to a cache line). Only the first face
+/// is kept: a second one makes the edge full, and the rules ask nothing of a full edge's
+/// faces.
 #[derive(Clone, Copy)]
+#[repr(C, align(16))]
 pub(super) struct EdgeSlot {
-    /// `ekey(lo, hi)`; 0: an empty slot (no edge has that key: `hi > lo >= 0`).
-    key: u64,
-    /// Faces on the edge (`u32::MAX`: none); at most two are ever accepted.
-    pub(super) f: [u32; 2],
-    /// The vertex of `f[0]` opposite the edge.
+    /// The edge as the first face traverses it; `from == to`: an empty slot.
+    from: u32,
+    to: u32,
+    /// The first face; `u32::MAX` once a second face came (the edge is full).
+    first: u32,
+    /// The vertex of the first face opposite the edge.
     pub(super) w: u32,
-    /// Whether `f[0]` traverses the edge from `lo` to `hi`.
-    lo_to_hi: bool,
 }
 
 impl EdgeSlot {
-    /// Faces on the edge.
+    /// Faces on the edge (1 or 2).
     pub(super) fn n(&self) -> u8 {
-        (self.f[0] != u32::MAX) as u8 + (self.f[1] != u32::MAX) as u8
+        1 + (self.first == u32::MAX) as u8
+    }
+
+    /// The first face on the edge (meaningful while `n() == 1`).
+    pub(super) fn first(&self) -> u32 {
+        self.first
     }
 
     /// Whether the first face traverses the edge from `x` to `y` (the edge's two vertices).
     pub(super) fn first_runs(&self, x: u32, y: u32) -> bool {
-        (x < y) == self.lo_to_hi
+        debug_assert!((self.from, self.to) == (x, y) || (self.from, self.to) == (y, x));
+        self.from == x
+    }
+
+    #[inline]
+    fn is(&self, x: u32, y: u32) -> bool {
+        (self.from == x && self.to == y) || (self.from == y && self.to == x)
+    }
+
+    fn is_empty(&self) -> bool {
+        self.from == self.to
     }
 }
 
 const EMPTY: EdgeSlot = EdgeSlot {
-    key: 0,
-    f: [u32::MAX; 2],
+    from: 0,
+    to: 0,
+    first: u32::MAX,
     w: u32::MAX,
-    lo_to_hi: false,
 };
+
+const _: () = assert!(std::mem::size_of::<EdgeSlot>() == 16);
 
 /// Open addressing with linear probing over a power-of-two array, at most half full.
 #[derive(Clone)]
@@ -70,41 +89,42 @@ impl EdgeTable {
     /// The slot of edge `(x, y)`, if a face was added on it.
     #[inline]
     pub(super) fn get(&self, x: u32, y: u32) -> Option<EdgeSlot> {
-        let key = ekey(x, y);
         let mask = self.slots.len() - 1;
-        let mut i = self.home(key);
+        let mut i = self.home(ekey(x, y));
         loop {
             let s = &self.slots[i];
-            if s.key == key {
+            if s.is(x, y) {
                 return Some(*s);
             }
-            if s.key == 0 {
+            if s.is_empty() {
                 return None;
             }
             i = (i + 1) & mask;
         }
     }
 
-    /// Records face `fid` = `(x, y, w)` (in its winding order) on its edge `(x, y)`.
+    /// Records face `fid` = `(x, y, w)` (in its winding order) on its edge `(x, y)`, which
+    /// has at most one face yet.
     pub(super) fn add(&mut self, x: u32, y: u32, w: u32, fid: u32) {
+        debug_assert!(fid != u32::MAX && x != y);
         if (self.len + 1) * 2 > self.slots.len() {
             self.grow();
         }
-        let key = ekey(x, y);
         let mask = self.slots.len() - 1;
-        let mut i = self.home(key);
+        let mut i = self.home(ekey(x, y));
         loop {
             let s = &mut self.slots[i];
-            if s.key == key {
-                s.f[1] = fid;
+            if s.is(x, y) {
+                debug_assert!(s.n() == 1, "a third face on an edge");
+                s.first = u32::MAX;
                 return;
             }
-            if s.key == 0 {
+            if s.is_empty() {
                 *s = EdgeSlot {
-                    key,
-                    f: [fid, u32::MAX],
+                    from: x,
+                    to: y,
+                    first: fid,
                     w,
-                    lo_to_hi: x < y,
                 };
                 self.len += 1;
                 return;
@@ -119,9 +139,9 @@ impl EdgeTable {
         self.slots = vec![EMPTY; size];
         self.shift = 64 - size.trailing_zeros();
         let mask = size - 1;
-        for s in old.into_iter().filter(|s| s.key != 0) {
-            let mut i = self.home(s.key);
-            while self.slots[i].key != 0 {
+        for s in old.into_iter().filter(|s| !s.is_empty()) {
+            let mut i = self.home(ekey(s.from, s.to));
+            while !self.slots[i].is_empty() {
                 i = (i + 1) & mask;
             }
             self.slots[i] = s;
@@ -154,9 +174,9 @@ pub(super) fn prefetch_item<T>(items: &[T], i: usize) {
 mod tests {
     use super::*;
 
-    /// Every edge added is found with its faces, its first face's third vertex and
-    /// direction, across growths, whichever order its two vertices are asked in; edges never
-    /// added are not found.
+    /// Every edge added is found, full after a second face and otherwise with its first
+    /// face, that face's third vertex and direction, across growths, whichever order its two
+    /// vertices are asked in; edges never added are not found.
     #[test]
     fn edges_are_found_with_their_first_face_across_growths() {
         let mut t = EdgeTable::with_capacity(4);
@@ -171,11 +191,12 @@ mod tests {
         assert_eq!(t.len, n as usize);
         for v in 0..n {
             let s = t.get(v + 1, v).expect("added edge");
-            assert_eq!(s.f[0], 2 * v);
-            assert_eq!(s.w, v + 7);
-            assert!(s.first_runs(v, v + 1) && !s.first_runs(v + 1, v));
-            let second = if v % 3 == 0 { 2 * v + 1 } else { u32::MAX };
-            assert_eq!((s.f[1], s.n()), (second, 1 + (v % 3 == 0) as u8));
+            if v % 3 == 0 {
+                assert_eq!(s.n(), 2, "full edge");
+            } else {
+                assert_eq!((s.n(), s.first(), s.w), (1, 2 * v, v + 7));
+                assert!(s.first_runs(v, v + 1) && !s.first_runs(v + 1, v));
+            }
             assert!(t.get(v, v + 2).is_none());
         }
     }
