@@ -29,14 +29,12 @@ use super::plan::TilePlan;
 use super::seam_boundary::{cell_counts, SeamBatch, SeamBoundary};
 use super::seam_points::Vertices;
 use super::source::TileSource;
-use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope};
-use crate::mesh::complete::{GEOMETRIC, HOLE_FILLING};
-use crate::mesh::cracks::fill_crack_holes;
-use crate::mesh::edges::FaceEdges;
+use crate::mesh::complete::{cut_cracks, geometric, CompleteStats, Scope, GEOMETRIC, HOLE_FILLING};
 use crate::mesh::proposals::PointIndex;
 use crate::mesh::remesh::Marks;
 use crate::mesh::reopen::{reopen_holes, Part};
 use crate::mesh::shadows::{fill_shadow_keys, Parts};
+use crate::mesh::{cracks::fill_crack_holes, edges::FaceEdges};
 use crate::mesh::{fill_holes_where, FaceSources, HoleOptions, HoleStats};
 use crate::pipeline::MeshError;
 use crate::progress::StageTimes;
@@ -360,17 +358,16 @@ impl Batch<'_, '_> {
         // the source of each face of `work` (given faces: 0, never recorded)
         let mut tags = vec![0u8; work.len()];
         let mut cs = CompleteStats::default();
-        let mut edges = FaceEdges::new(coords.len(), &work);
+        let (mut edges, h) = (FaceEdges::new(coords.len(), &work), a.max_hole);
         if c.proposals {
-            geometric(
-                coords, &mut work, &mut edges, &index, a.max_hole, c, &mopts, &mut cs, scope,
-            );
+            let e = &mut edges;
+            geometric(coords, &mut work, e, &index, h, c, &mopts, &mut cs, scope);
             tags.resize(work.len(), GEOMETRIC);
         }
         if c.close_cracks {
+            let (e, t) = (&mut edges, &mut tags);
             cut_cracks(
-                coords, &mut work, &mut edges, &mut tags, &index, a.max_hole, c, &mopts, &mut cs,
-                scope,
+                coords, &mut work, e, t, &index, h, c, &mopts, &mut cs, scope,
             );
         }
         let hopts = HoleOptions {
