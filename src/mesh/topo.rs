@@ -1,6 +1,6 @@
 //! Topology helpers: edge keys, a fast hasher for integer keys, and fan counting at a vertex.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// Undirected edge key: (min << 32) | max.
@@ -45,6 +45,7 @@ impl Hasher for FxHasher {
 }
 
 pub(crate) type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
+pub(crate) type FxSet<K> = HashSet<K, BuildHasherDefault<FxHasher>>;
 
 pub(crate) fn fx_map_with_capacity<K, V>(n: usize) -> FxMap<K, V> {
     HashMap::with_capacity_and_hasher(n, BuildHasherDefault::default())

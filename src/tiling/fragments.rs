@@ -4,7 +4,7 @@
 //! crack for the sake of winding. The final mesh applies one flip per fragment: consistent
 //! windings everywhere, each closed component turned outwards (positive signed volume).
 
-use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap};
+use crate::mesh::topo::{ekey, fx_map_with_capacity, FxMap, FxSet};
 
 /// One change to [`Fragments`], as logged for `--resume` (replaying the log of a tile gives
 /// the same state, bit for bit).
@@ -216,10 +216,10 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
     let directed = |t: &[u32; 3], i: usize| (t[i], t[(i + 1) % 3]);
     // only the edges of the added faces are ever asked: the wound faces' other edges (most of
     // a tile) stay out of the map
-    let asked: FxMap<u64, ()> = faces[from..]
+    let asked: FxSet<u64> = faces[from..]
         .iter()
         .flat_map(|t| (0..3).map(move |i| directed(t, i)))
-        .map(|(x, y)| (ekey(x, y), ()))
+        .map(|(x, y)| ekey(x, y))
         .collect();
     let mut dir: FxMap<u64, bool> = fx_map_with_capacity(asked.len());
     let put = |dir: &mut FxMap<u64, bool>, t: &[u32; 3]| {
@@ -232,7 +232,7 @@ pub fn orient_added(faces: &mut [[u32; 3]], from: usize) {
         for i in 0..3 {
             let (x, y) = directed(t, i);
             let k = ekey(x, y);
-            if asked.contains_key(&k) {
+            if asked.contains(&k) {
                 dir.insert(k, x < y);
             }
         }

@@ -4,7 +4,7 @@
 
 use super::checkpoint::{Carried, DetectedTile};
 use super::plan::TilePlan;
-use crate::mesh::topo::{fx_map_with_capacity, FxMap};
+use crate::mesh::topo::{fx_map_with_capacity, FxMap, FxSet};
 use crate::mesh::{Candidate, SoupTriangle};
 
 fn coord_of(det: &DetectedTile, v: u32) -> [f64; 3] {
@@ -205,16 +205,16 @@ pub fn carry_lost(
             *d = (*d).min(o);
         }
     }
-    let kept: FxMap<[u32; 3], ()> = out
+    let kept: FxSet<[u32; 3]> = out
         .iter()
         .map(|f| {
             let mut k = *f;
             k.sort_unstable();
-            (k, ())
+            k
         })
         .collect();
     for t in own {
-        if kept.contains_key(&t.key) {
+        if kept.contains(&t.key) {
             continue;
         }
         let Some(o) = t.key.iter().filter_map(|v| dest.get(v)).min().copied() else {

@@ -4,9 +4,8 @@
 use super::options::COMPETITOR_RINGS;
 use super::route::{Pending, Routing};
 use crate::mesh::assemble::split_soups;
-use crate::mesh::topo::{fx_map_with_capacity, FxMap};
+use crate::mesh::topo::{fx_map_with_capacity, FxMap, FxSet};
 use crate::mesh::{SoupTriangle, TriangleSoup};
-use std::collections::HashSet;
 
 /// A tile's own triangles and its competitors.
 pub(super) struct TileSoup {
@@ -17,7 +16,7 @@ pub(super) struct TileSoup {
     pub(super) own_coords: FxMap<u32, [f64; 3]>,
     pub(super) competitors: Vec<SoupTriangle>,
     /// Keys of the competitors (sorted triples).
-    pub(super) tentative: HashSet<[u32; 3]>,
+    pub(super) tentative: FxSet<[u32; 3]>,
     /// Owner tile of each competitor (where a triangle lost to it is handed on).
     pub(super) owner: FxMap<[u32; 3], u32>,
     pub(super) comp_coords: FxMap<u32, [f64; 3]>,
@@ -45,7 +44,7 @@ impl TileSoup {
             low,
             own_coords: coords,
             competitors: Vec::new(),
-            tentative: HashSet::new(),
+            tentative: FxSet::default(),
             owner: fx_map_with_capacity(1024),
             comp_coords: fx_map_with_capacity(1024),
         };
