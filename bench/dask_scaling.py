@@ -72,7 +72,12 @@ def main() -> None:
     ap.add_argument("--cloud", choices=["torus", "scene"], default="torus")
     ap.add_argument("--meshes", default="/tmp/cgal/data/meshes")
     ap.add_argument("--no-cli", action="store_true", help="compare 2 workers with 1 instead")
+    ap.add_argument("--workers", default="1,2",
+                    help="worker counts to run, e.g. 2 alone (the 20M pair takes over an hour)")
+    ap.add_argument("--cloud-file", type=Path,
+                    help="an existing cloud instead of sampling one (e.g. tiling_bench's scene)")
     args = ap.parse_args()
+    counts = [int(w) for w in args.workers.split(",")]
     import circmesh.dask
     from distributed import Client, LocalCluster
 
@@ -80,7 +85,9 @@ def main() -> None:
     shutil.rmtree(scratch, ignore_errors=True)
     scratch.mkdir(parents=True)
     cloud = scratch / "cloud.ply"
-    if args.cloud == "torus":
+    if args.cloud_file:
+        cloud = args.cloud_file
+    elif args.cloud == "torus":
         write_ply(cloud, torus(args.points, seed=11))
     else:
         sys.path.insert(0, str(ROOT / "bench"))
@@ -102,7 +109,7 @@ def main() -> None:
         rows.append(("CLI, 1 thread", time.perf_counter() - t, None, None, None, True))
         reference = cli_out.read_bytes()
     models = {}
-    for workers in (1, 2):
+    for workers in counts:
         run = Path(tempfile.mkdtemp(dir=scratch, prefix=f"run{workers}-"))
         out = scratch / f"dask{workers}.ply"
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -123,7 +130,7 @@ def main() -> None:
                      out.read_bytes() == reference))
         shutil.rmtree(run)
         out.unlink()
-    same = "1 worker's output" if args.no_cli else "the CLI's output"
+    same = f"{counts[0]} worker(s)' output" if args.no_cli else "the CLI's output"
     print(f"{args.cloud}: {args.points} points, tiles of {args.tile_points}; '= ref': {same}; "
           "load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
@@ -133,10 +140,13 @@ def main() -> None:
         f = (lambda x, fmt: "" if x is None else fmt.format(x))
         print(f"| {name} | {wall:.1f} | {1e6 * wall / args.points:.2f} | {f(serial, '{:.1f}')} "
               f"| {f(det, '{:.1f}')} | {f(rss and rss / 2**20, '{:.0f} MiB')} | {same} |")
-    one, two = rows[-2][1], rows[-1][1]
-    print(f"throughput 2 workers / 1 worker: {one / two:.2f}x")
-    serial, det, tiles, io_s, chain = models[1]
-    print(f"serial share (1 worker): {serial / (serial + det):.2f}; per tile: chain "
+    if 1 in models and 2 in models:
+        one, two = rows[-2][1], rows[-1][1]
+        print(f"throughput 2 workers / 1 worker: {one / two:.2f}x")
+    # the model from the fewest workers' steps (with more, side by side, each step runs slower)
+    serial, det, tiles, io_s, chain = models[min(models)]
+    print(f"one worker's time estimated as the sum of the step seconds: {serial + det:.1f} s")
+    print(f"serial share ({min(models)} worker(s)): {serial / (serial + det):.2f}; per tile: chain "
           f"{chain / tiles:.2f} s, detect {det / tiles:.2f} s; io {io_s:.1f} s")
     scale = 1e9 / args.points
     for n in (2, 64):
