@@ -326,9 +326,8 @@ pub(crate) fn cut_cracks(
     edges.append(faces);
     for round in 0..opts.crack_rounds {
         let before = faces.len();
-        let e = &mut *edges;
         let cracks = cut_cracks_once(
-            vertices, faces, e, index, max_hole, opts, mopts, stats, scope,
+            vertices, faces, edges, index, max_hole, opts, mopts, stats, scope,
         );
         if round == 0 {
             (stats.long_loops, stats.crack_loops) = cracks;

@@ -25,9 +25,10 @@
 //! Everything is O(F log F) with hash maps keyed by edges.
 //!
 //! Layout: `builder` holds the incremental state and the acceptance rules of steps 1, 2 and
-//! 4, `edge_table` its edge table (the loops prefetch the offers ahead), `deferred` the second offer of the sharp folds, `fans` the per-vertex fan bookkeeping,
-//! `winding` the orientation union-find, `resolve` the whole-mesh repair of step 3; this file
-//! runs the steps in order.
+//! 4, `edge_table` its edge table (the loops prefetch the offers ahead), `deferred` the
+//! second offer of the sharp folds, `fans` the per-vertex fan bookkeeping, `winding` the
+//! orientation union-find, `resolve` the whole-mesh repair of step 3; this file runs the
+//! steps in order.
 
 mod builder;
 mod deferred;
